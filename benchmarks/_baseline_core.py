@@ -18,10 +18,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cranejax._controller import Measurement
-from cranejax._params import CraneParams
-from cranejax._pytree import pytree_dataclass
-from cranejax._scenario import HALF_PI, Scenario
+from cranejax.control.base import Measurement
+from cranejax.plant.params import CraneParams
+from cranejax.common.pytree import pytree_dataclass
+from cranejax.sim.scenario import HALF_PI, Scenario
 
 
 # ---- _dynamics.py ----
@@ -378,7 +378,7 @@ def simulate(
 
     Args:
       controller: an ``AdaptiveController``, ``LQRController`` or any object
-        with the controller interface (see ``cranejax._controller``).
+        with the controller interface (see ``cranejax.control.base``).
       scenarios: a ``Scenario`` (from ``cranejax.scenario``) or a batch of them
         (``stack_scenarios``: every leaf with a leading axis B).
       duration: simulated time, s (a whole multiple of ``record_every``).

@@ -411,10 +411,10 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
 
     import cranejax as cj
     from benchmarks import _baseline_core as baseline
-    from cranejax import _fusion
-    from cranejax import _simulate as S
-    from cranejax._dynamics import _rows
-    from cranejax._integrate import plant_step_rows
+    from cranejax.sim import fusion as _fusion
+    from cranejax.sim import rollout as S
+    from cranejax.plant.dynamics import _rows
+    from cranejax.sim.integrate import plant_step_rows
 
     B = cfg["flops_batch"]
     sc = S._cast(_batch(B), jnp.float32)

@@ -22,7 +22,7 @@ repeat, in this one process, so that machine load hits them alike:
 
 The parts add up to G by construction.  The two trivial variants give wrong
 gradients on purpose (they are timing probes, patched in for their trace only:
-``cranejax._integrate._smooth_step`` is swapped and restored).  Timings on a
+``cranejax.sim.integrate._smooth_step`` is swapped and restored).  Timings on a
 shared machine move by ±20 %; ``PJRT_NPROC=1`` (XLA:CPU's thread pool cut to
 one thread) makes them steadier.  Compare numbers from the same run only.
 
@@ -51,7 +51,7 @@ def _trivial_step(read_residuals: bool):
     import jax
     import jax.numpy as jnp
 
-    from cranejax import _integrate as I
+    from cranejax.sim import integrate as I
 
     original = I._smooth_step  # captured: the module attribute is swapped while tracing
 
@@ -80,7 +80,7 @@ def measure(batch: int, duration: float, repeats: int) -> dict:
 
     import cranejax as cj
     from benchmarks.core_speed import _batch, _objective
-    from cranejax import _integrate
+    from cranejax.sim import integrate as _integrate
 
     sc = _batch(batch)
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)

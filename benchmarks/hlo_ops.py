@@ -121,7 +121,7 @@ def measure(batch: int, duration: float) -> dict:
 
     import cranejax as cj
     from benchmarks.core_speed import DT, _batch, _objective
-    from cranejax import _sharding
+    from cranejax.sim import sharding as _sharding
 
     sc = _batch(batch)
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)

@@ -14,9 +14,9 @@ Public API (see README.md)::
     metrics, rest_point, lyapunov                  analysis
 """
 
-from ._params import CraneParams, Friction, PAPER_FRICTION
-from ._batching import mass_matrix, bias_forces, forward_dynamics
-from ._lagrangian import (
+from .plant.params import CraneParams, Friction, PAPER_FRICTION
+from .plant.batching import mass_matrix, bias_forces, forward_dynamics
+from .plant.lagrangian import (
     kinetic_energy,
     potential_energy,
     total_energy,
@@ -25,14 +25,14 @@ from ._lagrangian import (
     lagrangian_bias_forces,
     lagrangian_forward_dynamics,
 )
-from ._gains import Gains, PAPER_GAINS
-from ._controller import Measurement
-from ._adaptive import AdaptiveController, AdaptiveState
-from ._lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
-from ._scenario import Scenario, scenario, stack_scenarios, index_scenarios
-from ._simulate import FAIL_REASONS, Trajectory, simulate
-from ._analysis import rest_point, lyapunov
-from . import _metrics as metrics
+from .control.gains import Gains, PAPER_GAINS
+from .control.base import Measurement
+from .control.adaptive import AdaptiveController, AdaptiveState
+from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
+from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
+from .sim.rollout import FAIL_REASONS, Trajectory, simulate
+from .analysis.equilibrium import rest_point, lyapunov
+from .analysis import metrics
 from . import experiments
 
 __all__ = [

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._adaptive import AdaptiveController
-from ._lqr import LQRController
-from ._params import CraneParams
-from ._scenario import Scenario, scenario
+from .control.adaptive import AdaptiveController
+from .control.lqr import LQRController
+from .plant.params import CraneParams
+from .sim.scenario import Scenario, scenario
 
 DEG = math.pi / 180
 NOMINAL_MASS = 1.0  # kg, what the LQR's gravity compensation assumes

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import cranejax as cj
-from cranejax._barrier import barrier_force, barrier_potential
-from cranejax._simulate import _measure
+from cranejax.control.barrier import barrier_force, barrier_potential
+from cranejax.sim.rollout import _measure
 
 pytestmark = pytest.mark.usefixtures("strict_promotion")
 TARGET = jnp.array([math.pi / 4, 0.5, 0.5])

@@ -142,7 +142,7 @@ def test_mass_matrix_symmetric_positive_definite(states):
 def test_energy_conserved_with_zero_input():
     """Frictionless, U = 0: T + V drifts by < 1e-8 relative over 3 s (RK4, 0.5 ms, float64)."""
     p = cj.CraneParams()
-    from cranejax._integrate import plant_step
+    from cranejax.sim.integrate import plant_step
 
     q0 = jnp.array([0.1, 0.4, 0.5, 0.4, -0.3])
     dq0 = jnp.array([0.5, 0.2, 0.1, -0.5, 0.8])

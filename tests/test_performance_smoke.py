@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import cranejax as cj
-from cranejax import _fusion
-from cranejax._dynamics import _rows, _trig, accelerations, accelerations_vjp
-from cranejax._integrate import _rotate, _smooth_step, friction_step, rk4
+from cranejax.sim import fusion as _fusion
+from cranejax.plant.dynamics import _rows, _trig, accelerations, accelerations_vjp
+from cranejax.sim.integrate import _rotate, _smooth_step, friction_step, rk4
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 F64 = jnp.float64
@@ -118,7 +118,7 @@ def test_barriers_do_not_change_results(monkeypatch):
 def test_tiled_batch_equals_whole_batch(monkeypatch):
     """Cache blocking (the batch simulated tile by tile, padded) changes
     nothing: the same results as the whole batch at once, failures included."""
-    from cranejax import _sharding
+    from cranejax.sim import sharding as _sharding
 
     scs, _ = _mixed_batch(40)
     scs[3] = cj.scenario(m_c=1.7, target=(0.3, 0.4, 0.6), kick_time=0.2, kick_dq=(0, 0, 0, 25.0, 0))
@@ -137,7 +137,7 @@ def test_tiled_batch_equals_whole_batch(monkeypatch):
 def test_static_feature_switches_match_general_path():
     """A batch with no quantisation, saturation or kick skips that work; the
     result equals the general path (forced on) exactly."""
-    from cranejax import _simulate as S
+    from cranejax.sim import rollout as S
 
     batch = cj.stack_scenarios([cj.scenario(m_c=m) for m in (0.8, 1.0, 1.3)])
     assert S.features_of(batch)[:3] == (False, False, False)
@@ -236,7 +236,7 @@ def test_grad_breakdown_probes_change_only_the_plant_adjoint():
     same object and value afterwards), and every timed program ran."""
     from benchmarks import grad_breakdown
     from benchmarks.core_speed import _batch, _objective
-    from cranejax import _integrate
+    from cranejax.sim import integrate as _integrate
 
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     _, g = _objective(cj.simulate, _batch(16), 0.02)

@@ -80,7 +80,7 @@ def test_fail_reason_names_the_first_broken_bound():
     assert bool(tr.failed) and int(tr.fail_reason) == 2, cj.FAIL_REASONS[int(tr.fail_reason)]
     assert cj.FAIL_REASONS[2].startswith("cable")
     assert float(np.max(tr.q[:, 2])) < cable.plant.l_max  # frozen before it left
-    from cranejax._simulate import _failure
+    from cranejax.sim.rollout import _failure
 
     sc = cj.scenario()
     cs = ctrl.init(sc.q0, sc.target)
@@ -157,7 +157,7 @@ def test_friction_integration_matches_stiff_reference():
     1 ms, 1.3e-3 at 0.25 ms), so accuracy is bought with a smaller ``dt``."""
     p = cj.CraneParams(friction=cj.PAPER_FRICTION)
     pj = jax.tree.map(lambda x: jnp.asarray(x, F64), p)
-    from cranejax._integrate import plant_step
+    from cranejax.sim.integrate import plant_step
 
     amp, freq, bias = np.array([40.0, 45.0, 45.0]), np.array([3.0, 2.0, 4.0]), np.array([0.0, 0.0, -9.8])
     fr = cj.PAPER_FRICTION
@@ -199,7 +199,7 @@ def test_kick_changes_swing_rate_at_kick_time():
 
 
 def test_sensor_quantisation():
-    from cranejax._simulate import _measure
+    from cranejax.sim.rollout import _measure
 
     res = np.array([0.036, 0.013e-3, 0.006e-3, 0.045, 0.045]) * np.array([math.pi / 180, 1, 1, math.pi / 180, math.pi / 180])
     sc = jax.tree.map(jnp.asarray, cj.scenario(sensor_resolution=res))

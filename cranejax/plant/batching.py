@@ -13,8 +13,8 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from . import _dynamics
-from ._params import CraneParams
+from . import dynamics as _dynamics
+from .params import CraneParams
 
 
 def _broadcast_params(params: CraneParams, lead: tuple) -> CraneParams:

@@ -51,12 +51,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
-from . import _fusion, _sharding
-from ._controller import Measurement
-from ._dynamics import _rows, forward_dynamics
-from ._integrate import friction_step, plant_steps_rows, rk4
-from ._pytree import pytree_dataclass
-from ._scenario import HALF_PI, Scenario
+from . import fusion as _fusion
+from . import sharding as _sharding
+from ..control.base import Measurement
+from ..plant.dynamics import _rows, forward_dynamics
+from .integrate import friction_step, plant_steps_rows, rk4
+from ..common.pytree import pytree_dataclass
+from .scenario import HALF_PI, Scenario
 
 
 @pytree_dataclass
@@ -371,7 +372,7 @@ def simulate(
 
     Args:
       controller: an ``AdaptiveController``, ``LQRController`` or any object
-        with the controller interface (see ``cranejax._controller``).
+        with the controller interface (see ``cranejax.control.base``).
       scenarios: a ``Scenario`` (from ``cranejax.scenario``) or a batch of them
         (``stack_scenarios``: every leaf with a leading axis B).
       duration: simulated time, s (a whole multiple of ``record_every``).

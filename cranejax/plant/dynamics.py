@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from ._params import CraneParams
+from .params import CraneParams
 
 
 def _identity(tree):

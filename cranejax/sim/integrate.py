@@ -57,8 +57,8 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
-from . import _fusion
-from ._dynamics import (
+from . import fusion as _fusion
+from ..plant.dynamics import (
     _cargo_jacobian,
     _dot3,
     _rows,

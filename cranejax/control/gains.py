@@ -7,8 +7,8 @@ import json
 import jax.numpy as jnp
 import numpy as np
 
-from ._pytree import pytree_dataclass
-from ._validate import check_positive, check_shape
+from ..common.pytree import pytree_dataclass
+from ..common.validate import check_positive, check_shape
 
 #: Per-axis gain fields (shape (3,), order θs, x, l) and scalar gain fields.
 AXIS_FIELDS = ("kp", "kv1", "kv2", "phi", "mv")

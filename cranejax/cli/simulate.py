@@ -71,7 +71,7 @@ def add_parser(sub) -> None:
 
 
 def _usage(msg):
-    from .cli import UsageError
+    from . import UsageError
 
     return UsageError(msg)
 
@@ -250,7 +250,7 @@ def run(args) -> int:
     with open(os.path.join(args.out, "metrics.json"), "w") as fh:
         json.dump(body, fh, indent=2)
     if not args.no_plots:
-        from . import plots
+        from .. import plots
 
         title = f"{exp.description} ({'continuous' if args.continuous else f'Ts = {args.control_period * 1e3:g} ms'}" \
                 f"{', friction' if args.friction else ''})"

@@ -2,7 +2,7 @@
 
 Subcommands are registered by modules exposing ``add_parser(subparsers)``,
 which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
-``simulate`` (``cranejax._cli_simulate``) and ``robustness``
+``simulate`` (``cranejax.cli.simulate``) and ``robustness``
 (``cranejax.robustness``).  Other packages add commands through the
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
@@ -17,7 +17,7 @@ import importlib
 import sys
 from importlib.metadata import entry_points
 
-BUILTIN = ("cranejax._cli_simulate", "cranejax.robustness.cli")
+BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
 
 
 class UsageError(Exception):

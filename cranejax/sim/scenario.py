@@ -13,9 +13,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._params import CraneParams
-from ._pytree import pytree_dataclass
-from ._validate import check_finite, check_nonnegative, check_open_interval, check_shape
+from ..plant.params import CraneParams
+from ..common.pytree import pytree_dataclass
+from ..common.validate import check_finite, check_nonnegative, check_open_interval, check_shape
 
 HALF_PI = math.pi / 2
 

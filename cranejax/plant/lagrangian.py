@@ -24,7 +24,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from ._params import CraneParams
+from .params import CraneParams
 
 
 def trolley_position(q):

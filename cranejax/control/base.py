@@ -14,7 +14,7 @@ velocities, so an output-feedback law never receives a velocity at all.
 
 from __future__ import annotations
 
-from ._pytree import pytree_dataclass
+from ..common.pytree import pytree_dataclass
 
 
 @pytree_dataclass

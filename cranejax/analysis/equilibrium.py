@@ -18,9 +18,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._barrier import barrier_force, barrier_potential
-from ._dynamics import mass_matrix
-from ._lagrangian import potential_energy
+from ..control.barrier import barrier_force, barrier_potential
+from ..plant.dynamics import mass_matrix
+from ..plant.lagrangian import potential_energy
 
 
 def _hoist_residual(ctrl, m_c, g, l, l_d, l0):

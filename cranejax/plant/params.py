@@ -9,8 +9,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._pytree import pytree_dataclass
-from ._validate import check_nonnegative, check_positive, check_shape, check_finite
+from ..common.pytree import pytree_dataclass
+from ..common.validate import check_nonnegative, check_positive, check_shape, check_finite
 
 
 @pytree_dataclass

@@ -1,0 +1,3 @@
+"""Controllers: the shared interface (``base``), the paper's adaptive
+output-feedback law (``adaptive``, with its barrier and gains) and the LQR
+baseline (``lqr``)."""

@@ -10,7 +10,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
+import shlex
+
+from cranejax.common.io import check_out_dir
 
 HELP = """Tune the gains of the adaptive output-feedback law by gradients through batched closed-loop
 simulations (cranejax.simulate), as configured in a TOML file: scenario distribution (true mass
@@ -44,7 +46,14 @@ def add_parser(sub) -> None:
                    help="continue the run in --out from its last checkpoint (the config, if given, must match; "
                         "only run.iterations and run.progress may change)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint=resume_hint)
+
+
+def resume_hint(args) -> str | None:
+    """The command that continues an interrupted run (None before its folder holds one)."""
+    if os.path.isfile(os.path.join(args.out, "config.json")):
+        return f"cranejax tune --out {shlex.quote(args.out)} --resume"
+    return None
 
 
 def _usage(msg):
@@ -61,8 +70,11 @@ def load_run_config(args):
         stored = os.path.join(args.out, "config.json")
         if not (args.resume and os.path.isfile(stored)):
             raise _usage("--config is required (or --resume with an --out that holds a run)")
-        with open(stored) as fh:
-            return json.load(fh), None
+        try:
+            with open(stored, "rb") as fh:
+                return json.loads(fh.read().decode()), None
+        except (OSError, ValueError) as exc:
+            raise _usage(f"--resume: {stored} cannot be read ({exc}); give --config") from None
     try:
         return cfgmod.load(args.config)
     except cfgmod.ConfigError as exc:
@@ -70,6 +82,7 @@ def load_run_config(args):
 
 
 def run(args) -> int:
+    check_out_dir(args.out)
     cfg, text = load_run_config(args)
     from .optimize import RunDirError, Tuner
 
@@ -78,11 +91,7 @@ def run(args) -> int:
                       progress=False if args.no_progress else None)
     except (RunDirError, ValueError) as exc:
         raise _usage(str(exc)) from None
-    try:
-        result = tuner.run()
-    except KeyboardInterrupt:
-        print(f"\ncranejax tune: interrupted; continue with: cranejax tune --out {args.out} --resume", file=sys.stderr)
-        return 130
+    result = tuner.run()  # Ctrl-C: cranejax.cli.main prints resume_hint(args), exit 130
     best = result["best_cost"]
     print(f"best cost {best:.6g} at iteration {result['best_iteration']} (final {result['final_cost']}); "
           f"{result['skipped']} skipped step(s)" if best is not None else "no finite cost was reached")

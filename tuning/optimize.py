@@ -40,6 +40,7 @@ Output folder::
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -50,6 +51,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+
+from cranejax.common.io import atomic_write_bytes, existing, make_out_dir
 
 from . import config as cfgmod
 
@@ -119,12 +122,9 @@ def guarded_update(optimizer, z, opt_state, J, grad):
 
 # -------------------------------------------------------------- files
 def _atomic_write(path, write):
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "wb") as fh:
-        write(fh)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    write(buf)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def _atomic_json(path, obj):
@@ -210,11 +210,12 @@ class Tuner:
 
     # ---------------------------------------------------------- folder
     def _prepare_dir(self, config_text):
-        os.makedirs(self.out, exist_ok=True)
+        make_out_dir(self.out, "--out")
         p = self.paths
-        exists = os.path.exists(p["checkpoint"]) or os.path.exists(p["history"])
-        if exists and not self.resume:
-            raise RunDirError(f"--out {self.out} already holds a tuning run; pass --resume to continue it or choose another --out")
+        mine = existing(self.out, [os.path.basename(f) for f in p.values()] + ["evaluation.*"])
+        if mine and not self.resume:  # never overwrite without --resume
+            raise RunDirError(f"--out {self.out} already holds a tuning run ({', '.join(mine)}); pass --resume to "
+                              "continue it or choose another --out")
         resolved = json.loads(json.dumps(self.cfg, default=_json_default))
         if self.resume and os.path.exists(p["config_json"]):
             with open(p["config_json"]) as fh:

@@ -7,7 +7,24 @@ which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
 
-Bad arguments give a one-line error naming the argument and exit code 2.
+Errors (the one guard, :func:`main`): a bad argument or input gives one
+line on stderr, ``cranejax COMMAND: error: ...`` naming the flag or key, and
+exit code 2.  What counts as the user's error and not a bug:
+
+- ``UsageError`` (raised by the commands after parsing);
+- any *subclass* of ``ValueError``: the project's input errors
+  (``ConfigError``, ``StudyError``, ``RunDirError``, ``PathError``) and the
+  standard library's decoding errors on a user's file (``UnicodeDecodeError``,
+  ``json.JSONDecodeError``);
+- ``OSError`` (a file that cannot be read or written, a full disk, a closed
+  pipe) and running out of memory (``MemoryError`` or XLA's
+  ``RESOURCE_EXHAUSTED``).
+
+Ctrl-C (``KeyboardInterrupt``) prints one line, with the command that
+continues the run when the command registered a ``resume_hint(args)`` and
+there is something to resume, and exits with 130 (128 + SIGINT, the shell's
+convention).  Anything else (a plain ``ValueError``, ``TypeError``,
+``KeyError`` ...) is a bug and keeps its traceback.
 """
 
 from __future__ import annotations
@@ -52,13 +69,40 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def user_error(exc: BaseException) -> str | None:
+    """The one-line message for an exception that is the user's error (see
+    the module docstring), or None for a bug (re-raised with its traceback)."""
+    if isinstance(exc, UsageError) or (isinstance(exc, ValueError) and type(exc) is not ValueError):
+        msg = str(exc)
+    elif isinstance(exc, OSError):
+        msg = f"{exc.filename}: {exc.strerror}" if exc.filename is not None and exc.strerror else str(exc)
+    elif isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "RESOURCE_EXHAUSTED" in str(exc)):
+        what = str(exc) if isinstance(exc, MemoryError) and str(exc) else "the device allocator gave up"
+        msg = f"out of memory ({what}); use a smaller batch, a shorter duration or a longer recording interval"
+    else:
+        return None
+    return " ".join(part.strip() for part in msg.splitlines() if part.strip()) or type(exc).__name__  # one line
+
+
 def main(argv=None) -> int:
+    """Run ``cranejax ARGV...``; returns the exit code (0, 2 for the user's
+    errors, 130 for Ctrl-C).  argparse errors and ``--help`` raise
+    ``SystemExit`` (code 2 and 0)."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UsageError as exc:
-        print(f"cranejax {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:
+        hint = getattr(args, "resume_hint", None)
+        hint = hint(args) if hint else None
+        print(f"\ncranejax {args.command}: interrupted" + (f"; continue with: {hint}" if hint else ""),
+              file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - sorted by user_error; bugs are re-raised
+        msg = user_error(exc)
+        if msg is None:
+            raise
+        print(f"cranejax {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
 

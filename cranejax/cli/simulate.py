@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 
+from ..common.io import check_out_dir, make_out_dir
+
 DEG = math.pi / 180
 
 HELP = """Simulate the paper's experiment (default Exp. 1) with the proposed adaptive law, the LQR baseline,
@@ -216,6 +218,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
 
 def run(args) -> int:
     _check_args(args)
+    check_out_dir(args.out)
     import jax
 
     if args.x64:
@@ -228,7 +231,7 @@ def run(args) -> int:
     duration = args.duration if args.duration is not None else exp.duration
     settings = dict(duration=duration, dt=args.dt, control_period=args.control_period, continuous=args.continuous,
                     record_every=_record_every(args), dtype=jnp.float64 if args.x64 else jnp.float32)
-    os.makedirs(args.out, exist_ok=True)
+    make_out_dir(args.out)  # existing outputs of an earlier run there are overwritten, nothing else
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():
         try:

@@ -36,7 +36,8 @@ import numpy as np
 
 from ._config import METRICS, StudyConfig, build_controller
 from ._factors import FACTORS, ConfigError, generate_columns
-from ._scenario_set import ScenarioSet, atomic_write_bytes
+from ..common.io import atomic_write_bytes, check_out_dir, existing, make_out_dir
+from ._scenario_set import ScenarioSet
 from ._summary import batch_metrics, controller_summary, criteria_text, json_ready, success
 
 PLAN_FORMAT = "cranejax.robustness.plan/1"
@@ -140,9 +141,16 @@ def _load_batch(path):
         return None
 
 
+#: what a study writes in its folder; a folder holding any of these (and no
+#: plan.json to resume) is refused, so nothing is ever overwritten
+OUTPUTS = ("plan.json", "config.toml", "scenarios.npz", "scenarios.csv", "batches", "metrics.csv", "summary.json",
+           "*.png")
+
+
 def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
     plan_path = os.path.join(out, "plan.json")
     fp = cfg.fingerprint()
+    check_out_dir(out, "--out")
     if os.path.exists(plan_path):
         if not resume:
             raise StudyError(f"--out {out}: folder already holds a study; add --resume to continue it "
@@ -159,11 +167,13 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
         if config_text is not None:  # [criteria], [figures], [run] may have changed
             atomic_write_bytes(os.path.join(out, "config.toml"), config_text.encode())
         return sset, int(old["batch_size"]), True
-    os.makedirs(out, exist_ok=True)
-    if os.path.isdir(os.path.join(out, "batches")) and os.listdir(os.path.join(out, "batches")):
-        raise StudyError(f"--out {out}: holds batch files but no plan.json; choose a new folder")
+    mine = existing(out, OUTPUTS)
+    if mine:
+        raise StudyError(f"--out {out}: holds {', '.join(mine)} but no study to resume (no plan.json); "
+                         "it is never overwritten, choose a new folder")
     sset = make_scenario_set(cfg)
     bs = batch_size_override if batch_size_override is not None else auto_batch_size(cfg, sset)
+    make_out_dir(out, "--out")  # only now: a refused or failed start leaves nothing behind
     if config_text is not None:
         atomic_write_bytes(os.path.join(out, "config.toml"), config_text.encode())
     sset.save(os.path.join(out, "scenarios.npz"))

@@ -17,11 +17,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..common.io import atomic_write_bytes
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
@@ -34,22 +34,6 @@ def resolution_vector(base: dict) -> np.ndarray:
     per-coordinate step (θs rad, x m, l m, θ1 rad, θ2 rad), shape (5,)."""
     return np.array([base["theta_s_deg"] * DEG, base["x_mm"] * 1e-3, base["l_mm"] * 1e-3,
                      base["swing_deg"] * DEG, base["swing_deg"] * DEG])
-
-
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def _json_value(v):

@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
+
+from ..common.io import check_new_file, check_out_dir
 
 HELP = """Run a robustness study: many scenarios (cargo mass, start, target, knocks, sensor
 quantisation and noise, actuator saturation, control period, friction, m_t/J mismatch) for one
@@ -67,7 +70,18 @@ def add_parser(sub) -> None:
                    "metrics.csv) and the equivalent single 'cranejax simulate' command per controller, and exit")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint=resume_hint)
+
+
+def resume_hint(args) -> str | None:
+    """The command that continues an interrupted study (None before its
+    folder holds one; ``run`` sets ``args.out`` to the folder it uses)."""
+    if not (args.out and os.path.isfile(os.path.join(args.out, "plan.json"))):
+        return None
+    argv = ["cranejax", "robustness", "--config", args.config, "--out", args.out]
+    if args.scenarios is not None:
+        argv += ["--scenarios", args.scenarios]
+    return " ".join(shlex.quote(a) for a in argv + ["--resume"])
 
 
 def _usage(msg):
@@ -175,10 +189,14 @@ def run(args) -> int:
     if args.list_factors:
         print(list_factors())
         return 0
-    if not args.config:
+    if args.config is None:
         raise _usage("--config FILE.toml is required (or --list-factors)")
     if args.batch_size is not None and args.batch_size < 1:
         raise _usage(f"--batch-size must be >= 1, got {args.batch_size}")
+    if args.out is not None:
+        check_out_dir(args.out)
+    if args.export_scenarios is not None:
+        check_new_file(args.export_scenarios, "--export-scenarios")
     from ._config import load_config
     from ._factors import ConfigError
 
@@ -189,7 +207,7 @@ def run(args) -> int:
         raise _usage(f"--config {args.config}: {exc.strerror}") from None
     try:
         cfg = load_config(args.config)
-        if args.scenarios:
+        if args.scenarios is not None:
             if cfg.factors:
                 raise ConfigError("--scenarios: the config also declares [factors]; use one or the other")
             cfg.scenario_file = os.path.abspath(args.scenarios)
@@ -209,9 +227,9 @@ def run(args) -> int:
                 raise _usage(f"--show {args.show}: the study has scenarios 0..{len(sset) - 1}")
             print(show_scenario(cfg, sset, args.show))
             return 0
-        if args.dry_run or args.export_scenarios:
+        if args.dry_run or args.export_scenarios is not None:
             sset = make_scenario_set(cfg)
-            if args.export_scenarios:
+            if args.export_scenarios is not None:
                 try:
                     sset.save(args.export_scenarios)
                 except ValueError as exc:
@@ -228,7 +246,7 @@ def run(args) -> int:
                 mine = [j for j in jobs if j["group"] == gi and j["controller"] == first]
                 print(f"  group {key.label()}: {len(rows)} scenarios in {len(mine)} batch(es) of {mine[0]['size']}")
             return 0
-        out = args.out or os.path.join("out", "robustness", cfg.name)
+        out = args.out = args.out if args.out is not None else os.path.join("out", "robustness", cfg.name)
         summary = run_study(cfg, out, resume=args.resume, batch_size=args.batch_size, progress=not args.quiet,
                             figures=not args.no_figures, config_text=text)
     except (ConfigError, StudyError) as exc:

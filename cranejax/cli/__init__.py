@@ -12,10 +12,12 @@ line on stderr, ``cranejax COMMAND: error: ...`` naming the flag or key, and
 exit code 2.  What counts as the user's error and not a bug:
 
 - ``UsageError`` (raised by the commands after parsing);
-- any *subclass* of ``ValueError``: the project's input errors
-  (``ConfigError``, ``StudyError``, ``RunDirError``, ``PathError``) and the
-  standard library's decoding errors on a user's file (``UnicodeDecodeError``,
-  ``json.JSONDecodeError``);
+- a ``ValueError`` subclass defined by ``cranejax`` or by the package of the
+  running command (``ConfigError``, ``StudyError``, ``PathError``; tune's
+  ``RunDirError``): the project's "your input is wrong", with a message that
+  names the flag or key;
+- ``UnicodeDecodeError``: the commands decode only the user's files, so this
+  is a config or data file that is not UTF-8 text;
 - ``OSError`` (a file that cannot be read or written, a full disk, a closed
   pipe) and running out of memory (``MemoryError`` or XLA's
   ``RESOURCE_EXHAUSTED``).
@@ -23,8 +25,9 @@ exit code 2.  What counts as the user's error and not a bug:
 Ctrl-C (``KeyboardInterrupt``) prints one line, with the command that
 continues the run when the command registered a ``resume_hint(args)`` and
 there is something to resume, and exits with 130 (128 + SIGINT, the shell's
-convention).  Anything else (a plain ``ValueError``, ``TypeError``,
-``KeyError`` ...) is a bug and keeps its traceback.
+convention).  Anything else (a plain ``ValueError``, ``json.JSONDecodeError`` of a file
+the project wrote, ``TypeError``, ``KeyError`` ...) is a bug and keeps its
+traceback: code reading a user's file must say which file and flag.
 """
 
 from __future__ import annotations
@@ -69,11 +72,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def user_error(exc: BaseException) -> str | None:
+def user_error(exc: BaseException, packages=("cranejax",)) -> str | None:
     """The one-line message for an exception that is the user's error (see
-    the module docstring), or None for a bug (re-raised with its traceback)."""
-    if isinstance(exc, UsageError) or (isinstance(exc, ValueError) and type(exc) is not ValueError):
+    the module docstring; ``packages``: whose ``ValueError`` subclasses count),
+    or None for a bug (re-raised with its traceback)."""
+    ours = isinstance(exc, ValueError) and type(exc).__module__.split(".")[0] in packages
+    if isinstance(exc, UsageError) or ours:
         msg = str(exc)
+    elif isinstance(exc, UnicodeDecodeError):
+        msg = f"a file is not UTF-8 text ({exc})"
     elif isinstance(exc, OSError):
         msg = f"{exc.filename}: {exc.strerror}" if exc.filename is not None and exc.strerror else str(exc)
     elif isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "RESOURCE_EXHAUSTED" in str(exc)):
@@ -99,7 +106,7 @@ def main(argv=None) -> int:
               file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - sorted by user_error; bugs are re-raised
-        msg = user_error(exc)
+        msg = user_error(exc, ("cranejax", args.func.__module__.split(".")[0]))
         if msg is None:
             raise
         print(f"cranejax {args.command}: error: {msg}", file=sys.stderr)

@@ -110,6 +110,18 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--mcp0 must be finite, got {args.mcp0}")
 
 
+def _check_magnitudes(args):
+    """Every number given must survive the cast to the run's dtype: float32
+    overflows past 3.4e38 to inf (silently, in JAX), so without --x64 larger
+    values are refused here, naming the flag."""
+    big = float(np.finfo(np.float64 if args.x64 else np.float32).max)
+    for name, v in vars(args).items():
+        vals = v if isinstance(v, list) else [v]
+        if vals and all(isinstance(x, float) for x in vals) and not all(abs(x) <= big for x in vals):
+            raise _usage(f"--{name.replace('_', '-')} values must be finite with magnitude <= {big:.3g}"
+                         f"{'' if args.x64 else ' (float32; --x64 allows 1.8e308)'}, got {v}")
+
+
 def _record_every(args):
     if args.record_every is not None:
         return args.record_every
@@ -218,6 +230,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
 
 def run(args) -> int:
     _check_args(args)
+    _check_magnitudes(args)
     check_out_dir(args.out)
     import jax
 

@@ -246,7 +246,12 @@ def run(args) -> int:
                 mine = [j for j in jobs if j["group"] == gi and j["controller"] == first]
                 print(f"  group {key.label()}: {len(rows)} scenarios in {len(mine)} batch(es) of {mine[0]['size']}")
             return 0
-        out = args.out = args.out if args.out is not None else os.path.join("out", "robustness", cfg.name)
+        if args.out is None:
+            if cfg.name in ("", ".", "..") or any(c in cfg.name for c in (os.sep, os.altsep or os.sep, "\0")):
+                raise _usage(f"study.name {cfg.name!r} cannot name the default folder out/robustness/<name>; "
+                             "give --out or a name without path separators")
+            args.out = os.path.join("out", "robustness", cfg.name)
+        out = args.out
         summary = run_study(cfg, out, resume=args.resume, batch_size=args.batch_size, progress=not args.quiet,
                             figures=not args.no_figures, config_text=text)
     except (ConfigError, StudyError) as exc:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -247,13 +248,21 @@ class ScenarioSet:
 
     @classmethod
     def load(cls, path) -> "ScenarioSet":
-        """Read a set written by ``save`` (.npz without pickles, or .json)."""
+        """Read a set written by ``save`` (.npz without pickles, or .json).
+        Raises OSError (cannot read) or ValueError (not a scenario set)."""
         path = os.fspath(path)
+        try:
+            return cls._read(path)
+        except (KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not a cranejax scenario set ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _read(cls, path) -> "ScenarioSet":
         if path.endswith(".json"):
             with open(path) as fh:
                 body = json.load(fh)
-            if body.get("format") != FORMAT:
-                raise ValueError(f"{path}: not a cranejax scenario set (format {body.get('format')!r})")
+            if not isinstance(body, dict) or body.get("format") != FORMAT:
+                raise ValueError(f"{path}: not a cranejax scenario set (no format {FORMAT!r})")
             cols = {n: np.asarray([_from_json_value(v) for v in vals]) for n, vals in body["columns"].items()}
             return cls(cols, np.asarray(body["cell"]), np.asarray(body["noise_seed"]), body["sensor_base"],
                        body.get("meta", {}))

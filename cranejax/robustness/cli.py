@@ -197,6 +197,13 @@ def run(args) -> int:
         check_out_dir(args.out)
     if args.export_scenarios is not None:
         check_new_file(args.export_scenarios, "--export-scenarios")
+    if args.scenarios is not None:  # read it once here so that its errors name the flag
+        from ._scenario_set import ScenarioSet
+
+        try:
+            ScenarioSet.load(args.scenarios)
+        except (OSError, ValueError) as exc:
+            raise _usage(f"--scenarios {args.scenarios}: {getattr(exc, 'strerror', None) or exc}") from None
     from ._config import load_config
     from ._factors import ConfigError
 

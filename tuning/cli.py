@@ -91,6 +91,11 @@ def run(args) -> int:
                       progress=False if args.no_progress else None)
     except (RunDirError, ValueError) as exc:
         raise _usage(str(exc)) from None
+    except (KeyError, TypeError) as exc:
+        if text is not None:  # from a checked --config: a bug
+            raise
+        raise _usage(f"--resume: {os.path.join(args.out, 'config.json')} is not a run config of this version "
+                     f"({type(exc).__name__}: {exc}); give --config") from None
     result = tuner.run()  # Ctrl-C: cranejax.cli.main prints resume_hint(args), exit 130
     best = result["best_cost"]
     print(f"best cost {best:.6g} at iteration {result['best_iteration']} (final {result['final_cost']}); "

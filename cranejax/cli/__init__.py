@@ -85,7 +85,7 @@ def user_error(exc: BaseException, packages=("cranejax",)) -> str | None:
         msg = f"{exc.filename}: {exc.strerror}" if exc.filename is not None and exc.strerror else str(exc)
     elif isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "RESOURCE_EXHAUSTED" in str(exc)):
         what = str(exc) if isinstance(exc, MemoryError) and str(exc) else "the device allocator gave up"
-        msg = f"out of memory ({what}); use a smaller batch, a shorter duration or a longer recording interval"
+        msg = f"out of memory ({what}); make the run smaller (fewer scenarios, a smaller batch, a shorter duration)"
     else:
         return None
     return " ".join(part.strip() for part in msg.splitlines() if part.strip()) or type(exc).__name__  # one line

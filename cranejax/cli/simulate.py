@@ -244,7 +244,6 @@ def run(args) -> int:
     duration = args.duration if args.duration is not None else exp.duration
     settings = dict(duration=duration, dt=args.dt, control_period=args.control_period, continuous=args.continuous,
                     record_every=_record_every(args), dtype=jnp.float64 if args.x64 else jnp.float32)
-    make_out_dir(args.out)  # existing outputs of an earlier run there are overwritten, nothing else
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():
         try:
@@ -252,6 +251,7 @@ def run(args) -> int:
         except ValueError as exc:
             raise _usage(str(exc)) from None
         trajs[name] = traj
+        make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
         flags = metrics[name]["flags"]

@@ -214,8 +214,8 @@ class Tuner:
         p = self.paths
         mine = existing(self.out, [os.path.basename(f) for f in p.values()] + ["evaluation.*"])
         if mine and not self.resume:  # never overwrite without --resume
-            raise RunDirError(f"--out {self.out} already holds a tuning run ({', '.join(mine)}); pass --resume to "
-                              "continue it or choose another --out")
+            raise RunDirError(f"--out {self.out} already holds {', '.join(mine)} (files a tuning run writes); pass "
+                              "--resume to continue that run or choose another --out")
         resolved = json.loads(json.dumps(self.cfg, default=_json_default))
         if self.resume and os.path.exists(p["config_json"]):
             with open(p["config_json"]) as fh:

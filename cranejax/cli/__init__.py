@@ -95,22 +95,25 @@ def main(argv=None) -> int:
     """Run ``cranejax ARGV...``; returns the exit code (0, 2 for the user's
     errors, 130 for Ctrl-C).  argparse errors and ``--help`` raise
     ``SystemExit`` (code 2 and 0)."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = None
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # also while starting up (args still None)
         hint = getattr(args, "resume_hint", None)
         hint = hint(args) if hint else None
-        print(f"\ncranejax {args.command}: interrupted" + (f"; continue with: {hint}" if hint else ""),
-              file=sys.stderr)
+        print(f"\n{_prog(args)}: interrupted" + (f"; continue with: {hint}" if hint else ""), file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - sorted by user_error; bugs are re-raised
-        msg = user_error(exc, ("cranejax", args.func.__module__.split(".")[0]))
+        msg = user_error(exc, ("cranejax",) + ((args.func.__module__.split(".")[0],) if args else ()))
         if msg is None:
             raise
-        print(f"cranejax {args.command}: error: {msg}", file=sys.stderr)
+        print(f"{_prog(args)}: error: {msg}", file=sys.stderr)
         return 2
+
+
+def _prog(args) -> str:
+    return f"cranejax {args.command}" if args is not None else "cranejax"
 
 
 if __name__ == "__main__":  # run the package's copy so UsageError is one class

@@ -10,7 +10,7 @@ byte-identical after (nothing created either).
     the wrong types; output paths that are empty, an existing file, under a
     file or unwritable; existing outputs without ``--resume``.  More config
     keys with wrong types are covered per key in ``test_robustness.py`` and
-    ``test_tuning_cli.py``; time settings and gains files in A2's tests.
+    ``test_tuning_cli.py``; time settings and gains files with their own tests.
 (b) ``test_random_input_*``: hypothesis draws random flag values and random
     config edits (deleted keys, values replaced by random types, optional and
     unknown keys added) for all three CLIs, runs them in process and asserts
@@ -150,8 +150,8 @@ def assert_one_line_error(rc, err, *names):
 UNWRITABLE = "/proc/cranejax-test/out"  # mkdir fails there, also for root
 S = ["simulate", "--no-plots", "--duration", "0.02"]
 R = ["robustness", "--quiet", "--no-figures"]
-A1 = pytest.mark.xfail(reason="non-UTF-8 config: A1's config kit (load_toml) names --config; today the guard "
-                              "gives one line without the flag", strict=False)
+NAMES_FLAG_LATER = pytest.mark.xfail(reason="non-UTF-8 config: one line and exit 2 already (the guard), but the "
+                                            "flag is named only once the config loader reports it", strict=False)
 
 CASES = [
     # --- simulate: output folder
@@ -172,6 +172,8 @@ CASES = [
     (["simulate", "--dt", "-inf"], "--dt"),
     (S + ["--control-period", "0.0055"], "control-period"),
     (S + ["--record-every", "0.003"], "record-every"),
+    pytest.param(S + ["--control-period", "1e-320"], "control-period", marks=pytest.mark.xfail(
+        reason="the default record interval (0.01 s / period) overflows to inf: OverflowError", strict=False)),
     (["simulate", "--mass", "-1"], "--mass"),
     (["simulate", "--mass", "nan"], "--mass"),
     (S + ["--mass", "1e39"], "--mass"),
@@ -202,7 +204,8 @@ CASES = [
     (R + ["--config", "missing.toml", "--dry-run"], "--config"),
     (R + ["--config", "dir", "--dry-run"], "--config"),
     (R + ["--config", "text.toml", "--dry-run"], "text.toml"),
-    pytest.param(R + ["--config", "bin.toml", "--dry-run"], "--config", marks=A1),
+    (R + ["--config", "bin.toml", "--dry-run"], ""),  # one line, exit 2 ...
+    pytest.param(R + ["--config", "bin.toml", "--dry-run"], "--config", marks=NAMES_FLAG_LATER),  # ... naming it
     (R + ["--config", "slash.toml"], "study.name"),
     # --- robustness: output folder and files
     (R + ["--config", "study.toml", "--out", ""], "--out"),
@@ -247,7 +250,8 @@ CASES = [
     (["tune", "--config", "missing.toml", "--out", "o"], "--config"),
     (["tune", "--config", "dir", "--out", "o"], "--config"),
     (["tune", "--config", "text.toml", "--out", "o"], "TOML"),
-    pytest.param(["tune", "--config", "bin.toml", "--out", "o"], "--config", marks=A1),
+    (["tune", "--config", "bin.toml", "--out", "o"], ""),
+    pytest.param(["tune", "--config", "bin.toml", "--out", "o"], "--config", marks=NAMES_FLAG_LATER),
 ]
 
 
@@ -301,13 +305,12 @@ ROBUSTNESS_FLAGS = {"--out": PATH, "--resume": None, "--batch-size": NUMBER, "--
                     "--export-scenarios": PATH, "--show": NUMBER, "--dry-run": None, "--list-factors": None}
 TUNE_FLAGS = {"--out": PATH, "--resume": None, "--no-progress": None}
 
-VALUE = st.recursive(
-    st.one_of(st.booleans(), st.integers(-3, 40), st.floats(allow_nan=True, allow_infinity=True), TEXT,
-              st.sampled_from(["paper", "auto", "lqr", "proposed", "float64", "cosine", "kp", "m_c"])),
-    lambda kids: st.one_of(st.lists(kids, max_size=3),
-                           st.dictionaries(st.sampled_from(["grid", "uniform", "value", "type", "from", "x"]),
-                                           kids, max_size=2)),
-    max_leaves=4)  # integers stay small: huge counts are A1's up-front size limit
+LEAF = st.one_of(st.booleans(), st.integers(-3, 40), st.floats(allow_nan=True, allow_infinity=True), TEXT,
+                 st.sampled_from(["paper", "auto", "lqr", "proposed", "float64", "cosine", "kp", "m_c"]))
+# integers stay small: scenario counts beyond memory are the config's size limit
+LIST = st.lists(st.one_of(LEAF, st.lists(LEAF, max_size=2)), max_size=3)
+VALUE = st.one_of(LEAF, LIST, st.dictionaries(st.sampled_from(["grid", "uniform", "value", "type", "from", "x"]),
+                                              st.one_of(LEAF, LIST), max_size=2))
 ROBUSTNESS_OPTIONAL = ["study.scenario_file", "simulation.dt", "simulation.dtype", "simulation.record_every",
                        "factors.friction", "factors.kick_time", "factors.kick_speed_deg_s", "factors.control_period",
                        "factors.quantization", "factors.noise", "factors.u_max_F_l", "controllers.p.gains",

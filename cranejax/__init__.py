@@ -8,8 +8,10 @@ Public API (see README.md)::
     mass_matrix, bias_forces, forward_dynamics     closed-form equations of motion
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
+    build_controller, LAWS                         a controller from options
     Scenario, scenario, stack_scenarios            what to simulate
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
+    TimeSettings                                   validated time settings
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
 """
@@ -29,8 +31,10 @@ from .control.gains import Gains, PAPER_GAINS
 from .control.base import Measurement
 from .control.adaptive import AdaptiveController, AdaptiveState
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
+from .control.build import LAWS, build_controller
 from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
+from .sim.timing import TimeSettings
 from .analysis.equilibrium import rest_point, lyapunov
 from .analysis import metrics
 from . import experiments
@@ -41,7 +45,7 @@ __all__ = [
     "kinetic_energy", "potential_energy", "total_energy", "cargo_position",
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
     "Gains", "PAPER_GAINS", "Measurement", "AdaptiveController", "AdaptiveState",
-    "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS",
+    "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
-    "Trajectory", "simulate", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
+    "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
 ]

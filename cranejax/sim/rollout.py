@@ -42,7 +42,6 @@ Performance (issue 4; measured by ``benchmarks/core_speed.py``).
 
 from __future__ import annotations
 
-import math
 from functools import partial
 from typing import NamedTuple
 
@@ -58,6 +57,7 @@ from ..plant.dynamics import _rows, forward_dynamics
 from .integrate import friction_step, plant_steps_rows, rk4
 from ..common.pytree import pytree_dataclass
 from .scenario import HALF_PI, Scenario
+from .timing import TimeSettings
 
 
 @pytree_dataclass
@@ -107,28 +107,15 @@ class SimConfig(NamedTuple):
     continuous: bool
 
 
-def _steps(name, value, unit):
-    n = round(value / unit)
-    if n < 1 or abs(n * unit - value) > 1e-9 * max(1.0, abs(value)):
-        raise ValueError(f"{name}={value!r} s must be a positive whole multiple of {unit!r} s")
-    return n
-
-
 def make_config(duration=30.0, dt=1e-3, control_period=5e-3, record_every=0.01, continuous=False) -> SimConfig:
     """Validate the time settings (all s) and return the static config."""
-    for name, v in (("duration", duration), ("dt", dt), ("record_every", record_every)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a finite number > 0 s, got {v!r}")
-    if continuous:
-        period, n_sub = float(dt), 1
-    else:
-        if not (isinstance(control_period, (int, float)) and math.isfinite(control_period) and control_period > 0):
-            raise ValueError(f"control_period must be a finite number > 0 s, got {control_period!r}")
-        n_sub = _steps("control_period", control_period, dt)
-        period = n_sub * float(dt)
-    n_per_record = _steps("record_every", record_every, period)
-    n_records = _steps("duration", duration, n_per_record * period)
-    return SimConfig(float(dt), n_sub, period, n_per_record, n_records, bool(continuous))
+    return _sim_config(TimeSettings(duration=duration, dt=dt, control_period=control_period,
+                                    record_every=record_every, continuous=continuous))
+
+
+def _sim_config(time: TimeSettings) -> SimConfig:
+    n_sub, n_per_record, n_records = time.steps()
+    return SimConfig(time.dt, n_sub, n_sub * time.dt, n_per_record, n_records, time.continuous)
 
 
 @jax.custom_vjp
@@ -367,6 +354,7 @@ def simulate(
     continuous: bool = False,
     record_every: float = 0.01,
     dtype=None,
+    time: TimeSettings | None = None,
 ) -> Trajectory:
     """Simulate one scenario or a batch of them in closed loop.
 
@@ -385,6 +373,8 @@ def simulate(
         duration.
       dtype: jnp.float32 (default) or jnp.float64 (needs
         ``jax.config.update("jax_enable_x64", True)`` first).
+      time: a ``TimeSettings`` instead of the five time keywords above
+        (which must then keep their defaults).
 
     Returns a ``Trajectory``.  One compilation per (controller type and
     options, scenario structure, time settings, batch shape, ``Features``);
@@ -394,7 +384,12 @@ def simulate(
     at least 32 scenarios per device is split over them (``_sharding``); the
     returned arrays are then sharded along the batch.
     """
-    cfg = make_config(duration, dt, control_period, record_every, continuous)
+    if time is None:
+        cfg = make_config(duration, dt, control_period, record_every, continuous)
+    elif (duration, dt, control_period, continuous, record_every) != (30.0, 1e-3, 5e-3, False, 0.01):
+        raise ValueError("simulate: give the time settings either as time=TimeSettings(...) or as keywords, not both")
+    else:
+        cfg = _sim_config(time)
     dtype = jnp.dtype(jnp.float32 if dtype is None else dtype)
     if dtype == jnp.float64 and not jax.config.jax_enable_x64:
         raise ValueError('dtype=float64 needs jax.config.update("jax_enable_x64", True) before any JAX work')

@@ -16,15 +16,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
-from .control.adaptive import AdaptiveController
-from .control.lqr import LQRController
+from .control.build import NOMINAL_MASS, build_controller  # NOMINAL_MASS (kg) kept importable from here
 from .plant.params import CraneParams
 from .sim.scenario import Scenario, scenario
 
 DEG = math.pi / 180
-NOMINAL_MASS = 1.0  # kg, what the LQR's gravity compensation assumes
 KICK_DQ = (0.0, 0.0, 0.0, 0.4, 0.4)  # rad/s on (θ̇1, θ̇2) for Exp. 3b
 KICK_TIME = 8.0  # s
 
@@ -81,13 +77,13 @@ def make_scenario(exp: Experiment, controller: str = "proposed", plant: CranePar
 
 
 def make_controller(controller: str = "proposed", target=(45 * DEG, 0.5, 0.5), nominal: CraneParams | None = None, **options):
-    """The paper's controller: 'proposed' (``AdaptiveController(**options)``)
-    or 'lqr' (designed about ``target`` on the nominal plant, m_c = 1 kg)."""
+    """The paper's controller through ``build_controller``: 'proposed' (the
+    adaptive law with the proposed-law ``options``) or 'lqr' (designed about
+    ``target`` on the ``nominal`` plant, default m_c = 1 kg; ``options`` ignored)."""
     if controller == "proposed":
-        return AdaptiveController(**options)
+        return build_controller("proposed", **options)
     if controller == "lqr":
-        nominal = CraneParams(m_c=NOMINAL_MASS) if nominal is None else nominal
-        return LQRController.design(nominal, np.asarray(target, dtype=float))
+        return build_controller("lqr", design_target=target, params=nominal)
     raise ValueError(f"unknown controller {controller!r}; choose one of {CONTROLLERS}")
 
 

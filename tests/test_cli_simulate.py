@@ -65,7 +65,7 @@ def test_x64_continuous_with_options(tmp_path):
     (["--start", "0", "0", "0.3", "95", "0"], "--start"),
     (["--experiment", "4"], "--experiment"),
     (["--gains", "/no/such/file.json"], "--gains"),
-    (["--control-period", "0.0045"], "control_period"),
+    (["--control-period", "0.0045"], "--control-period"),
     (["--duration", "nan"], "--duration"),
     (["--target", "45", "0.5"], "--target"),
 ])

@@ -32,16 +32,14 @@ import math
 import os
 import tomllib
 
+from cranejax.common.config import ConfigError  # a ValueError; the message starts with the dotted key
+
 from .constraints import TRANSFORMS, expand
 from .costs import AGGREGATES, FAILED_MODES, TERMS
 
 OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop", "adabelief")
 SCHEDULES = ("constant", "cosine", "exponential", "warmup_cosine")
 DTYPES = ("float32", "float64")
-
-
-class ConfigError(ValueError):
-    """A bad configuration value; the message starts with the dotted key."""
 
 
 # ----------------------------------------------------------------- checkers
@@ -322,11 +320,14 @@ def _cross_checks(cfg, base_dir):
         if not os.path.isfile(path):
             raise ConfigError(f"controller.init_gains: no such gains file {path!r}")
         cfg["controller"]["init_gains"] = path
-    _named("simulation.", _check_times, cfg)
+    batch = cfg["scenarios"]["batch_size"]
+    time_settings(cfg).check_memory(batch=batch, itemsize=_itemsize(cfg))
     for i, st in enumerate(cfg["curriculum"]["stages"] or ()):
-        _named(f"curriculum.stages[{i}].", _check_times, cfg, st.get("duration"))
+        time_settings(cfg, st.get("duration"), f"curriculum.stages[{i}].duration").check_memory(
+            batch=batch, itemsize=_itemsize(cfg))
     if cfg["evaluation"]["n"]:
-        _named("evaluation.", _check_times, cfg, cfg["evaluation"]["duration"])
+        ev = time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None)
+        ev.check_memory(batch=cfg["evaluation"]["n"], itemsize=_itemsize(cfg))
     # build what the run will build, so that a bad value fails here with its section's name
     _named("scenarios: ", scenario_distribution, cfg)
     _named("gains: ", gain_space, cfg)
@@ -342,21 +343,24 @@ def _named(prefix, fn, *args):
         raise ConfigError(f"{prefix}{exc}") from None
 
 
-def _multiple(name, value, unit, unit_name):
-    n = round(value / unit)
-    if n < 1 or abs(n * unit - value) > 1e-9 * max(1.0, abs(value)):
-        raise ValueError(f"{name}: {value!r} s must be a positive whole multiple of {unit_name} ({unit!r} s)")
+#: The config key of each ``TimeSettings`` field, for its error messages.
+TIME_KEYS = {f: f"simulation.{f}" for f in ("dt", "control_period", "continuous", "duration", "record_every")}
 
 
-def _check_times(cfg, duration=None):
-    """The simulator's timing rules (control_period = k·dt, record_every =
-    k·period, duration = k·record_every), checked here to name the key."""
+def time_settings(cfg, duration=None, duration_key="simulation.duration", **changes):
+    """The validated ``cranejax.TimeSettings`` of ``[simulation]`` (errors name
+    the keys); ``duration`` (named ``duration_key``) and ``changes`` (e.g.
+    ``record_every=None``: the simulator's default rule) override it."""
+    from cranejax import TimeSettings
+
     sim = cfg["simulation"]
-    period = sim["dt"] if sim["continuous"] else sim["control_period"]
-    if not sim["continuous"]:
-        _multiple("control_period", sim["control_period"], sim["dt"], "simulation.dt")
-    _multiple("record_every", sim["record_every"], period, "the control period")
-    _multiple("duration", sim["duration"] if duration is None else duration, sim["record_every"], "simulation.record_every")
+    fields = dict(dt=sim["dt"], control_period=sim["control_period"], continuous=sim["continuous"],
+                  duration=sim["duration"] if duration is None else duration, record_every=sim["record_every"])
+    return TimeSettings(**{**fields, **changes}, names={**TIME_KEYS, "duration": duration_key})
+
+
+def _itemsize(cfg):
+    return 8 if cfg["simulation"]["dtype"] == "float64" else 4
 
 
 def load(path: str) -> tuple[dict, str]:
@@ -426,12 +430,13 @@ def gain_space(cfg):
 
 
 def controller(cfg, gains=None):
+    """The ``[controller]`` options' adaptive law (``cranejax.build_controller``),
+    with ``gains`` or the config's initial gains."""
     import cranejax
 
     c = cfg["controller"]
-    return cranejax.AdaptiveController(gains=initial_gains(cfg) if gains is None else gains, estimator=c["estimator"],
-                                       filter_init=c["filter_init"], mcp0=c["mcp0"],
-                                       friction_feedforward=None)
+    return cranejax.build_controller("proposed", gains=initial_gains(cfg) if gains is None else gains,
+                                     estimator=c["estimator"], filter_init=c["filter_init"], mcp0=c["mcp0"])
 
 
 def build_objective(cfg, duration=None, settle_time=None):

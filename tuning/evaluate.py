@@ -46,10 +46,8 @@ def heldout_batch(cfg, n=None, seed=None):
 
 
 def _record_every(cfg):
-    sim = cfg["simulation"]
-    period = sim["dt"] if sim["continuous"] else sim["control_period"]
-    k = 0.01 / period
-    return 0.01 if abs(k - round(k)) < 1e-9 and round(k) >= 1 else period
+    """The simulator's default recording interval for the config's time settings."""
+    return cfgmod.time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None).record_every
 
 
 def evaluation_objective(cfg):
@@ -63,10 +61,9 @@ def baseline_controllers(cfg, tuned_gains=None) -> dict:
     options), the LQR designed on the nominal 1 kg plant, and the tuned gains
     with the config's controller options."""
     dist = cfgmod.scenario_distribution(cfg)
-    nominal = cranejax.CraneParams(m_c=1.0)
     out = {
-        "paper gains": cranejax.AdaptiveController(),
-        "LQR (1 kg nominal)": cranejax.LQRController.design(nominal, np.asarray(dist.nominal_target())),
+        "paper gains": cranejax.build_controller("proposed"),
+        "LQR (1 kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), nominal_m_c=1.0),
     }
     if tuned_gains is not None:
         out["tuned"] = cfgmod.controller(cfg, tuned_gains)

@@ -7,7 +7,8 @@ which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
 
-Bad arguments give a one-line error naming the argument and exit code 2.
+Bad arguments (a ``UsageError``, or a ``ConfigError`` from the validators)
+give a one-line error naming the argument and exit code 2.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import argparse
 import importlib
 import sys
 from importlib.metadata import entry_points
+
+from ..common.config import ConfigError
 
 BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
 
@@ -57,7 +60,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except UsageError as exc:
+    except (UsageError, ConfigError) as exc:
         print(f"cranejax {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -79,10 +79,6 @@ def _usage(msg):
 def _check_args(args, l_min=0.01, l_max=1.0):
     if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
         raise _usage(f"--mass must be a finite number > 0 kg, got {args.mass}")
-    for name in ("duration", "dt", "control_period", "record_every"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise _usage(f"--{name.replace('_', '-')} must be a finite number > 0 s, got {v}")
     for name, vals in (("--target", args.target), ("--start", args.start)):
         if vals is None:
             continue
@@ -94,6 +90,8 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--start THETA1_DEG THETA2_DEG must lie in (-90, 90) deg, got {args.start[3:]}")
     if args.gains is not None and args.controller == "lqr":
         raise _usage("--gains applies to the proposed law; use --controller proposed or both")
+    if args.gains is not None and not args.gains.strip():
+        raise _usage("--gains: expected the path of a gains JSON file, got an empty string")
     for name in ("m_t", "J"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -108,12 +106,34 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--mcp0 must be finite, got {args.mcp0}")
 
 
-def _record_every(args):
-    if args.record_every is not None:
-        return args.record_every
-    period = args.dt if args.continuous else args.control_period
-    n = 0.01 / period
-    return 0.01 if abs(n - round(n)) < 1e-9 and round(n) >= 1 else period
+#: The flag that sets each ``TimeSettings`` field, for its error messages.
+TIME_FLAGS = {"dt": "--dt", "control_period": "--control-period", "continuous": "--continuous",
+              "duration": "--duration", "record_every": "--record-every"}
+
+
+def time_settings(args, default_duration):
+    """The run's ``TimeSettings`` (validated; errors name the flags), refused
+    when one run's recorded trajectory would exceed ``MEMORY_BUDGET``."""
+    from ..sim.timing import TimeSettings
+
+    time = TimeSettings(dt=args.dt, control_period=args.control_period, continuous=args.continuous,
+                        duration=default_duration if args.duration is None else args.duration,
+                        record_every=args.record_every, names=TIME_FLAGS)
+    time.check_memory(batch=1, itemsize=8 if args.x64 else 4)
+    return time
+
+
+def _load_gains(path):
+    import cranejax as cj
+
+    if path is None:
+        return cj.PAPER_GAINS
+    try:
+        return cj.Gains.load(path)
+    except OSError as exc:
+        raise _usage(f"--gains: cannot read {path}: {exc.strerror}") from None
+    except ValueError as exc:
+        raise _usage(f"--gains: {exc}") from None
 
 
 def _build(args):
@@ -151,16 +171,11 @@ def _build(args):
         except ValueError as exc:
             raise _usage(str(exc)) from None
         if name == "proposed":
-            try:
-                gains = cj.Gains.load(args.gains) if args.gains else cj.PAPER_GAINS
-            except (OSError, ValueError) as exc:
-                raise _usage(f"--gains {args.gains}: {exc}") from None
-            ctrl = cj.AdaptiveController(
-                gains=gains, estimator=args.estimator, filter_init=args.filter_init, mcp0=args.mcp0,
-                friction_feedforward=cj.PAPER_FRICTION if args.friction_feedforward else None,
-            )
+            ctrl = cj.build_controller("proposed", gains=_load_gains(args.gains), estimator=args.estimator,
+                                       filter_init=args.filter_init, mcp0=args.mcp0,
+                                       friction_feedforward=args.friction_feedforward)
         else:
-            ctrl = ex.make_controller("lqr", exp.target)
+            ctrl = cj.build_controller("lqr", design_target=exp.target)
         runs[name] = (ctrl, sc)
     return exp, runs
 
@@ -224,10 +239,11 @@ def run(args) -> int:
 
     import cranejax as cj
 
+    from ..experiments import get_experiment
+
+    time = time_settings(args, get_experiment(args.experiment).duration)
     exp, runs = _build(args)
-    duration = args.duration if args.duration is not None else exp.duration
-    settings = dict(duration=duration, dt=args.dt, control_period=args.control_period, continuous=args.continuous,
-                    record_every=_record_every(args), dtype=jnp.float64 if args.x64 else jnp.float32)
+    settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
     os.makedirs(args.out, exist_ok=True)
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():

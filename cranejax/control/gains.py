@@ -3,10 +3,15 @@
 from __future__ import annotations
 
 import json
+import math
+import numbers
+import os
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..common.config import ConfigError
 from ..common.pytree import pytree_dataclass
 from ..common.validate import check_positive, check_shape
 
@@ -43,6 +48,13 @@ class Gains:
     kl: jnp.ndarray
 
     def __post_init__(self):
+        for name in AXIS_FIELDS + SCALAR_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, (list, tuple)):  # any numeric sequence: converted to a float64 array
+                value = _numeric_array(f"Gains.{name}", value)
+                object.__setattr__(self, name, value)
+            elif isinstance(value, (bool, np.bool_, str)):
+                raise ValueError(f"Gains.{name} must be a positive number or array, got {value!r}")
         for name in AXIS_FIELDS:
             check_shape(f"Gains.{name}", getattr(self, name), (3,))
         for name in AXIS_FIELDS + SCALAR_FIELDS:
@@ -58,25 +70,42 @@ class Gains:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict, base: "Gains | None" = None) -> "Gains":
+    def from_dict(cls, data: dict, base: "Gains | None" = None, source: str = "gains") -> "Gains":
         """Build gains from a dict of field names; missing fields come from
-        ``base`` (default: the paper's gains).  Unknown keys raise ValueError."""
+        ``base`` (default: the paper's gains).
+
+        Strict: a per-axis field must be a list of 3 positive numbers, a scalar
+        field one positive number (JSON numbers; strings, booleans, NaN, ±inf,
+        unknown fields, wrong lengths and values <= 0 are refused).  Raises
+        ``ConfigError`` (a ``ValueError``) starting with ``source`` (e.g. the
+        file name) and naming the field: ``g.json: kp[0] must be a positive
+        number, got "1"``."""
         base = PAPER_GAINS if base is None else base
-        unknown = sorted(set(data) - set(AXIS_FIELDS + SCALAR_FIELDS))
+        if not isinstance(data, dict):
+            raise ConfigError(f"{source}: expected a JSON object of gain fields, got {_show(data)}")
+        unknown = [k for k in data if k not in AXIS_FIELDS + SCALAR_FIELDS]
         if unknown:
-            raise ValueError(f"unknown gain field(s) {unknown}; allowed: {list(AXIS_FIELDS + SCALAR_FIELDS)}")
+            raise ConfigError(f"{source}: unknown gain field {_show(unknown[0])}; allowed: "
+                              f"{', '.join(AXIS_FIELDS + SCALAR_FIELDS)}")
         kwargs = {}
         for name in AXIS_FIELDS + SCALAR_FIELDS:
-            value = data.get(name, getattr(base, name))
-            try:
-                arr = np.asarray(value, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"gain field {name!r} must be numeric, got {value!r}") from None
-            if name in AXIS_FIELDS and arr.shape != (3,):
-                raise ValueError(f"gain field {name!r} must be a list of 3 numbers (θs, x, l), got {value!r}")
-            if name in SCALAR_FIELDS and arr.shape != ():
-                raise ValueError(f"gain field {name!r} must be a single number, got {value!r}")
-            kwargs[name] = arr
+            if name not in data:
+                kwargs[name] = getattr(base, name)
+                continue
+            value = data[name]
+            if name in AXIS_FIELDS:
+                if isinstance(value, np.ndarray):
+                    value = value.tolist()
+                if not isinstance(value, (list, tuple)) or len(value) != 3:
+                    raise ConfigError(f"{source}: {name} must be a list of 3 positive numbers (θs, x, l), "
+                                      f"got {_show(value)}")
+                for i, v in enumerate(value):
+                    _check_gain(f"{source}: {name}[{i}]", v)
+            else:
+                if isinstance(value, np.ndarray) and value.shape == ():
+                    value = value.item()
+                _check_gain(f"{source}: {name}", value)
+            kwargs[name] = np.asarray(value, dtype=float)
         return cls(**kwargs)
 
     def save(self, path) -> None:
@@ -86,15 +115,42 @@ class Gains:
 
     @classmethod
     def load(cls, path) -> "Gains":
-        """Read a gains JSON file; missing fields default to the paper's gains."""
+        """Read a gains JSON file (``from_dict`` rules; missing fields default
+        to the paper's gains).  Errors start with the file name as given."""
+        name = os.fspath(path)
+        if not name:
+            raise ConfigError("gains file: expected the path of a gains JSON file, got an empty string")
         with open(path) as fh:
             try:
                 data = json.load(fh)
             except json.JSONDecodeError as exc:
-                raise ValueError(f"gains file {path}: not valid JSON ({exc})") from None
-        if not isinstance(data, dict):
-            raise ValueError(f"gains file {path}: expected a JSON object of gain fields")
-        return cls.from_dict(data)
+                raise ConfigError(f"{name}: not valid JSON ({exc})") from None
+        return cls.from_dict(data, source=name)
+
+
+def _show(value) -> str:
+    """A value as the user wrote it in JSON (strings quoted, NaN as NaN)."""
+    try:
+        return json.dumps(value)
+    except (TypeError, ValueError):
+        return repr(value)
+
+
+def _check_gain(key: str, v) -> None:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) or not (math.isfinite(v) and v > 0):
+        raise ConfigError(f"{key} must be a positive number, got {_show(v)}")
+
+
+def _numeric_array(key: str, seq):
+    """A float64 array of a numeric sequence (strings and booleans refused);
+    a sequence holding tracers becomes a jnp array."""
+    for i, v in enumerate(seq):
+        if isinstance(v, (bool, np.bool_, str)):
+            raise ValueError(f"{key}[{i}] must be a number, got {v!r}")
+    try:
+        return np.asarray(seq, dtype=float)
+    except (TypeError, ValueError, jax.errors.TracerArrayConversionError):
+        return jnp.asarray(seq)
 
 
 #: The paper's gains for Experiments 1–3 (Section IV).

@@ -28,6 +28,7 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
+from ..sim.timing import TimeSettings
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError, Distribution, check_support, parse_distribution
 
 DEG = math.pi / 180
@@ -75,6 +76,10 @@ DEFAULT_CDF = ["peak_swing_deg", "residual_swing_deg", "swing_settling_time_s", 
 PROPOSED_OPTIONS = ("gains", "friction_feedforward", "filter_init", "estimator", "mcp0")
 LQR_OPTIONS = ("design_target", "nominal_m_c")
 CONTROLLER_TYPES = ("proposed", "lqr")
+
+#: The config key of each ``TimeSettings`` field, for its error messages.
+TIME_KEYS = {"dt": "simulation.dt", "control_period": "factors.control_period", "duration": "simulation.duration",
+             "record_every": "simulation.record_every"}
 
 _SECTIONS = {
     "study": ("name", "seed", "samples_per_cell", "scenario_file"),
@@ -178,16 +183,17 @@ class StudyConfig:
     raw: dict = field(default_factory=dict)
 
     # ------------------------------------------------------------------ derived
+    def time_settings(self, control_period: float) -> TimeSettings:
+        """The validated ``TimeSettings`` of a group with this control period
+        (s; 0: continuous), errors naming the config keys."""
+        return TimeSettings(dt=self.dt, control_period=control_period, continuous=control_period == 0,
+                            duration=self.duration, record_every=self.record_every, names=TIME_KEYS)
+
     def record_every_for(self, control_period: float) -> float:
         """Recording interval used for a group with this control period (s):
-        ``simulation.record_every`` if given, else 0.01 s when that is a whole
-        multiple of the period (the period of dt in continuous mode), else the
-        period itself (the rule of ``cranejax simulate``)."""
-        if self.record_every is not None:
-            return self.record_every
-        period = self.dt if control_period == 0 else control_period
-        n = 0.01 / period
-        return 0.01 if abs(n - round(n)) < 1e-9 and round(n) >= 1 else period
+        ``simulation.record_every`` if given, else ``TimeSettings``' default
+        rule (0.01 s when that is a whole multiple of the period, else the period)."""
+        return self.time_settings(control_period).record_every
 
     def resolve_path(self, p: str) -> str:
         """A path named in the config: relative to the config file's folder;
@@ -373,11 +379,6 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
                                  "statistic": hm.get("statistic", "mean"), "bins": bins})
 
     # time settings: the same checks simulate makes, reported with config keys
-    def multiple(name, value, unit_name, unit):
-        n = value / unit
-        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
-            raise ConfigError(f"{name}: {value} s must be a whole multiple of {unit_name} = {unit} s")
-
     periods = {0.005}
     d = cfg.factors.get("control_period")
     if d is not None:
@@ -385,11 +386,7 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     for ts in periods:
         if ts < 0 or not math.isfinite(ts):
             raise ConfigError(f"factors.control_period: must be >= 0 s (0: continuous), got {ts}")
-        if ts > 0:
-            multiple("factors.control_period", ts, "simulation.dt", cfg.dt)
-        rec = cfg.record_every_for(ts)
-        multiple("simulation.record_every", rec, "the control period" if ts else "simulation.dt", ts or cfg.dt)
-        multiple("simulation.duration", cfg.duration, "the recording interval", rec)
+        cfg.time_settings(ts)
     return cfg
 
 
@@ -420,29 +417,24 @@ def load_config(source) -> StudyConfig:
 
 
 def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
-    """The controller object for one group (``friction``: plant friction on)."""
-    import numpy as np
-
+    """The controller object for one group (``friction``: plant friction on),
+    through ``cranejax.build_controller``: the study's degrees and relative
+    gains paths are turned into its options here."""
     import cranejax as cj
 
-    o = spec.options
+    o = dict(spec.options)
     if spec.type == "lqr":
-        t = o.get("design_target", [45.0, 0.5, 0.5])
-        nominal = cj.CraneParams(m_c=float(o.get("nominal_m_c", 1.0)))
-        return cj.LQRController.design(nominal, np.array([t[0] * DEG, t[1], t[2]]))
+        t = o.pop("design_target", [45.0, 0.5, 0.5])
+        return cj.build_controller("lqr", design_target=(t[0] * DEG, t[1], t[2]),
+                                   nominal_m_c=float(o.pop("nominal_m_c", 1.0)), **o)
     g = o.get("gains", "paper")
-    if isinstance(g, dict):
-        gains = cj.Gains.from_dict(g)
-    elif g == "paper":
-        gains = cj.PAPER_GAINS
-    else:
-        path = cfg.resolve_path(g)
+    if isinstance(g, str) and g != "paper":
         try:
-            gains = cj.Gains.load(path)
+            o["gains"] = cj.Gains.load(cfg.resolve_path(g))
         except (OSError, ValueError) as exc:
             raise ConfigError(f"controllers.{spec.name}.gains: {exc}") from None
-    ff = o.get("friction_feedforward", False)
-    ff_on = friction if ff == "auto" else bool(ff)
-    return cj.AdaptiveController(gains=gains, friction_feedforward=cj.PAPER_FRICTION if ff_on else None,
-                                 filter_init=o.get("filter_init", "paper"), estimator=o.get("estimator", "paper"),
-                                 mcp0=float(o.get("mcp0", 0.0)))
+    if o.get("friction_feedforward") == "auto":
+        o["friction_feedforward"] = friction
+    if "mcp0" in o:
+        o["mcp0"] = float(o["mcp0"])
+    return cj.build_controller("proposed", **o)

@@ -32,9 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
-class ConfigError(ValueError):
-    """A bad study configuration; the message starts with the offending key."""
+from ..common.config import ConfigError  # the project's one error type for bad input
 
 
 @dataclass(frozen=True)

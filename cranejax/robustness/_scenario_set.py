@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..sim.timing import whole_multiple
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
@@ -151,8 +152,9 @@ class ScenarioSet:
             bad(name, c[name] > 0, "must be > 0 (inf: no saturation)")
         ts = c["control_period"]
         bad("control_period", np.isfinite(ts) & (ts >= 0), "must be >= 0 s (0: continuous control)")
-        n_sub = ts / dt
-        bad("control_period", (ts == 0) | ((np.abs(n_sub - np.round(n_sub)) < 1e-6) & (np.round(n_sub) >= 1)),
+        periods, row = np.unique(ts, return_inverse=True)  # few distinct periods: check each once
+        whole = np.array([t == 0 or (t > 0 and whole_multiple(float(t), dt) is not None) for t in periods], bool)
+        bad("control_period", whole[row.reshape(ts.shape)],
             f"must be a whole multiple of simulation.dt = {dt} s (or 0 for continuous control)")
         bad("noise", (c["noise"] == 0) | (ts > 0), "sensor noise needs sampled control (control_period > 0)")
 

@@ -112,14 +112,15 @@ class TimeSettings:
         object.__setattr__(self, "continuous", bool(self.continuous))
         for f in ("dt", "duration") + (() if self.continuous else ("control_period",)):
             self._positive(f)
-        if self.record_every is None:
+        defaulted = self.record_every is None
+        if defaulted:
             object.__setattr__(self, "record_every", default_record_every(self.dt, self.control_period, self.continuous))
         else:
             self._positive("record_every")
         if not self.continuous:
             self._multiple("control_period", "dt")
         self._multiple("record_every", "dt" if self.continuous else "control_period")
-        self._multiple("duration", "record_every")
+        self._multiple("duration", "record_every", " (the default recording interval)" if defaulted else "")
 
     # ----------------------------------------------------------- validation
     def name(self, field: str) -> str:
@@ -132,10 +133,11 @@ class TimeSettings:
             raise ConfigError(f"{self.name(field)}: must be a finite number > 0 s, got {v!r}")
         object.__setattr__(self, field, float(v))
 
-    def _multiple(self, field, unit_field):
+    def _multiple(self, field, unit_field, how=""):
         value, unit = getattr(self, field), getattr(self, unit_field)
         if whole_multiple(value, unit) is None:
-            how = " (continuous control)" if self.continuous and unit_field == "dt" and field == "record_every" else ""
+            if self.continuous and unit_field == "dt" and field == "record_every":
+                how = " (continuous control)"
             raise ConfigError(f"{self.name(field)}: {_fmt(value)} s must be a whole multiple of "
                               f"{self.name(unit_field)} = {_fmt(unit)} s{how}")
 

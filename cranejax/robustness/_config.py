@@ -77,7 +77,8 @@ PROPOSED_OPTIONS = ("gains", "friction_feedforward", "filter_init", "estimator",
 LQR_OPTIONS = ("design_target", "nominal_m_c")
 CONTROLLER_TYPES = ("proposed", "lqr")
 
-#: The config key of each ``TimeSettings`` field, for its error messages.
+#: The config key of each ``TimeSettings`` field, for its error messages (the
+#: control period is the factor ``control_period``, default 0.005 s).
 TIME_KEYS = {"dt": "simulation.dt", "control_period": "factors.control_period", "duration": "simulation.duration",
              "record_every": "simulation.record_every"}
 
@@ -386,7 +387,8 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     for ts in periods:
         if ts < 0 or not math.isfinite(ts):
             raise ConfigError(f"factors.control_period: must be >= 0 s (0: continuous), got {ts}")
-        cfg.time_settings(ts)
+        batch = 1 if cfg.batch_size == "auto" else cfg.batch_size  # "auto" sizes batches to run.max_memory_mb
+        cfg.time_settings(ts).check_memory(batch=batch, itemsize=8 if cfg.dtype == "float64" else 4)
     return cfg
 
 

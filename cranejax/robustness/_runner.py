@@ -110,10 +110,9 @@ def _simulate_batch(cfg, sset, job, controller, env_t):
     padded = np.concatenate([rows, np.repeat(rows[-1:], job["size"] - len(rows))])
     key = job["key"]
     scen = sset.to_scenarios(padded, noisy=key.noisy)
-    rec = cfg.record_every_for(key.control_period)
-    traj = cj.simulate(controller, scen, duration=cfg.duration, dt=cfg.dt,
-                       control_period=key.control_period or cfg.dt, continuous=key.control_period == 0,
-                       record_every=rec, dtype=jnp.float64 if cfg.dtype == "float64" else jnp.float32)
+    time = cfg.time_settings(key.control_period)
+    rec = time.record_every
+    traj = cj.simulate(controller, scen, time=time, dtype=jnp.float64 if cfg.dtype == "float64" else jnp.float32)
     m = batch_metrics(traj, sset.columns["m_c"][padded], cfg.residual_after)
     q = np.asarray(traj.q, dtype=float)
     swing = np.max(np.abs(q[:, :, 3:5]), axis=-1) * (180 / math.pi)

@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -73,8 +74,14 @@ def test_strict_gains_files_name_file_and_field(tmp_path, text, message):
 def test_from_dict_is_strict_with_a_source_prefix():
     with pytest.raises(ConfigError, match=r'^g\.json: kp\[0\] must be a positive number, got "1"$'):
         cj.Gains.from_dict({"kp": ["1", 2, 3]}, source="g.json")
-    with pytest.raises(ConfigError, match="^gains: km1 must be a positive number, got true$"):
+    with pytest.raises(ConfigError, match="^km1 must be a positive number, got true$"):
         cj.Gains.from_dict({"km1": True})
+    g = cj.Gains.from_dict({"kp": jnp.array([1.0, 2.0, 3.0]), "phi": np.array([4, 5, 6]), "km1": np.float64(0.3)})
+    np.testing.assert_array_equal(g.kp, [1.0, 2.0, 3.0])  # arrays count as the lists they hold
+    np.testing.assert_array_equal(g.phi, [4.0, 5.0, 6.0])
+    assert float(g.km1) == 0.3
+    with pytest.raises(ConfigError, match=r"^kp\[0\] must be a positive number, got true$"):
+        cj.Gains.from_dict({"kp": np.array([True, True, True])})
     with pytest.raises(ConfigError, match="empty string"):
         cj.Gains.load("")
 

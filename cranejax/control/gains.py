@@ -70,22 +70,23 @@ class Gains:
         return out
 
     @classmethod
-    def from_dict(cls, data: dict, base: "Gains | None" = None, source: str = "gains") -> "Gains":
+    def from_dict(cls, data: dict, base: "Gains | None" = None, source: str | None = None) -> "Gains":
         """Build gains from a dict of field names; missing fields come from
         ``base`` (default: the paper's gains).
 
         Strict: a per-axis field must be a list of 3 positive numbers, a scalar
         field one positive number (JSON numbers; strings, booleans, NaN, ±inf,
         unknown fields, wrong lengths and values <= 0 are refused).  Raises
-        ``ConfigError`` (a ``ValueError``) starting with ``source`` (e.g. the
-        file name) and naming the field: ``g.json: kp[0] must be a positive
+        ``ConfigError`` (a ``ValueError``) naming the field, after ``source``
+        (e.g. the file name) when given: ``g.json: kp[0] must be a positive
         number, got "1"``."""
         base = PAPER_GAINS if base is None else base
+        at = f"{source}: " if source else ""
         if not isinstance(data, dict):
-            raise ConfigError(f"{source}: expected a JSON object of gain fields, got {_show(data)}")
+            raise ConfigError(f"{at}expected a JSON object of gain fields, got {_show(data)}")
         unknown = [k for k in data if k not in AXIS_FIELDS + SCALAR_FIELDS]
         if unknown:
-            raise ConfigError(f"{source}: unknown gain field {_show(unknown[0])}; allowed: "
+            raise ConfigError(f"{at}unknown gain field {_show(unknown[0])}; allowed: "
                               f"{', '.join(AXIS_FIELDS + SCALAR_FIELDS)}")
         kwargs = {}
         for name in AXIS_FIELDS + SCALAR_FIELDS:
@@ -93,18 +94,16 @@ class Gains:
                 kwargs[name] = getattr(base, name)
                 continue
             value = data[name]
+            if isinstance(value, (np.ndarray, np.generic, jax.Array)):  # arrays: as the lists they hold
+                value = np.asarray(value).tolist()
             if name in AXIS_FIELDS:
-                if isinstance(value, np.ndarray):
-                    value = value.tolist()
                 if not isinstance(value, (list, tuple)) or len(value) != 3:
-                    raise ConfigError(f"{source}: {name} must be a list of 3 positive numbers (θs, x, l), "
+                    raise ConfigError(f"{at}{name} must be a list of 3 positive numbers (θs, x, l), "
                                       f"got {_show(value)}")
                 for i, v in enumerate(value):
-                    _check_gain(f"{source}: {name}[{i}]", v)
+                    _check_gain(f"{at}{name}[{i}]", v)
             else:
-                if isinstance(value, np.ndarray) and value.shape == ():
-                    value = value.item()
-                _check_gain(f"{source}: {name}", value)
+                _check_gain(f"{at}{name}", value)
             kwargs[name] = np.asarray(value, dtype=float)
         return cls(**kwargs)
 

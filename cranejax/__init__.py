@@ -12,8 +12,10 @@ Public API (see README.md)::
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
+    RAD_PER_DEG, DEG_PER_RAD                       degree/radian factors (cranejax.common.units)
 """
 
+from .common.units import RAD_PER_DEG, DEG_PER_RAD
 from .plant.params import CraneParams, Friction, PAPER_FRICTION
 from .plant.batching import mass_matrix, bias_forces, forward_dynamics
 from .plant.lagrangian import (
@@ -44,4 +46,5 @@ __all__ = [
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
+    "RAD_PER_DEG", "DEG_PER_RAD",
 ]

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-DEG = 180 / math.pi
+from .common.units import DEG_PER_RAD
 
 
 def _single(traj, index):
@@ -130,8 +130,8 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
         cable_side.set_data([x, r], [0, z])
         cargo_side.set_data([r], [z])
         status = "  FAILED" if failed and t[k] >= fail_time else ""
-        text.set_text(f"t = {t[k]:5.2f} s{status}\nθs = {s * DEG:6.1f}°  x = {x:.3f} m  l = {l:.3f} m\n"
-                      f"θ1 = {t1 * DEG:6.2f}°  θ2 = {t2 * DEG:6.2f}°")
+        text.set_text(f"t = {t[k]:5.2f} s{status}\nθs = {s * DEG_PER_RAD:6.1f}°  x = {x:.3f} m  l = {l:.3f} m\n"
+                      f"θ1 = {t1 * DEG_PER_RAD:6.2f}°  θ2 = {t2 * DEG_PER_RAD:6.2f}°")
         return jib_top, trolley_top, trail_top, cargo_top, trolley_side, cable_side, cargo_side, text
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)

@@ -22,8 +22,8 @@ from .control.adaptive import AdaptiveController
 from .control.lqr import LQRController
 from .plant.params import CraneParams
 from .sim.scenario import Scenario, scenario
+from .common.units import RAD_PER_DEG
 
-DEG = math.pi / 180
 NOMINAL_MASS = 1.0  # kg, what the LQR's gravity compensation assumes
 KICK_DQ = (0.0, 0.0, 0.0, 0.4, 0.4)  # rad/s on (θ̇1, θ̇2) for Exp. 3b
 KICK_TIME = 8.0  # s
@@ -36,7 +36,7 @@ class Experiment:
     m_c: float  # true cargo mass, kg
     start: tuple  # (θs rad, x m, l m, θ1 rad, θ2 rad) for the proposed law
     start_lqr: tuple  # the same for the LQR run
-    target: tuple = (45 * DEG, 0.5, 0.5)
+    target: tuple = (45 * RAD_PER_DEG, 0.5, 0.5)
     kick_time: float = math.inf
     kick_dq: tuple = (0.0,) * 5
     duration: float = 30.0
@@ -49,7 +49,7 @@ EXPERIMENTS = {
     "2": Experiment("2", "Exp. 2: as Exp. 1 with true m_c = 1.5 kg (nominal 1 kg)", 1.5, _REST, _REST),
     "3a": Experiment(
         "3a", "Exp. 3 case 1: initial swings θ1 = 13.78°, θ2 = −16.99° (LQR: 11.16°, −10.22°)", 1.0,
-        (0.0, 0.0, 0.3, 13.78 * DEG, -16.99 * DEG), (0.0, 0.0, 0.3, 11.16 * DEG, -10.22 * DEG),
+        (0.0, 0.0, 0.3, 13.78 * RAD_PER_DEG, -16.99 * RAD_PER_DEG), (0.0, 0.0, 0.3, 11.16 * RAD_PER_DEG, -10.22 * RAD_PER_DEG),
     ),
     "3b": Experiment(
         "3b", "Exp. 3 case 2: a knock on the cargo at 8 s (Δθ̇1 = Δθ̇2 = 0.4 rad/s)", 1.0, _REST, _REST,
@@ -80,7 +80,7 @@ def make_scenario(exp: Experiment, controller: str = "proposed", plant: CranePar
     return scenario(**kw)
 
 
-def make_controller(controller: str = "proposed", target=(45 * DEG, 0.5, 0.5), nominal: CraneParams | None = None, **options):
+def make_controller(controller: str = "proposed", target=(45 * RAD_PER_DEG, 0.5, 0.5), nominal: CraneParams | None = None, **options):
     """The paper's controller: 'proposed' (``AdaptiveController(**options)``)
     or 'lqr' (designed about ``target`` on the nominal plant, m_c = 1 kg)."""
     if controller == "proposed":

@@ -10,11 +10,10 @@ Both take ``runs``: a dict label → single-scenario ``Trajectory``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-DEG = 180 / math.pi
+from .common.units import DEG_PER_RAD
+
 _STYLES = [dict(color="tab:blue", ls="-"), dict(color="tab:red", ls="--"), dict(color="tab:green", ls="-."),
            dict(color="tab:purple", ls=":")]
 
@@ -42,11 +41,11 @@ def plot_time_series(runs: dict, path, title: str | None = None) -> None:
     """Write a 3×3 grid of time series (Fig. 8 style) to ``path`` (PNG)."""
     plt = _plt()
     panels = [
-        ("θs (deg)", lambda tr: tr.q[:, 0] * DEG, lambda tr: tr.target[0] * DEG),
+        ("θs (deg)", lambda tr: tr.q[:, 0] * DEG_PER_RAD, lambda tr: tr.target[0] * DEG_PER_RAD),
         ("x (m)", lambda tr: tr.q[:, 1], lambda tr: tr.target[1]),
         ("l (m)", lambda tr: tr.q[:, 2], lambda tr: tr.target[2]),
-        ("θ1 (deg)", lambda tr: tr.q[:, 3] * DEG, None),
-        ("θ2 (deg)", lambda tr: tr.q[:, 4] * DEG, None),
+        ("θ1 (deg)", lambda tr: tr.q[:, 3] * DEG_PER_RAD, None),
+        ("θ2 (deg)", lambda tr: tr.q[:, 4] * DEG_PER_RAD, None),
         ("m̂c (kg)", lambda tr: tr.m_hat, None),
         ("τs (N·m)", lambda tr: tr.u[:, 0], None),
         ("Fx (N)", lambda tr: tr.u[:, 1], None),

@@ -15,8 +15,8 @@ import pytest
 import cranejax as cj
 from cranejax import robustness as rb
 from cranejax.cli import main as cli_main
+from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 
-DEG = math.pi / 180
 
 BASE = {
     "study": {"name": "t", "seed": 3, "samples_per_cell": 3},
@@ -131,10 +131,10 @@ def test_batched_scenarios_equal_single_scenarios():
             np.testing.assert_allclose(x, y, rtol=1e-15, atol=0)
     d = s.row(0)
     np.testing.assert_allclose(np.asarray(batch.kick_dq)[0, 3:],
-                               20 * DEG * np.array([math.cos(d["kick_direction_deg"] * DEG),
-                                                    math.sin(d["kick_direction_deg"] * DEG)]))
+                               20 * RAD_PER_DEG * np.array([math.cos(d["kick_direction_deg"] * RAD_PER_DEG),
+                                                    math.sin(d["kick_direction_deg"] * RAD_PER_DEG)]))
     np.testing.assert_allclose(np.asarray(batch.sensor_resolution)[0],
-                               2.0 * np.array([0.036 * DEG, 0.013e-3, 0.006e-3, 0.045 * DEG, 0.045 * DEG]))
+                               2.0 * np.array([0.036 * RAD_PER_DEG, 0.013e-3, 0.006e-3, 0.045 * RAD_PER_DEG, 0.045 * RAD_PER_DEG]))
 
 
 def test_zero_noise_rows_in_a_noisy_batch_are_noise_free():
@@ -293,7 +293,7 @@ def test_runner_matches_single_simulate_runs(spot_run):
         m = {k: np.asarray(v, float) for k, v in cj.metrics.summary(tr, 1.0).items()}
         assert bool(m["failed"]) == (row["failed"] == "1")
         if not m["failed"]:
-            assert float(row["peak_swing_deg"]) == pytest.approx(m["peak_swing"] / DEG, rel=1e-4, abs=1e-4)
+            assert float(row["peak_swing_deg"]) == pytest.approx(m["peak_swing"] * DEG_PER_RAD, rel=1e-4, abs=1e-4)
             assert float(row["final_error_x_m"]) == pytest.approx(m["final_error"][1], abs=1e-5)
             assert float(row["final_error_l_m"]) == pytest.approx(m["final_error"][2], abs=1e-5)
             assert float(row["final_m_hat_kg"]) == pytest.approx(m["final_m_hat"], abs=5e-4)

@@ -9,6 +9,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import cranejax as cj
+from cranejax.common.units import RAD_PER_DEG
 from test_dynamics import paper_equations, paper_mass_matrix
 
 F64 = jnp.float64
@@ -201,7 +202,7 @@ def test_kick_changes_swing_rate_at_kick_time():
 def test_sensor_quantisation():
     from cranejax.sim.rollout import _measure
 
-    res = np.array([0.036, 0.013e-3, 0.006e-3, 0.045, 0.045]) * np.array([math.pi / 180, 1, 1, math.pi / 180, math.pi / 180])
+    res = np.array([0.036, 0.013e-3, 0.006e-3, 0.045, 0.045]) * np.array([RAD_PER_DEG, 1, 1, RAD_PER_DEG, RAD_PER_DEG])
     sc = jax.tree.map(jnp.asarray, cj.scenario(sensor_resolution=res))
     q = jnp.array([0.12345, 0.23456, 0.34567, 0.01234, -0.02345])
     m = _measure(sc, q, None, jnp.int32(0), False).q

@@ -1,14 +1,12 @@
 """Scenario distributions (tuning.scenarios): ranges, reproducibility, validation."""
 
-import math
 
 import numpy as np
 import pytest
 
 import cranejax
+from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 from tuning.scenarios import ScenarioDistribution, describe
-
-DEG = math.pi / 180
 
 
 def test_default_is_the_robust_exp1_family():
@@ -17,9 +15,9 @@ def test_default_is_the_robust_exp1_family():
     m = np.asarray(b.plant.m_c)
     q0 = np.asarray(b.q0)
     assert m.shape == (200,) and 0.5 <= m.min() and m.max() <= 3.0
-    assert np.all(np.abs(q0[:, 3:]) <= 15 * DEG + 1e-12) and np.max(np.abs(q0[:, 3:])) > 12 * DEG
+    assert np.all(np.abs(q0[:, 3:]) <= 15 * RAD_PER_DEG + 1e-12) and np.max(np.abs(q0[:, 3:])) > 12 * RAD_PER_DEG
     np.testing.assert_allclose(q0[:, :3], np.tile([0.0, 0.0, 0.3], (200, 1)))
-    np.testing.assert_allclose(np.asarray(b.target), np.tile([45 * DEG, 0.5, 0.5], (200, 1)))
+    np.testing.assert_allclose(np.asarray(b.target), np.tile([45 * RAD_PER_DEG, 0.5, 0.5], (200, 1)))
     assert np.all(np.isinf(np.asarray(b.kick_time))) and b.plant.friction is None
     assert describe(b)["n"] == 200
 
@@ -40,7 +38,7 @@ def test_options():
     assert np.all((7 <= kt) & (kt <= 9))
     np.testing.assert_allclose(np.abs(np.asarray(b.kick_dq)[:, 3:]), 0.4)
     assert b.plant.friction is not None and np.shape(b.plant.friction.f1) == (16, 3)
-    th = np.asarray(b.target)[:, 0] / DEG
+    th = np.asarray(b.target)[:, 0] * DEG_PER_RAD
     assert np.all((30 <= th) & (th <= 60))
     assert np.shape(b.sensor_noise_std) == (16, 5)
 

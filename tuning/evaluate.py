@@ -19,7 +19,6 @@ the full horizon (default 30 s) and reports, per controller:
 from __future__ import annotations
 
 import json
-import math
 import os
 
 import jax.numpy as jnp
@@ -27,10 +26,10 @@ import numpy as np
 
 import cranejax
 from cranejax import metrics
+from cranejax.common.units import DEG_PER_RAD
 
 from . import config as cfgmod
 
-DEG = math.pi / 180
 RESIDUAL_AFTER = 10.0
 RESIDUAL_BAND_DEG = 0.5
 
@@ -79,8 +78,8 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
     s = metrics.summary(traj, residual_after=RESIDUAL_AFTER)
     failed = np.asarray(traj.failed)
     finite = np.all(np.isfinite(np.asarray(traj.q)), axis=(1, 2)) & np.isfinite(np.asarray(traj.m_hat)).all(axis=1)
-    peak = np.asarray(s["peak_swing"]) / DEG
-    res = np.asarray(s["residual_swing"]) / DEG
+    peak = np.asarray(s["peak_swing"]) * DEG_PER_RAD
+    res = np.asarray(s["residual_swing"]) * DEG_PER_RAD
     st = np.asarray(s["settling_time"])
     sst = np.asarray(s["swing_settling_time"])
     fe = np.abs(np.asarray(s["final_error"]))
@@ -151,7 +150,7 @@ def markdown_table(results: dict) -> str:
                      lambda r, ax=ax: f"{_fmt(r['settling_time_s'][ax]['median_settled'], 2)} [{r['settling_time_s'][ax]['never']}]"))
     rows.append(("swing settling time (0.5°), median (s) [never]",
                  lambda r: f"{_fmt(r['swing_settling_time_s']['median_settled'], 2)} [{r['swing_settling_time_s']['never']}]"))
-    for ax, name, scale, unit in (("theta_s_rad", "θs", 1 / DEG, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
+    for ax, name, scale, unit in (("theta_s_rad", "θs", DEG_PER_RAD, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
         rows.append((f"final error abs(e_{name}), mean / max ({unit})",
                      lambda r, ax=ax, scale=scale: f"{r['final_error'][ax]['mean_abs'] * scale:.2f} / {r['final_error'][ax]['max_abs'] * scale:.2f}"))
     rows.append(("final abs(m̂_c − m_c), mean / max (kg)",

@@ -18,19 +18,17 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 
 import numpy as np
 
 import cranejax
+from cranejax.common.units import DEG_PER_RAD
 
 from . import config as cfgmod
 from .evaluate import RESIDUAL_AFTER, baseline_controllers, evaluate_controllers, heldout_batch, markdown_table
 from .optimize import read_history
-
-DEG = 180 / math.pi
 
 
 def _load_run(path):
@@ -78,7 +76,7 @@ def main(argv=None) -> int:
     hard = np.argsort(-(sw0 / sw0.max() - m / m.max()))[0]
     t = np.asarray(next(iter(trajs.values())).t)
     fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
-    names = [("θs (deg)", 0, DEG), ("x (m)", 1, 1), ("l (m)", 2, 1), ("θ1 (deg)", 3, DEG), ("θ2 (deg)", 4, DEG)]
+    names = [("θs (deg)", 0, DEG_PER_RAD), ("x (m)", 1, 1), ("l (m)", 2, 1), ("θ1 (deg)", 3, DEG_PER_RAD), ("θ2 (deg)", 4, DEG_PER_RAD)]
     for label, tr in trajs.items():
         q = np.asarray(tr.q)[hard]
         for k, (nm, i, sc) in enumerate(names):
@@ -95,8 +93,8 @@ def main(argv=None) -> int:
     axes[2, 0].set_xlabel("t (s)")
     axes[2, 1].set_xlabel("t (s)")
     axes.flat[5].legend(fontsize=7)
-    fig.suptitle(f"held-out scenario {hard}: m_c = {m[hard]:.2f} kg, θ1(0) = {np.asarray(scen.q0)[hard, 3] * DEG:.1f}°, "
-                 f"θ2(0) = {np.asarray(scen.q0)[hard, 4] * DEG:.1f}° (5 ms sampled control; failed runs freeze)")
+    fig.suptitle(f"held-out scenario {hard}: m_c = {m[hard]:.2f} kg, θ1(0) = {np.asarray(scen.q0)[hard, 3] * DEG_PER_RAD:.1f}°, "
+                 f"θ2(0) = {np.asarray(scen.q0)[hard, 4] * DEG_PER_RAD:.1f}° (5 ms sampled control; failed runs freeze)")
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "heldout_timeseries.png"), dpi=110)
     plt.close(fig)
@@ -104,7 +102,7 @@ def main(argv=None) -> int:
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for label, tr in trajs.items():
         s = cranejax.metrics.residual_swing(tr, RESIDUAL_AFTER)
-        r = np.sort(np.asarray(s) * DEG)
+        r = np.sort(np.asarray(s) * DEG_PER_RAD)
         ax.step(np.maximum(r, 1e-4), np.arange(1, r.size + 1) / r.size, where="post", label=label)
     ax.axvline(0.5, color="k", ls=":", lw=1)
     ax.axhline(0.95, color="k", ls=":", lw=1)
@@ -118,8 +116,8 @@ def main(argv=None) -> int:
         tr = trajs[label]
         q = np.asarray(tr.q)
         after = t >= RESIDUAL_AFTER
-        r1 = np.abs(q[:, after, 3]).max(axis=1) * DEG
-        r2 = np.abs(q[:, after, 4]).max(axis=1) * DEG
+        r1 = np.abs(q[:, after, 3]).max(axis=1) * DEG_PER_RAD
+        r2 = np.abs(q[:, after, 4]).max(axis=1) * DEG_PER_RAD
         ax.scatter(m, r1, s=10, marker="o", label=f"{label}: θ1 (radial)")
         ax.scatter(m, r2, s=10, marker="x", label=f"{label}: θ2 (tangential)")
     ax.axhline(0.5, color="k", ls=":", lw=1)

@@ -21,8 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cranejax
-
-DEG = math.pi / 180
+from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 
 
 def _range(name, value):
@@ -123,7 +122,7 @@ class ScenarioDistribution:
 
     def nominal_target(self):
         """(θsd rad, x_d m, l_d m) at the middle of the target ranges."""
-        th = sum(_range("target_slew_deg", self.target_slew_deg)) / 2 * DEG
+        th = sum(_range("target_slew_deg", self.target_slew_deg)) / 2 * RAD_PER_DEG
         return (th, sum(_range("target_x", self.target_x)) / 2, sum(_range("target_l", self.target_l)) / 2)
 
     def sample(self, n: int, seed: int) -> "cranejax.Scenario":
@@ -143,11 +142,11 @@ class ScenarioDistribution:
         else:
             m = rng.uniform(m_lo, m_hi, n)
         s_lo, s_hi = self._swing_range()
-        th1 = rng.uniform(s_lo, s_hi, n) * DEG
-        th2 = rng.uniform(s_lo, s_hi, n) * DEG
-        q0 = np.stack([draw("start_slew_deg", self.start_slew_deg, DEG), draw("start_x", self.start_x),
+        th1 = rng.uniform(s_lo, s_hi, n) * RAD_PER_DEG
+        th2 = rng.uniform(s_lo, s_hi, n) * RAD_PER_DEG
+        q0 = np.stack([draw("start_slew_deg", self.start_slew_deg, RAD_PER_DEG), draw("start_x", self.start_x),
                        draw("start_l", self.start_l), th1, th2], axis=-1)
-        target = np.stack([draw("target_slew_deg", self.target_slew_deg, DEG), draw("target_x", self.target_x),
+        target = np.stack([draw("target_slew_deg", self.target_slew_deg, RAD_PER_DEG), draw("target_x", self.target_x),
                            draw("target_l", self.target_l)], axis=-1)
         kicked = rng.uniform(0, 1, n) < float(self.kick_probability)
         k_time = np.where(kicked, draw("kick_time", self.kick_time), np.inf)
@@ -180,6 +179,6 @@ def describe(batch) -> dict:
     return {
         "n": int(m.shape[0]),
         "mass_kg": [float(m.min()), float(m.max())],
-        "max_abs_initial_swing_deg": float(np.max(np.abs(q0[:, 3:])) / DEG),
+        "max_abs_initial_swing_deg": float(np.max(np.abs(q0[:, 3:])) * DEG_PER_RAD),
         "kicked": int(np.sum(np.isfinite(np.asarray(batch.kick_time)))),
     }

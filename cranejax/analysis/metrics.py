@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..common.units import RAD_PER_DEG
+
 #: Settling bands: max(SETTLE_FRACTION·|commanded move|, floor) per axis (θs rad, x m, l m).
 SETTLE_FRACTION = 0.02
-SETTLE_FLOOR = (0.5 * jnp.pi / 180, 0.005, 0.005)
+SETTLE_FLOOR = (0.5 * RAD_PER_DEG, 0.005, 0.005)
 #: Swing is settled once max(|θ1|, |θ2|) stays below this, rad (0.5°).
-SWING_BAND = 0.5 * jnp.pi / 180
+SWING_BAND = 0.5 * RAD_PER_DEG
 
 
 def swing(traj):

@@ -11,7 +11,8 @@ import os
 
 import numpy as np
 
-DEG = math.pi / 180
+from ..common.units import DEG_PER_RAD, RAD_PER_DEG
+
 
 HELP = """Simulate the paper's experiment (default Exp. 1) with the proposed adaptive law, the LQR baseline,
 or both overlaid. Options override the preset. Writes to --out: trajectory.csv (one row per recorded
@@ -129,20 +130,20 @@ def _build(args):
     overrides = {}
     if args.kick is not None:
         t_k, d1, d2 = args.kick
-        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * DEG, d2 * DEG))
+        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * RAD_PER_DEG, d2 * RAD_PER_DEG))
     if args.u_max is not None:
         overrides["u_max"] = tuple(args.u_max)
     if args.sensor_resolution is not None:
         r = args.sensor_resolution
-        overrides["sensor_resolution"] = (r[0] * DEG, r[1], r[2], r[3] * DEG, r[4] * DEG)
+        overrides["sensor_resolution"] = (r[0] * RAD_PER_DEG, r[1], r[2], r[3] * RAD_PER_DEG, r[4] * RAD_PER_DEG)
     if args.mass is not None:
         overrides["m_c"] = args.mass
     if args.target is not None:
         th, x, l = args.target
-        overrides["target"] = (th * DEG, x, l)
+        overrides["target"] = (th * RAD_PER_DEG, x, l)
     if args.start is not None:
         th, x, l, t1, t2 = args.start
-        overrides["start"] = (th * DEG, x, l, t1 * DEG, t2 * DEG)
+        overrides["start"] = (th * RAD_PER_DEG, x, l, t1 * RAD_PER_DEG, t2 * RAD_PER_DEG)
     names = ["proposed", "lqr"] if args.controller == "both" else [args.controller]
     runs = {}
     for name in names:
@@ -191,16 +192,16 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
     m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after).items()}
     fe = m["final_error"]
     out = {
-        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] / DEG, "x_m": fe[1], "l_m": fe[2]},
-        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] / DEG,
+        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
+        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] * DEG_PER_RAD,
         f"residual_swing_after_{residual_after:g}s_rad": m["residual_swing"],
-        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] / DEG,
+        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] * DEG_PER_RAD,
         "settling_time_s": {"theta_s": m["settling_time"][0], "x": m["settling_time"][1], "l": m["settling_time"][2],
                             "swing": m["swing_settling_time"]},
         "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
         "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
-                  "final_swing_above_1deg": bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > DEG)},
+                  "final_swing_above_1deg": bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
     }
     if isinstance(ctrl, cj.AdaptiveController) and ctrl.estimator == "paper" and sc.plant.friction is None:
         try:

@@ -29,8 +29,8 @@ import tomllib
 from dataclasses import dataclass, field
 
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError, Distribution, check_support, parse_distribution
+from ..common.units import RAD_PER_DEG
 
-DEG = math.pi / 180
 
 #: Per-scenario metric columns (CSV) and their meaning.
 METRICS = {
@@ -429,7 +429,7 @@ def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
     if spec.type == "lqr":
         t = o.get("design_target", [45.0, 0.5, 0.5])
         nominal = cj.CraneParams(m_c=float(o.get("nominal_m_c", 1.0)))
-        return cj.LQRController.design(nominal, np.array([t[0] * DEG, t[1], t[2]]))
+        return cj.LQRController.design(nominal, np.array([t[0] * RAD_PER_DEG, t[1], t[2]]))
     g = o.get("gains", "paper")
     if isinstance(g, dict):
         gains = cj.Gains.from_dict(g)

@@ -38,6 +38,7 @@ from ._config import METRICS, StudyConfig, build_controller
 from ._factors import FACTORS, ConfigError, generate_columns
 from ._scenario_set import ScenarioSet, atomic_write_bytes
 from ._summary import batch_metrics, controller_summary, criteria_text, json_ready, success
+from ..common.units import DEG_PER_RAD
 
 PLAN_FORMAT = "cranejax.robustness.plan/1"
 _FLAGS = ("success", "failed", "nonfinite")  # written as 0/1 in metrics.csv
@@ -116,7 +117,7 @@ def _simulate_batch(cfg, sset, job, controller, env_t):
                        record_every=rec, dtype=jnp.float64 if cfg.dtype == "float64" else jnp.float32)
     m = batch_metrics(traj, sset.columns["m_c"][padded], cfg.residual_after)
     q = np.asarray(traj.q, dtype=float)
-    swing = np.max(np.abs(q[:, :, 3:5]), axis=-1) * (180 / math.pi)
+    swing = np.max(np.abs(q[:, :, 3:5]), axis=-1) * DEG_PER_RAD
     t_rec = np.arange(q.shape[1]) * rec
     env = np.stack([np.interp(env_t, t_rec, s) for s in swing]).astype(np.float32)
     n = len(rows)

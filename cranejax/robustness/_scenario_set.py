@@ -23,17 +23,17 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
+from ..common.units import RAD_PER_DEG
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
-DEG = math.pi / 180
 L_MIN, L_MAX = 0.01, 1.0  # the plant's cable bounds (CraneParams defaults), m
 
 
 def resolution_vector(base: dict) -> np.ndarray:
     """Table II–style resolutions (theta_s_deg, x_mm, l_mm, swing_deg) → the
     per-coordinate step (θs rad, x m, l m, θ1 rad, θ2 rad), shape (5,)."""
-    return np.array([base["theta_s_deg"] * DEG, base["x_mm"] * 1e-3, base["l_mm"] * 1e-3,
-                     base["swing_deg"] * DEG, base["swing_deg"] * DEG])
+    return np.array([base["theta_s_deg"] * RAD_PER_DEG, base["x_mm"] * 1e-3, base["l_mm"] * 1e-3,
+                     base["swing_deg"] * RAD_PER_DEG, base["swing_deg"] * RAD_PER_DEG])
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -203,11 +203,11 @@ class ScenarioSet:
         defaults = cj.CraneParams()
         plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], g=full(defaults.g), l_min=full(defaults.l_min),
                                l_max=full(defaults.l_max), friction=friction)
-        q0 = np.stack([c["start_theta_s_deg"] * DEG, c["start_x"], c["start_l"],
-                       c["start_theta1_deg"] * DEG, c["start_theta2_deg"] * DEG], axis=-1)
-        target = np.stack([c["target_theta_s_deg"] * DEG, c["target_x"], c["target_l"]], axis=-1)
-        speed = c["kick_speed_deg_s"] * DEG
-        direction = c["kick_direction_deg"] * DEG
+        q0 = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
+                       c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
+        target = np.stack([c["target_theta_s_deg"] * RAD_PER_DEG, c["target_x"], c["target_l"]], axis=-1)
+        speed = c["kick_speed_deg_s"] * RAD_PER_DEG
+        direction = c["kick_direction_deg"] * RAD_PER_DEG
         zeros = np.zeros(b)
         kick_dq = np.stack([zeros, zeros, zeros, speed * np.cos(direction), speed * np.sin(direction)], axis=-1)
         res = resolution_vector(self.sensor_base)
@@ -228,12 +228,12 @@ class ScenarioSet:
 
         r = self.row(i)
         res = resolution_vector(self.sensor_base)
-        sp, dr = r["kick_speed_deg_s"] * DEG, r["kick_direction_deg"] * DEG
+        sp, dr = r["kick_speed_deg_s"] * RAD_PER_DEG, r["kick_direction_deg"] * RAD_PER_DEG
         sc = cj.scenario(
             plant=cj.CraneParams(m_c=r["m_c"], m_t=r["m_t"], J=r["J"], friction=cj.PAPER_FRICTION if r["friction"] else None),
-            start=(r["start_theta_s_deg"] * DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * DEG,
-                   r["start_theta2_deg"] * DEG),
-            target=(r["target_theta_s_deg"] * DEG, r["target_x"], r["target_l"]),
+            start=(r["start_theta_s_deg"] * RAD_PER_DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * RAD_PER_DEG,
+                   r["start_theta2_deg"] * RAD_PER_DEG),
+            target=(r["target_theta_s_deg"] * RAD_PER_DEG, r["target_x"], r["target_l"]),
             kick_time=r["kick_time"], kick_dq=(0.0, 0.0, 0.0, sp * math.cos(dr), sp * math.sin(dr)),
             u_max=(r["u_max_tau_s"], r["u_max_F_x"], r["u_max_F_l"]),
             sensor_resolution=tuple(r["quantization"] * res),

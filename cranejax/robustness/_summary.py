@@ -7,8 +7,7 @@ import math
 import numpy as np
 
 from ._config import METRICS, SIGNED_METRICS
-
-DEG = 180 / math.pi
+from ..common.units import DEG_PER_RAD
 
 
 def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
@@ -26,13 +25,13 @@ def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
         "failed": s["failed"].astype(float),
         "fail_time_s": s["fail_time"],
         "nonfinite": nonfinite.astype(float),
-        "peak_swing_deg": s["peak_swing"] * DEG,
-        "residual_swing_deg": s["residual_swing"] * DEG,
+        "peak_swing_deg": s["peak_swing"] * DEG_PER_RAD,
+        "residual_swing_deg": s["residual_swing"] * DEG_PER_RAD,
         "swing_settling_time_s": s["swing_settling_time"],
         "settling_time_theta_s_s": st[:, 0],
         "settling_time_x_s": st[:, 1],
         "settling_time_l_s": st[:, 2],
-        "final_error_theta_s_deg": fe[:, 0] * DEG,
+        "final_error_theta_s_deg": fe[:, 0] * DEG_PER_RAD,
         "final_error_x_m": fe[:, 1],
         "final_error_l_m": fe[:, 2],
         "final_m_hat_kg": s["final_m_hat"],

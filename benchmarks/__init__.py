@@ -1,11 +1,10 @@
 """Benchmarks of cranejax against peer implementations (issue 4); run ``python -m benchmarks``."""
 
-import json
-import os
 
+def write_json(path: str, obj, default=None) -> None:
+    """Write ``obj`` as indented strict JSON to ``path``, creating its folder
+    (NaN as null, ±inf as "inf"/"-inf": ``cranejax.common.jsonio``);
+    ``default`` converts other objects, as for ``json.dumps``."""
+    from cranejax.common import jsonio  # here, not at import: callers set XLA/JAX environment first
 
-def write_json(path: str, obj) -> None:
-    """Write ``obj`` as indented JSON to ``path``, creating its folder."""
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    with open(path, "w") as fh:
-        json.dump(obj, fh, indent=2)
+    jsonio.write(path, obj, default=default)

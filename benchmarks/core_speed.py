@@ -42,6 +42,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
+from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 
 DT = 1e-3
 FULL = dict(
@@ -547,8 +548,7 @@ def main(argv=None):
     result["loadavg_end"] = os.getloadavg()
     result["wall_s"] = time.perf_counter() - t0
     path = os.path.join(args.out, "core_speed.json")
-    with open(path, "w") as fh:
-        json.dump(result, fh, indent=2, default=str)
+    write_json(path, result, default=str)
     print(f"wrote {path} ({result['wall_s']:.0f} s)")
     return 0
 

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import machine
+from . import machine, write_json
 from .registry import BIG, REGISTRY, Skip
 from .scenario import DT, SUBSTEPS, exp1_batch, n_periods
 
@@ -264,7 +264,7 @@ def run(out: str | os.PathLike, s: Settings = Settings(), log=print) -> dict:
         result["flops"] = {"per_scenario_step": counts, "peak": peaks}
     result["total_s"] = time.perf_counter() - t0
     result["loadavg_at_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
-    (out / "bench.json").write_text(json.dumps(result, indent=1))
+    write_json(out / "bench.json", result)
     plot.throughput(result["records"], out / "throughput.png")
     log(f"wrote {out / 'bench.json'} and {out / 'throughput.png'} in {result['total_s']:.0f} s")
     return result

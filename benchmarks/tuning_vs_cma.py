@@ -28,6 +28,8 @@ import os
 import sys
 import time
 
+from benchmarks import write_json
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 CONFIG = os.path.join(os.path.dirname(HERE), "configs", "tune_exp1.toml")
 
@@ -153,9 +155,7 @@ def main(argv=None) -> int:
         for k in ("Adam", "CMA-ES"):
             res["heldout"][k]["gains"] = ctrls[k].gains.to_dict()
         print(json.dumps(res["heldout"], indent=1), flush=True)
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w") as fh:
-        json.dump(res, fh, indent=2, default=float)
+    write_json(a.out, res, default=float)
     plot(res, os.path.splitext(a.out)[0] + ".png")
     print(f"wrote {a.out}")
     return 0

@@ -12,10 +12,11 @@ and ``table.md`` summarising metrics.json.
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 
 from cranejax.cli import main as cli
+from cranejax.common import jsonio
 
 
 def variants():
@@ -38,7 +39,10 @@ def variants():
 
 
 def _fmt(v, digits=3):
+    """— for not available (null: a failed run's final and settling values), ∞ for never settled."""
     if v is None:
+        return "—"
+    if math.isinf(v):
         return "∞"
     return f"{v:.{digits}g}"
 
@@ -65,8 +69,7 @@ def main(argv=None):
         rc = cli(["simulate", "--controller", "both", "--out", out] + extra)
         if rc != 0:
             raise SystemExit(f"{name}: cranejax simulate exited {rc}")
-        with open(os.path.join(out, "metrics.json")) as fh:
-            m = json.load(fh)
+        m = jsonio.load(os.path.join(out, "metrics.json"))
         for ctrl in ("proposed", "lqr"):
             lines.append(row(name, ctrl, m[ctrl]))
         drop = ["trajectory.csv", "trajectory_lqr.csv"] + ([] if name.startswith("exp1_") else ["cargo_path_3d.png"])

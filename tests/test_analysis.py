@@ -58,3 +58,22 @@ def test_metrics_on_a_known_trajectory():
     q2 = q.copy()
     q2[-1, 0] = 1.0  # leaves the band at the end: never settled
     assert math.isinf(float(metrics.settling_times(_fake(q2, t, (0.785, 0.5, 0.5)))[0]))
+
+
+def test_summary_of_a_failed_run_has_no_final_or_settling_values():
+    """A failed run is frozen at its last good state: metrics.AFTER_FAILURE are
+    NaN (not available); failed, fail_time and the peak swing stay."""
+    t = np.arange(11) * 1.0
+    q = np.zeros((11, 5))
+    q[:, 1:3] = 0.5
+    q[:4, 3] = [0, 0.3, 0.9, 1.2]
+    q[4:, 3] = 1.2  # frozen from the failure on
+    tr = _fake(q, t, (0.0, 0.5, 0.5)).replace(failed=np.asarray(True), fail_time=np.asarray(3.5))
+    s = metrics.summary(tr)
+    assert set(metrics.AFTER_FAILURE) == {"final_error", "residual_swing", "settling_time", "swing_settling_time",
+                                          "final_m_hat"}
+    for key in metrics.AFTER_FAILURE:
+        assert np.all(np.isnan(np.asarray(s[key]))), key
+    assert float(s["peak_swing"]) == pytest.approx(1.2) and bool(s["failed"]) and float(s["fail_time"]) == 3.5
+    ok = metrics.summary(_fake(q, t, (0.0, 0.5, 0.5)))  # the same record, not flagged: real values
+    assert not any(np.any(np.isnan(np.asarray(ok[key]))) for key in metrics.AFTER_FAILURE)

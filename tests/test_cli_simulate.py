@@ -12,12 +12,15 @@ from cranejax.cli import main
 
 REQUIRED = ["t", "theta_s", "x", "l", "theta_1", "theta_2", "dtheta_s", "dx", "dl", "dtheta_1", "dtheta_2",
             "tau_s", "F_x", "F_l", "m_hat"]
+FILTER = ["theta_sv", "x_v", "l_v", "xi_theta_s", "xi_x", "xi_l", "int_e_l"]
 
 
 @pytest.fixture(scope="module")
 def both_run(tmp_path_factory):
+    """Exp. 1, 3 s: the proposed law with the paper's gains fails at 2.55 s
+    (swing to 90°; README), the LQR does not."""
     out = tmp_path_factory.mktemp("sim")
-    rc = main(["simulate", "--controller", "both", "--duration", "2", "--out", str(out)])
+    rc = main(["simulate", "--controller", "both", "--duration", "3", "--out", str(out)])
     assert rc == 0
     return out
 
@@ -44,6 +47,32 @@ def test_outputs_written(both_run):
     assert m["lqr"]["final_m_hat_kg"] == pytest.approx(1.0)
     assert m["lqr"]["flags"]["failed"] is False and m["lqr"]["flags"]["fail_reason"] == ""
     assert len(m["lqr"]["lqr_gains"]["ours"]) == 10
+
+
+def test_one_trajectory_schema_for_both_laws(both_run):
+    """trajectory_lqr.csv has the same columns as the proposed law's up to
+    m_hat, which holds the LQR's nominal mass; only the filter states are extra."""
+    header_p, _ = _read(both_run / "trajectory.csv")
+    header_l, data_l = _read(both_run / "trajectory_lqr.csv")
+    assert header_p == REQUIRED + FILTER
+    assert header_l == REQUIRED
+    assert np.all(data_l[:, REQUIRED.index("m_hat")] == 1.0)
+
+
+def test_metrics_json_is_strict_and_a_failed_run_has_no_final_values(both_run, strict_json):
+    m = strict_json(both_run / "metrics.json")
+    p, lqr = m["proposed"], m["lqr"]
+    assert p["flags"]["failed"] is True and 2.0 < p["flags"]["fail_time_s"] < 3.0
+    assert p["flags"]["fail_reason"].startswith("swing")
+    # frozen after the failure: nothing read from the end of the run or its settling is reported
+    assert set(p["final_error"].values()) == {None}
+    assert set(p["settling_time_s"].values()) == {None}
+    assert p["final_m_hat_kg"] is None and p["residual_swing_after_5s_deg"] is None
+    assert p["flags"]["final_swing_above_1deg"] is None
+    assert 50.0 < p["peak_swing_deg"] < 90.0  # the peak up to the failure stays
+    # the LQR did not fail: fail time inf, written as the string "inf"
+    assert lqr["flags"]["fail_time_s"] == "inf"
+    assert all(isinstance(v, float) for v in lqr["final_error"].values())
 
 
 def test_x64_continuous_with_options(tmp_path):

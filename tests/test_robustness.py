@@ -15,6 +15,7 @@ import pytest
 import cranejax as cj
 from cranejax import robustness as rb
 from cranejax.cli import main as cli_main
+from cranejax.common import jsonio
 from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 
 
@@ -260,16 +261,16 @@ def _read_csv(path):
         return list(csv.DictReader(fh))
 
 
-def test_runner_outputs(spot_run):
+def test_runner_outputs(spot_run, strict_json):
     cfg, out, summary = spot_run
     for f in ("metrics.csv", "summary.json", "scenarios.npz", "scenarios.csv", "plan.json", "config.toml",
               "swing_envelope.png", "cdf.png"):
         assert os.path.exists(os.path.join(out, f)) or f == "config.toml", f
     rows = _read_csv(os.path.join(out, "metrics.csv"))
     assert len(rows) == 6 and {r["controller"] for r in rows} == {"paper", "lqr"}
-    with open(os.path.join(out, "summary.json")) as fh:
-        js = json.load(fh)
-    assert js == json.loads(json.dumps(summary))
+    js = strict_json(os.path.join(out, "summary.json"))  # no NaN / Infinity written
+    strict_json(os.path.join(out, "plan.json"))
+    assert jsonio.load(os.path.join(out, "summary.json")) == summary
     r = js["results"]["paper"]
     assert r["n"] == 3 and r["n_failed"] + r["n_ok"] == 3 and r["n_nonfinite"] == 0
     assert "p50" in r["metrics"]["peak_swing_deg"] and "abs_final_error_l_m" in r["metrics"]
@@ -277,6 +278,39 @@ def test_runner_outputs(spot_run):
     # m_c = 0.5 kg fails under the paper's gains on the frictionless plant (a finding, not a bug)
     paper = [x for x in rows if x["controller"] == "paper"]
     assert paper[0]["failed"] == "1" and float(paper[0]["fail_time_s"]) < 1.5
+    # ... so what it does not have is not available (nan), while its peak swing up to the failure stays
+    for col in ("final_error_x_m", "final_error_l_m", "residual_swing_deg", "settling_time_l_s",
+                "swing_settling_time_s", "final_m_hat_kg", "m_hat_error_kg"):
+        assert math.isnan(float(paper[0][col])), col
+    assert 0.0 < float(paper[0]["peak_swing_deg"]) < 90.0
+    # failed scenarios stay out of the statistics: the largest |e_l| is that of a run that did not fail
+    ok_el = [abs(float(x["final_error_l_m"])) for x in rows if x["controller"] == "lqr" and x["failed"] == "0"]
+    assert len(ok_el) == js["results"]["lqr"]["n_ok"] > 0
+    assert js["results"]["lqr"]["metrics"]["abs_final_error_l_m"]["max"] == pytest.approx(max(ok_el), rel=1e-12)
+
+
+def test_batch_metrics_find_the_non_finite_code_and_blank_failed_runs():
+    """``nonfinite`` is fail_reason code 1 (cranejax.FAIL_REASONS), not any failure;
+    failed rows get NaN final/settling values, the rest keep theirs."""
+    T = 5
+    t = np.arange(T) * 0.5
+    q = np.zeros((3, T, 5))
+    q[..., 1] = 0.5
+    q[..., 2] = 0.4
+    q[:, 1, 3] = 0.3
+    reasons = np.array([0, 1, 3], np.int32)
+    assert cj.FAIL_REASONS[1] == "non-finite state" and cj.FAIL_REASONS[3].startswith("swing")
+    tr = cj.Trajectory(t=t, q=q, dq=np.zeros((3, T, 5)), u=np.ones((3, T, 3)), m_hat=np.full((3, T), 1.2),
+                       controller_state=None, target=np.tile([0.0, 0.5, 0.5], (3, 1)),
+                       failed=reasons > 0, fail_time=np.where(reasons > 0, 1.0, np.inf), fail_reason=reasons)
+    m = rb.batch_metrics(tr, np.ones(3), residual_after=1.0)
+    assert m["nonfinite"].tolist() == [0.0, 1.0, 0.0]
+    assert m["failed"].tolist() == [0.0, 1.0, 1.0]
+    assert m["final_error_l_m"][0] == pytest.approx(-0.1) and m["final_m_hat_kg"][0] == pytest.approx(1.2)
+    for key in ("final_error_l_m", "final_error_theta_s_deg", "residual_swing_deg", "settling_time_x_s",
+                "swing_settling_time_s", "final_m_hat_kg", "m_hat_error_kg"):
+        assert np.isnan(m[key][1:]).all() and not np.isnan(m[key][0]), key
+    assert m["peak_swing_deg"].tolist() == pytest.approx([0.3 * cj.DEG_PER_RAD] * 3)
 
 
 def test_runner_matches_single_simulate_runs(spot_run):

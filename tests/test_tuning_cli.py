@@ -173,6 +173,15 @@ def test_run_writes_history_best_gains_and_result(reference):
     assert float(best.kl) == pytest.approx(0.01)  # frozen
 
 
+def test_every_written_json_is_strict(reference, strict_json):
+    """config.json, history.jsonl, best/final gains and result.json hold no NaN/Infinity."""
+    _, out = reference
+    files = sorted(out.glob("*.json")) + sorted(out.glob("*.jsonl"))
+    assert {"config.json", "history.jsonl", "best_gains.json", "final_gains.json", "result.json"} <= {f.name for f in files}
+    for f in files:
+        strict_json(f)
+
+
 def test_existing_out_without_resume_is_refused(reference, capsys):
     cfg, out = reference
     assert main(["tune", "--config", str(cfg), "--out", str(out)]) == 2

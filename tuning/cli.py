@@ -8,9 +8,10 @@ imports this package.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
+
+from cranejax.common import jsonio
 
 HELP = """Tune the gains of the adaptive output-feedback law by gradients through batched closed-loop
 simulations (cranejax.simulate), as configured in a TOML file: scenario distribution (true mass
@@ -61,8 +62,7 @@ def load_run_config(args):
         stored = os.path.join(args.out, "config.json")
         if not (args.resume and os.path.isfile(stored)):
             raise _usage("--config is required (or --resume with an --out that holds a run)")
-        with open(stored) as fh:
-            return json.load(fh), None
+        return jsonio.load(stored), None
     try:
         return cfgmod.load(args.config)
     except cfgmod.ConfigError as exc:

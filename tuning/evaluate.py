@@ -11,14 +11,18 @@ the full horizon (default 30 s) and reports, per controller:
   scenario never counts as under, whatever its frozen swing);
 - settling times per axis (θs, x, l; 2 % band, ``cranejax.metrics``) and of
   the swing (0.5° band): median over the scenarios that settle, and the count
-  that never do;
+  that did not fail and never settle;
 - final errors |e_i(T)| (mean and worst), final m̂_c error |m̂_c(T) − m_c|;
 - the number of non-finite / failed scenarios.
+
+A failed scenario has no residual swing, settling time, final error or final
+m̂_c (``cranejax.metrics.summary`` gives NaN): those statistics are over the
+scenarios that did not fail, None (— in ``evaluation.md``) when every one
+failed.  The peak swing (up to the failure) counts for all.
 """
 
 from __future__ import annotations
 
-import json
 import os
 
 import jax.numpy as jnp
@@ -27,6 +31,7 @@ import numpy as np
 import cranejax
 from cranejax import metrics
 from cranejax.common.units import DEG_PER_RAD
+from cranejax.common import jsonio
 
 from . import config as cfgmod
 
@@ -91,6 +96,10 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
         ok = np.isfinite(x)
         return float(np.median(x[ok])) if ok.any() else None
 
+    def over_ok(stat, x):  # x over the scenarios that did not fail (NaN for failed ones); None if none
+        x = x[~np.isnan(x)]
+        return float(stat(x)) if x.size else None
+
     return {
         "n": int(costs.shape[0]),
         "objective": float(np.mean(costs)),
@@ -99,15 +108,15 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
         "failed": int(failed.sum()),
         "non_finite": int((~finite).sum()),
         "peak_swing_deg": {"median": float(np.median(peak)), "max": float(np.max(peak))},
-        "residual_swing_10s_deg": {"median": float(np.median(res)), "p95": float(np.percentile(res, 95)),
-                                   "max": float(np.max(res)),
+        "residual_swing_10s_deg": {"median": over_ok(np.median, res), "p95": over_ok(lambda v: np.percentile(v, 95), res),
+                                   "max": over_ok(np.max, res),
                                    "share_below_0.5deg": float(np.mean((res < RESIDUAL_BAND_DEG) & ~failed))},
-        "settling_time_s": {ax: {"median_settled": med_settled(st[:, i]), "never": int(np.sum(~np.isfinite(st[:, i])))}
+        "settling_time_s": {ax: {"median_settled": med_settled(st[:, i]), "never": int(np.sum(np.isinf(st[:, i])))}
                             for i, ax in enumerate(("theta_s", "x", "l"))},
-        "swing_settling_time_s": {"median_settled": med_settled(sst), "never": int(np.sum(~np.isfinite(sst)))},
-        "final_error": {ax: {"mean_abs": float(np.mean(fe[:, i])), "max_abs": float(np.max(fe[:, i]))}
+        "swing_settling_time_s": {"median_settled": med_settled(sst), "never": int(np.sum(np.isinf(sst)))},
+        "final_error": {ax: {"mean_abs": over_ok(np.mean, fe[:, i]), "max_abs": over_ok(np.max, fe[:, i])}
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
-        "final_m_hat_error_kg": {"mean_abs": float(np.mean(m_err)), "max_abs": float(np.max(m_err))},
+        "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
     }
 
@@ -133,6 +142,11 @@ def _fmt(x, nd=3):
     return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
 
 
+def _fixed(x, nd, scale=1.0):
+    """``x * scale`` with ``nd`` decimals; — when not available (None)."""
+    return "—" if x is None else f"{x * scale:.{nd}f}"
+
+
 def markdown_table(results: dict) -> str:
     """A markdown table (one column per controller) of ``evaluate_controllers``' output."""
     labels = list(results)
@@ -142,7 +156,7 @@ def markdown_table(results: dict) -> str:
         ("failed / non-finite scenarios", lambda r: f"{r['failed']} / {r['non_finite']} of {r['n']}"),
         ("peak swing, median / max (deg)", lambda r: f"{r['peak_swing_deg']['median']:.2f} / {r['peak_swing_deg']['max']:.2f}"),
         ("residual swing after 10 s, median / p95 / max (deg)",
-         lambda r: "{:.3f} / {:.3f} / {:.3f}".format(*(r["residual_swing_10s_deg"][k] for k in ("median", "p95", "max")))),
+         lambda r: " / ".join(_fixed(r["residual_swing_10s_deg"][k], 3) for k in ("median", "p95", "max"))),
         ("share with residual swing < 0.5°", lambda r: f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"),
     ]
     for ax, name in (("theta_s", "θs"), ("x", "x"), ("l", "l")):
@@ -152,9 +166,10 @@ def markdown_table(results: dict) -> str:
                  lambda r: f"{_fmt(r['swing_settling_time_s']['median_settled'], 2)} [{r['swing_settling_time_s']['never']}]"))
     for ax, name, scale, unit in (("theta_s_rad", "θs", DEG_PER_RAD, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
         rows.append((f"final error abs(e_{name}), mean / max ({unit})",
-                     lambda r, ax=ax, scale=scale: f"{r['final_error'][ax]['mean_abs'] * scale:.2f} / {r['final_error'][ax]['max_abs'] * scale:.2f}"))
+                     lambda r, ax=ax, scale=scale: " / ".join(_fixed(r["final_error"][ax][k], 2, scale)
+                                                              for k in ("mean_abs", "max_abs"))))
     rows.append(("final abs(m̂_c − m_c), mean / max (kg)",
-                 lambda r: f"{r['final_m_hat_error_kg']['mean_abs']:.3f} / {r['final_m_hat_error_kg']['max_abs']:.3f}"))
+                 lambda r: " / ".join(_fixed(r["final_m_hat_error_kg"][k], 3) for k in ("mean_abs", "max_abs"))))
     lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for name, f in rows:
         lines.append(f"| {name} | " + " | ".join(f(results[l]) for l in labels) + " |")
@@ -165,8 +180,7 @@ def evaluate_run(cfg, gains_path, out_dir) -> dict:
     """Held-out check of a finished run: writes evaluation.json/.md to ``out_dir``."""
     tuned = cranejax.Gains.load(gains_path)
     res = evaluate_controllers(cfg, baseline_controllers(cfg, tuned))
-    with open(os.path.join(out_dir, "evaluation.json"), "w") as fh:
-        json.dump(res, fh, indent=2)
+    jsonio.write(os.path.join(out_dir, "evaluation.json"), res)
     with open(os.path.join(out_dir, "evaluation.md"), "w") as fh:
         fh.write(markdown_table(res))
     return {k: {"objective": v["objective"], "failed": v["failed"],

@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cranejax
+from cranejax.common import jsonio
 
 from . import config as cfgmod
 from .evaluate import evaluate_controllers, heldout_batch
@@ -221,13 +222,10 @@ def main(argv=None) -> int:
         sets[label if path else "tuned"] = cranejax.Gains.load(path or label)
     study = {"config": a.config, "batch": a.batch, "gradient_norms": gradient_norms(cfg, sets, a.horizons, a.batch)}
     if a.reuse_remedies:
-        with open(a.reuse_remedies) as fh:
-            study["remedies"] = json.load(fh)["remedies"]
+        study["remedies"] = jsonio.load(a.reuse_remedies)["remedies"]
     elif a.remedy_iterations:
         study["remedies"] = remedies(cfg, a.remedy_iterations, a.remedy_batch, a.full, a.trunc, a.heldout)
-    os.makedirs(os.path.dirname(os.path.abspath(a.out)), exist_ok=True)
-    with open(a.out, "w") as fh:
-        json.dump(study, fh, indent=2)
+    jsonio.write(a.out, study)
     plot(study, os.path.splitext(a.out)[0] + ".png")
     return 0
 

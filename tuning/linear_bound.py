@@ -32,6 +32,7 @@ import sys
 import numpy as np
 
 import cranejax
+from cranejax.common import jsonio
 
 AXES = {"slew/theta2": (0, 4), "trolley/theta1": (1, 3)}
 
@@ -123,8 +124,7 @@ def main(argv=None) -> int:
             "best_rate_per_mass": per_mass, "rate_of_gain_sets_at_l_0.5": rated,
         }
         print(axis, json.dumps(out["axes"][axis]["robust_rate"]), json.dumps(rated), flush=True)
-    with open(a.out, "w") as fh:
-        json.dump(out, fh, indent=2)
+    jsonio.write(a.out, out)
     return 0
 
 

@@ -17,9 +17,10 @@ the same ``--out`` resumes the tuning run instead of starting over.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
+
+from cranejax.common import jsonio
 
 QUICK_TUNE = """\
 # Written by python -m tuning.main_job: a short version of configs/tune_exp1.toml.
@@ -66,8 +67,7 @@ def _cli(args) -> None:
 
 
 def _load(path):
-    with open(path) as fh:
-        return json.load(fh)
+    return jsonio.load(path)
 
 
 def _row(label, m):
@@ -123,8 +123,7 @@ def main(argv=None) -> int:
     text = "\n".join(lines) + "\n"
     with open(os.path.join(out, "summary.md"), "w") as fh:
         fh.write(text)
-    with open(os.path.join(out, "summary.json"), "w") as fh:
-        json.dump({"exp1_paper": paper, "exp1_tuned": tuned, "tuning": result}, fh, indent=2)
+    jsonio.write(os.path.join(out, "summary.json"), {"exp1_paper": paper, "exp1_tuned": tuned, "tuning": result})
     print(text)
     return 0
 

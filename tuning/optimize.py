@@ -51,6 +51,8 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from cranejax.common import jsonio
+
 from . import config as cfgmod
 
 #: Test hook: seconds to sleep after each checkpoint (lets a test kill a run mid-way).
@@ -128,15 +130,7 @@ def _atomic_write(path, write):
 
 
 def _atomic_json(path, obj):
-    _atomic_write(path, lambda fh: fh.write(json.dumps(obj, indent=2, default=_json_default).encode()))
-
-
-def _json_default(x):
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(type(x).__name__)
+    _atomic_write(path, lambda fh: fh.write(jsonio.dumps(obj, indent=2).encode()))
 
 
 def _finite_or_none(x):
@@ -155,8 +149,8 @@ def read_history(path) -> list[dict]:
             if not line:
                 continue
             try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError:
+                out.append(jsonio.loads(line))
+            except ValueError:  # json.JSONDecodeError included
                 break
     return out
 
@@ -215,17 +209,16 @@ class Tuner:
         exists = os.path.exists(p["checkpoint"]) or os.path.exists(p["history"])
         if exists and not self.resume:
             raise RunDirError(f"--out {self.out} already holds a tuning run; pass --resume to continue it or choose another --out")
-        resolved = json.loads(json.dumps(self.cfg, default=_json_default))
+        resolved = jsonio.loads(jsonio.dumps(self.cfg))
         if self.resume and os.path.exists(p["config_json"]):
-            with open(p["config_json"]) as fh:
-                old = json.load(fh)
+            old = jsonio.load(p["config_json"])
             diff = _first_difference(old, resolved, ignore={("run", "iterations"), ("run", "progress")})
             if diff:
                 raise RunDirError(f"--resume: config key {diff} differs from the run in {self.out}; "
                                   "only run.iterations and run.progress may change on resume")
         _atomic_json(p["config_json"], resolved)
         if config_text is None:
-            config_text = json.dumps(resolved, indent=2)
+            config_text = jsonio.dumps(resolved, indent=2)
         if not (self.resume and os.path.exists(p["config"])):
             _atomic_write(p["config"], lambda fh: fh.write(config_text.encode()))
 
@@ -292,13 +285,13 @@ class Tuner:
 
     def _truncate_history(self, n):
         rows = [r for r in read_history(self.paths["history"]) if r.get("iteration", 0) < n and not r.get("final")]
-        text = "".join(json.dumps(r) + "\n" for r in rows)
+        text = "".join(jsonio.dumps(r) + "\n" for r in rows)
         _atomic_write(self.paths["history"], lambda fh: fh.write(text.encode()))
         return rows
 
     def _append_history(self, row):
         with open(self.paths["history"], "a") as fh:
-            fh.write(json.dumps(row, default=_json_default) + "\n")
+            fh.write(jsonio.dumps(row) + "\n")
             fh.flush()
             os.fsync(fh.fileno())
 

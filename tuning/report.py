@@ -17,13 +17,13 @@ run's best gains over [evaluation] duration, and writes
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
 import numpy as np
 
 import cranejax
+from cranejax.common import jsonio
 from cranejax.common.units import DEG_PER_RAD
 
 from . import config as cfgmod
@@ -32,8 +32,7 @@ from .optimize import read_history
 
 
 def _load_run(path):
-    with open(os.path.join(path, "config.json")) as fh:
-        cfg = json.load(fh)
+    cfg = jsonio.load(os.path.join(path, "config.json"))
     return cfg, cranejax.Gains.load(os.path.join(path, "best_gains.json"))
 
 
@@ -64,8 +63,7 @@ def main(argv=None) -> int:
     info = {"n": int(np.shape(scen.q0)[0]), "seed": cfg0["evaluation"]["seed"], "duration_s": cfg0["evaluation"]["duration"],
             "distribution": cfgmod.scenario_distribution(cfg0).to_dict(),
             "runs": {k: {"dir": v[0], "controller": v[1]["controller"], "gains": v[2].to_dict()} for k, v in runs.items()}}
-    with open(os.path.join(a.out, "heldout.json"), "w") as fh:
-        json.dump({"setup": info, "results": res}, fh, indent=2, default=str)
+    jsonio.write(os.path.join(a.out, "heldout.json"), {"setup": info, "results": res}, default=str)
     with open(os.path.join(a.out, "heldout.md"), "w") as fh:
         fh.write(markdown_table(res))
     print(markdown_table(res))

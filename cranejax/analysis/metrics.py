@@ -3,6 +3,16 @@
 Every function takes a ``Trajectory`` whose arrays have shape (..., T, n) and
 returns arrays of shape (...) (or (..., 3) per actuated axis).  Angles in rad,
 lengths in m, times in s.
+
+Failed runs.  The simulator freezes a failed scenario at its last good state
+(``Trajectory.failed``, ``fail_time``), so anything read from the end of the
+record or from how the run settles would describe that frozen state, not the
+run.  ``summary`` therefore reports the keys of ``AFTER_FAILURE`` as NaN
+("not available") for a failed scenario; ``failed``, ``fail_time`` and the
+peak swing (the largest swing up to the failure) stay.  This is the one place
+that rule lives: ``cranejax simulate`` (metrics.json: null), the robustness
+studies (metrics.csv: nan; their percentiles skip failed scenarios) and the
+tuning evaluation (evaluation.md: —) all read it from here.
 """
 
 from __future__ import annotations
@@ -16,6 +26,9 @@ SETTLE_FRACTION = 0.02
 SETTLE_FLOOR = (0.5 * RAD_PER_DEG, 0.005, 0.005)
 #: Swing is settled once max(|θ1|, |θ2|) stays below this, rad (0.5°).
 SWING_BAND = 0.5 * RAD_PER_DEG
+#: ``summary`` keys that a failed run does not have (NaN there): they read the
+#: final (frozen) state or the settling of the run.
+AFTER_FAILURE = ("final_error", "residual_swing", "settling_time", "swing_settling_time", "final_m_hat")
 
 
 def swing(traj):
@@ -70,11 +83,24 @@ def swing_settling_time(traj):
     return _settling(swing(traj), jnp.asarray(SWING_BAND, traj.q.dtype), traj.t)
 
 
+def not_available_after_failure(metrics: dict, failed) -> dict:
+    """``metrics`` (a dict of arrays of shape (...) or (..., k)) with the keys of
+    ``AFTER_FAILURE`` set to NaN where ``failed`` (shape (...)) is true."""
+    failed = jnp.asarray(failed, bool)
+    out = dict(metrics)
+    for key in AFTER_FAILURE:
+        v = jnp.asarray(out[key])
+        mask = failed.reshape(failed.shape + (1,) * (v.ndim - failed.ndim))
+        out[key] = jnp.where(mask, jnp.nan, v)
+    return out
+
+
 def summary(traj, residual_after: float = 5.0) -> dict:
     """The standard metrics as a dict of arrays (shape (...) or (..., 3)):
     final_error, peak_swing, residual_swing, settling_time (θs, x, l),
-    swing_settling_time, final_m_hat, failed, fail_time."""
-    return {
+    swing_settling_time, final_m_hat, failed, fail_time.  For a failed
+    scenario the keys of ``AFTER_FAILURE`` are NaN (see the module doc)."""
+    return not_available_after_failure({
         "final_error": final_error(traj),
         "peak_swing": peak_swing(traj),
         "residual_swing": residual_swing(traj, residual_after),
@@ -83,4 +109,4 @@ def summary(traj, residual_after: float = 5.0) -> dict:
         "final_m_hat": traj.m_hat[..., -1],
         "failed": traj.failed,
         "fail_time": traj.fail_time,
-    }
+    }, traj.failed)

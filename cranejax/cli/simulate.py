@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
+from ..common import jsonio
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 
 
@@ -186,7 +186,10 @@ def write_csv(path, traj) -> None:
 
 
 def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
-    """metrics.json content for one run (SI units; *_deg duplicates in degrees)."""
+    """metrics.json content for one run (SI units; *_deg duplicates in degrees).
+    Values a failed run does not have (``cranejax.metrics.AFTER_FAILURE``) are
+    NaN, written as null; never-settled times are inf, written as "inf"
+    (``cranejax.common.jsonio``)."""
     import cranejax as cj
 
     m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after).items()}
@@ -201,7 +204,9 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
         "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
         "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
-                  "final_swing_above_1deg": bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
+                  # None after a failure: the final state is the frozen last good one
+                  "final_swing_above_1deg": None if m["failed"] else
+                  bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
     }
     if isinstance(ctrl, cj.AdaptiveController) and ctrl.estimator == "paper" and sc.plant.friction is None:
         try:
@@ -211,8 +216,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
             out["predicted_rest_point"] = {"error": str(exc)}
     if isinstance(ctrl, cj.LQRController):
         out["lqr_gains"] = {"ours": np.asarray(ctrl.k).tolist(), "paper": cj.PAPER_LQR_GAINS.tolist()}
-    # inf is not JSON: write null
-    return json.loads(json.dumps(out).replace("Infinity", "null").replace("NaN", "null"))
+    return out
 
 
 def run(args) -> int:
@@ -239,17 +243,19 @@ def run(args) -> int:
         trajs[name] = traj
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
-        flags = metrics[name]["flags"]
-        status = f"FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']})" if flags["failed"] else "ok"
-        print(f"{name}: {status}; final errors θs {metrics[name]['final_error']['theta_s_deg']:.3g}°, "
-              f"x {metrics[name]['final_error']['x_m']:.3g} m, l {metrics[name]['final_error']['l_m']:.3g} m; "
-              f"peak swing {metrics[name]['peak_swing_deg']:.3g}°; m̂c {metrics[name]['final_m_hat_kg']:.3g} kg")
+        m, flags = metrics[name], metrics[name]["flags"]
+        if flags["failed"]:
+            print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "
+                  f"peak swing {m['peak_swing_deg']:.3g}° up to then")
+        else:
+            print(f"{name}: ok; final errors θs {m['final_error']['theta_s_deg']:.3g}°, x {m['final_error']['x_m']:.3g} m, "
+                  f"l {m['final_error']['l_m']:.3g} m; peak swing {m['peak_swing_deg']:.3g}°; "
+                  f"m̂c {m['final_m_hat_kg']:.3g} kg")
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
     body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
                                 "x64": args.x64, "experiment": args.experiment, "controller": args.controller,
                                 "friction": args.friction, "estimator": args.estimator})
-    with open(os.path.join(args.out, "metrics.json"), "w") as fh:
-        json.dump(body, fh, indent=2)
+    jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
         from .. import plots
 

@@ -7,6 +7,7 @@ import json
 import jax.numpy as jnp
 import numpy as np
 
+from ..common import jsonio
 from ..common.pytree import pytree_dataclass
 from ..common.validate import check_positive, check_shape
 
@@ -81,8 +82,7 @@ class Gains:
 
     def save(self, path) -> None:
         """Write the gains as JSON (the format ``cranejax simulate --gains`` reads)."""
-        with open(path, "w") as fh:
-            json.dump(self.to_dict(), fh, indent=2)
+        jsonio.write(path, self.to_dict())
 
     @classmethod
     def load(cls, path) -> "Gains":

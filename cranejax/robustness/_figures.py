@@ -134,6 +134,7 @@ def _axis_bins(values, bins):
 
 
 def _stat(v, statistic):
+    v = v[~np.isnan(v)]  # not available: a failed scenario's final/settling metrics
     if v.size == 0:
         return math.nan
     if statistic == "mean":
@@ -149,7 +150,9 @@ def _stat(v, statistic):
 
 def heatmap_table(x, y, values, statistic="mean", bins=8):
     """(x labels, y labels, table (ny, nx)) of ``statistic`` of ``values``
-    over the cells of factors ``x`` and ``y`` (arrays (N,))."""
+    over the cells of factors ``x`` and ``y`` (arrays (N,)).  NaN values (the
+    metrics a failed scenario does not have) are left out; a cell without any
+    other value is NaN."""
     xl, xi = _axis_bins(np.asarray(x, dtype=float), bins)
     yl, yi = _axis_bins(np.asarray(y, dtype=float), bins)
     table = np.full((len(yl), len(xl)), math.nan)

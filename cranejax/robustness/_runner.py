@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import os
 import sys
@@ -37,7 +36,8 @@ import numpy as np
 from ._config import METRICS, StudyConfig, build_controller
 from ._factors import FACTORS, ConfigError, generate_columns
 from ._scenario_set import ScenarioSet, atomic_write_bytes
-from ._summary import batch_metrics, controller_summary, criteria_text, json_ready, success
+from ._summary import batch_metrics, controller_summary, criteria_text, success
+from ..common import jsonio
 from ..common.units import DEG_PER_RAD
 
 PLAN_FORMAT = "cranejax.robustness.plan/1"
@@ -148,8 +148,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
         if not resume:
             raise StudyError(f"--out {out}: folder already holds a study; add --resume to continue it "
                              "or choose a new folder")
-        with open(plan_path) as fh:
-            old = json.load(fh)
+        old = jsonio.load(plan_path)
         if old.get("fingerprint") != fp:
             raise StudyError(f"--resume: {out} holds a different study (its config, gains or scenario file "
                              "changed); choose a new --out")
@@ -172,7 +171,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
     groups = [{"label": k.label(), "n": int(len(v))} for k, v in sset.groups().items()]
     body = {"format": PLAN_FORMAT, "study": cfg.name, "fingerprint": fp, "batch_size": bs, "n_scenarios": len(sset),
             "controllers": list(cfg.controllers), "groups": groups}
-    atomic_write_bytes(plan_path, (json.dumps(body, indent=2) + "\n").encode())  # written last: marks a study
+    atomic_write_bytes(plan_path, (jsonio.dumps(body, indent=2) + "\n").encode())  # written last: marks a study
     return sset, bs, False
 
 
@@ -192,7 +191,8 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
       config_text: the TOML text to copy to ``out/config.toml``.
       stop_after: run at most this many new batches, then return None
         without assembling (for tests and notebooks).
-    Returns the summary dict (also written to ``out/summary.json``).
+    Returns the summary dict as ``out/summary.json`` holds it (read back with
+    ``cranejax.common.jsonio``: null for not available, inf for "inf").
     """
     if cfg.dtype == "float64":
         import jax
@@ -240,8 +240,7 @@ def load_results(cfg: StudyConfig, out: str, sset: ScenarioSet | None = None) ->
     when a batch is missing."""
     if sset is None:
         sset = ScenarioSet.load(os.path.join(out, "scenarios.npz"))
-    with open(os.path.join(out, "plan.json")) as fh:
-        bs = json.load(fh)["batch_size"]
+    bs = jsonio.load(os.path.join(out, "plan.json"))["batch_size"]
     jobs = plan(cfg, sset, bs)
     n = len(sset)
     results = {}
@@ -297,12 +296,15 @@ def assemble(cfg: StudyConfig, out: str, sset: ScenarioSet, jobs=None, figures: 
         "groups": [{"label": k.label(), "n": int(len(v))} for k, v in groups.items()],
         "criteria": dict(cfg.criteria, rule=criteria_text(cfg.criteria)),
         "notes": ("success_rate and failure_rate count all scenarios. Metric percentiles are over scenarios that did "
-                  "not fail (n_ok); final errors and m̂c error as absolute values; null = inf (never settled) or "
-                  "undefined. A failed scenario went non-finite, left the cable bounds or reached a 90° swing."),
+                  "not fail (n_ok); final errors and m̂c error as absolute values; \"inf\" = never settled, null = "
+                  "not available (no scenario to describe, or a mean over values that include inf). A failed "
+                  "scenario went non-finite, left the cable bounds or reached a 90° swing; its final errors, "
+                  "residual swing, settling times and m̂c are not available (nan in metrics.csv)."),
         "results": {c: controller_summary(r, r["group"], labels) for c, r in results.items()},
     }
-    summary = json_ready(summary)
-    atomic_write_bytes(os.path.join(out, "summary.json"), (json.dumps(summary, indent=2) + "\n").encode())
+    text = jsonio.dumps(summary, indent=2)
+    atomic_write_bytes(os.path.join(out, "summary.json"), (text + "\n").encode())
+    summary = jsonio.loads(text)  # what the file holds, read back
     if figures:
         from . import _figures
 

@@ -7,14 +7,13 @@ noise seeds.  ``to_scenarios(idx)`` builds a batched ``cranejax.Scenario``
 choices (friction on/off, control period, noise on/off).
 
 Files: ``save(path)`` writes NPZ (``.npz``, no pickles: numeric arrays plus
-a JSON string) or JSON (``.json``, floats written with 17 significant
-digits, ``inf`` as the string "inf"); ``ScenarioSet.load`` reads either back
-bit for bit.
+a JSON string) or JSON (``.json``, shortest round-trip floats, ``inf`` as the
+string "inf": ``cranejax.common.jsonio``); ``ScenarioSet.load`` reads either
+back bit for bit.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tempfile
@@ -23,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
+from ..common import jsonio
 from ..common.units import RAD_PER_DEG
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
@@ -50,21 +50,6 @@ def atomic_write_bytes(path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-
-
-def _json_value(v):
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    v = float(v)
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return v
-
-
-def _from_json_value(v):
-    if isinstance(v, str):
-        return float(v)
-    return v
 
 
 @dataclass(frozen=True)
@@ -249,14 +234,14 @@ class ScenarioSet:
         header = {"format": FORMAT, "sensor_base": self.sensor_base, "meta": self.meta}
         if path.endswith(".json"):
             body = dict(header, n=len(self), cell=self.cell.tolist(), noise_seed=self.noise_seed.tolist(),
-                        columns={n: [_json_value(v) for v in self.columns[n]] for n in FACTORS})
-            atomic_write_bytes(path, (json.dumps(body, indent=1) + "\n").encode())
+                        columns={n: self.columns[n] for n in FACTORS})
+            atomic_write_bytes(path, (jsonio.dumps(body, indent=1) + "\n").encode())
         elif path.endswith(".npz"):
             import io
 
             buf = io.BytesIO()
             arrays = {f"factor__{n}": self.columns[n] for n in FACTORS}
-            np.savez(buf, header=np.array(json.dumps(header)), cell=self.cell, noise_seed=self.noise_seed, **arrays)
+            np.savez(buf, header=np.array(jsonio.dumps(header)), cell=self.cell, noise_seed=self.noise_seed, **arrays)
             atomic_write_bytes(path, buf.getvalue())
         else:
             raise ValueError(f"scenario set file must end in .npz or .json, got {path!r}")
@@ -266,16 +251,15 @@ class ScenarioSet:
         """Read a set written by ``save`` (.npz without pickles, or .json)."""
         path = os.fspath(path)
         if path.endswith(".json"):
-            with open(path) as fh:
-                body = json.load(fh)
+            body = jsonio.load(path)
             if body.get("format") != FORMAT:
                 raise ValueError(f"{path}: not a cranejax scenario set (format {body.get('format')!r})")
-            cols = {n: np.asarray([_from_json_value(v) for v in vals]) for n, vals in body["columns"].items()}
+            cols = {n: np.asarray(vals) for n, vals in body["columns"].items()}
             return cls(cols, np.asarray(body["cell"]), np.asarray(body["noise_seed"]), body["sensor_base"],
                        body.get("meta", {}))
         if path.endswith(".npz"):
             with np.load(path, allow_pickle=False) as z:
-                header = json.loads(str(z["header"]))
+                header = jsonio.loads(str(z["header"]))
                 if header.get("format") != FORMAT:
                     raise ValueError(f"{path}: not a cranejax scenario set (format {header.get('format')!r})")
                 cols = {k[len("factor__"):]: z[k] for k in z.files if k.startswith("factor__")}

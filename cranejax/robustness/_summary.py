@@ -9,10 +9,15 @@ import numpy as np
 from ._config import METRICS, SIGNED_METRICS
 from ..common.units import DEG_PER_RAD
 
+#: ``Trajectory.fail_reason`` code of a non-finite state (``cranejax.FAIL_REASONS[1]``).
+FAIL_NONFINITE = 1
+
 
 def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
     """Per-scenario metrics (see ``METRICS``, except ``success``) of a batched
-    trajectory, as float64 NumPy arrays of shape (B,).  ``m_c_true`` (B,) kg."""
+    trajectory, as float64 NumPy arrays of shape (B,).  ``m_c_true`` (B,) kg.
+    The final errors, residual swing, settling times and final m̂_c of a failed
+    scenario are NaN (``cranejax.metrics.summary``)."""
     import cranejax as cj
 
     s = {k: np.asarray(v, dtype=float) for k, v in cj.metrics.summary(traj, residual_after).items()}
@@ -20,7 +25,7 @@ def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
     u = np.asarray(traj.u, dtype=float)
     # failed runs are frozen at their last finite state, so the records stay
     # finite; the simulator's failure reason says whether the state went non-finite
-    nonfinite = np.asarray(traj.fail_reason) == cj.FAIL_REASONS.index("non-finite state")
+    nonfinite = np.asarray(traj.fail_reason) == FAIL_NONFINITE
     return {
         "failed": s["failed"].astype(float),
         "fail_time_s": s["fail_time"],
@@ -139,18 +144,3 @@ def controller_summary(m: dict, groups: np.ndarray, group_labels: list) -> dict:
         "metrics": stats,
         "by_group": by_group,
     }
-
-
-def json_ready(obj):
-    """Replace inf/nan floats by None (JSON null) recursively."""
-    if isinstance(obj, dict):
-        return {k: json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_ready(v) for v in obj]
-    if isinstance(obj, (float, np.floating)):
-        return float(obj) if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj

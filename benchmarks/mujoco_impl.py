@@ -9,7 +9,7 @@ Model tree (world z up; the jib frame's x axis is e_r, y is e_t):
     cargo    slide along -z of swing2's frame (l, pointing down the cable), mass m_c
 
 so the cable direction is R_y(-theta_1) R_x(theta_2) (0, 0, -1) = (s1 c2, s2, -c1 c2), the
-formula of DESIGN.md; ``cargo_position_error`` checks it numerically.  MuJoCo rejects
+formula of docs/model.md §1 (#coordinates); ``cargo_position_error`` checks it numerically.  MuJoCo rejects
 bodies with zero mass or inertia, so: the jib's mass sits on the slew axis (no effect); the
 trolley gets a z inertia c that is taken off J (exact, it only turns about z); swing1 and
 swing2 carry EPS_MASS at the trolley point, taken off m_t (exact), and EPS_INERTIA (not
@@ -92,7 +92,7 @@ def load_model(p: Params = PARAMS):
 
 
 def cargo_position_error(n: int = 200, seed: int = 0) -> float:
-    """Max |MuJoCo cargo position - DESIGN.md formula| [m] over n random configurations."""
+    """Max |MuJoCo cargo position - docs/model.md §1 formula| [m] over n random configurations."""
     m = load_model()
     d = mujoco.MjData(m)
     rng = np.random.default_rng(seed)

@@ -26,7 +26,7 @@ def random_states(n, seed=0):
 
 
 def paper_mass_matrix(p, q):
-    """M(q) of Appendix B with DESIGN.md's correction M23 = m_c s1 c2."""
+    """M(q) of Appendix B with the correction M23 = m_c s1 c2 (docs/model.md §3)."""
     _, x, l, t1, t2 = q
     mc, mt = p.m_c, p.m_t
     s1, c1, s2, c2 = math.sin(t1), math.cos(t1), math.sin(t2), math.cos(t2)
@@ -48,7 +48,7 @@ def paper_mass_matrix(p, q):
 
 
 def paper_equations(p, q, dq, ddq):
-    """Left-hand sides of the paper's eqs. (50)-(54), corrected as DESIGN.md
+    """Left-hand sides of the paper's eqs. (50)-(54), corrected as docs/model.md §3
     lists (hoist gravity sign, stray l in M23/eq. 51, +2 m_c l l̇ θ̇2 in eq. 54)
     plus the evident typos of eq. (51) (dots lost in transcription: θ̈2, l̇)."""
     _, x, l, t1, t2 = q

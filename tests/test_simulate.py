@@ -267,7 +267,7 @@ def test_bad_params(kw, match):
 
 
 def test_rest_point_prediction_matches_long_damped_run():
-    """DESIGN.md §2: the faithful estimator's only rest point is biased; a long
+    """docs/model.md §8: the faithful estimator's only rest point is biased; a long
     well-damped frictionless run converges to the predicted l*, m̂_c*."""
     ctrl = cj.AdaptiveController(gains=DAMPED)
     for m_c in (1.0, 2.0):

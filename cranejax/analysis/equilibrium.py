@@ -1,6 +1,6 @@
 """Analysis of the adaptive law: its biased rest point and the Lyapunov monitor.
 
-Rest point (DESIGN.md §2).  m̂_cp = m̂_cp(0) + g (l − l(0))/k_m1 depends on l
+Rest point (docs/model.md §8, #rest-point).  m̂_cp = m̂_cp(0) + g (l − l(0))/k_m1 depends on l
 alone, so at l = l_d it is fixed whatever the true mass: Theorem 1's
 e_l → 0 and m̂_c → m_c cannot both hold.  At rest (θ1 = θ2 = 0, θs = θsd,
 x = x_d, filter at equilibrium l_v = (k_v1 l + k_v2 l_d)/(k_v1 + k_v2)), the

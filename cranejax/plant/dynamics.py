@@ -30,9 +30,10 @@ cosines supplied by the integrator), ``acceleration_core`` (the part worth
 materialising once per RK4 stage) and the hand-written adjoint
 ``accelerations_vjp``.
 
-Corrections to the paper's appendices (see DESIGN.md): the hoist gravity term
-is −m_c g c1 c2, M₂₃ = m_c s1 c2, eq. (54) gains +2 m_c l l̇ θ̇2 (with the
-rest of the θ̇s-coupling as derived here).
+Corrections to the paper's appendices (docs/model.md §3, #paper-errors): the
+hoist gravity term is −m_c g c1 c2, M₂₃ = m_c s1 c2, eq. (54) gains
++2 m_c l l̇ θ̇2, and eq. (51)'s lost dots are restored (with the rest of the
+θ̇s-coupling as derived here).
 """
 
 from __future__ import annotations

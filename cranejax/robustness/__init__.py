@@ -7,7 +7,7 @@ one or more controllers in fixed-size batches, and summarised as
 per-scenario metrics (CSV), statistics (JSON) and figures (PNG).
 
     from cranejax import robustness as rb
-    cfg = rb.load_config("configs/robustness_mass_swing.toml")
+    cfg = rb.load_config("configs/robustness_quick.toml")
     sset = rb.make_scenario_set(cfg)          # reproducible from study.seed
     sset.save("set.npz"); rb.ScenarioSet.load("set.npz") == sset
     summary = rb.run_study(cfg, "out/study")  # resumable: resume=True

@@ -99,14 +99,14 @@ def main(argv=None) -> int:
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for label, tr in trajs.items():
-        s = cranejax.metrics.residual_swing(tr, RESIDUAL_AFTER)
-        r = np.sort(np.asarray(s) * DEG_PER_RAD)
-        ax.step(np.maximum(r, 1e-4), np.arange(1, r.size + 1) / r.size, where="post", label=label)
+        s = np.asarray(cranejax.metrics.summary(tr, RESIDUAL_AFTER)["residual_swing"]) * DEG_PER_RAD
+        r = np.sort(s[~np.isnan(s)])  # a failed run has none (NaN): it counts as above every x
+        ax.step(np.maximum(r, 1e-4), np.arange(1, r.size + 1) / s.size, where="post", label=label)
     ax.axvline(0.5, color="k", ls=":", lw=1)
     ax.axhline(0.95, color="k", ls=":", lw=1)
     ax.set_xscale("log")
     _finish(fig, ax, os.path.join(a.out, "heldout_residual_cdf.png"),
-            "residual swing after 10 s, max(|θ1|, |θ2|) (deg; failed runs: frozen value)",
+            "residual swing after 10 s, max(|θ1|, |θ2|) (deg; failed runs count as above any value)",
             "share of held-out scenarios ≤ x")
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))

@@ -13,18 +13,9 @@ from cranejax import metrics
 from tuning import config as cfgmod
 from tuning import evaluate
 
-TINY = """
-[run]
-seed = 7
-iterations = 1
-progress = false
-[scenarios]
-batch_size = 4
-mass = [0.5, 3.0]
-swing_deg = 15.0
-[simulation]
-duration = 0.5
-record_every = 0.05
+from test_tuning_cli import TINY  # the tiny problem of the CLI tests
+
+EVAL = TINY + """
 [evaluation]
 n = 6
 duration = 1.5
@@ -35,7 +26,7 @@ settle_time = 0.5
 @pytest.fixture(scope="module")
 def paper_run():
     """The paper's gains on 6 held-out scenarios, 1.5 s: one of them fails."""
-    cfg = cfgmod.validate(tomllib.loads(TINY))
+    cfg = cfgmod.validate(tomllib.loads(EVAL))
     scen = evaluate.heldout_batch(cfg)
     ctrl = cranejax.AdaptiveController()
     res, trajs = evaluate.evaluate_controllers(cfg, {"paper": ctrl}, scen, return_trajectories=True)

@@ -35,7 +35,7 @@ def read_strict_json(path):
     return json.loads(text, parse_constant=_no_constant)
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def strict_json():
     """``read_strict_json``: parse a written JSON file, failing on NaN/Infinity."""
     return read_strict_json

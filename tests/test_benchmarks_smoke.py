@@ -6,13 +6,14 @@ autodiff Lagrangian of the reference.
 """
 
 import importlib.util
-import json
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from cranejax.common import jsonio
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -24,13 +25,14 @@ TIMED_KEYS = {"median_steps_per_s", "min_steps_per_s", "repeats", "compile_s", "
 
 
 @pytest.fixture(scope="module")
-def bench(tmp_path_factory):
+def bench(tmp_path_factory, strict_json):
     out = tmp_path_factory.mktemp("bench")
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
                           cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / "throughput.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    return json.loads((out / "bench.json").read_text())
+    strict_json(out / "bench.json")  # no NaN / Infinity written
+    return jsonio.load(out / "bench.json")
 
 
 def test_machine_info(bench):

@@ -7,7 +7,6 @@ sines/cosines, the structured friction solve, the fusion barriers, the static
 feature switches and the sharding over devices — and that the benchmark runs.
 """
 
-import json
 import math
 import os
 import subprocess
@@ -20,6 +19,7 @@ import numpy as np
 import pytest
 
 import cranejax as cj
+from cranejax.common import jsonio
 from cranejax.sim import fusion as _fusion
 from cranejax.plant.dynamics import _rows, _trig, accelerations, accelerations_vjp
 from cranejax.sim.integrate import _rotate, _smooth_step, friction_step, rk4
@@ -203,12 +203,13 @@ def test_two_host_devices_equal_one(tmp_path):
     np.testing.assert_allclose(out[1]["grad"], out[2]["grad"], rtol=1e-4, atol=1e-9)
 
 
-def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path):
+def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path, strict_json):
     res = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "core_speed.py"), "--quick",
                           "--skip", "gradient,compile,devices", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    data = json.loads((tmp_path / "core_speed.json").read_text())
+    strict_json(tmp_path / "core_speed.json")  # no NaN / Infinity written
+    data = jsonio.load(tmp_path / "core_speed.json")
     assert {r["impl"] for r in data["forward"]} == {"new", "baseline"}
     assert {r["batch"] for r in data["forward"]} == {1, 64}
     for r in data["forward"]:

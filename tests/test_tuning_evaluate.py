@@ -47,7 +47,7 @@ def test_statistics_skip_failed_scenarios(paper_run):
     assert r["peak_swing_deg"]["max"] == pytest.approx(np.max(np.asarray(metrics.peak_swing(tr))) * cranejax.DEG_PER_RAD)
 
 
-def test_all_failed_shows_not_available(paper_run):
+def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     cfg, scen, ctrl, _, tr = paper_run
     i = np.flatnonzero(np.asarray(tr.failed))
     only = cranejax.index_scenarios(scen, i)
@@ -58,6 +58,8 @@ def test_all_failed_shows_not_available(paper_run):
     assert r["final_error"]["x_m"] == {"mean_abs": None, "max_abs": None}
     assert r["final_m_hat_error_kg"]["mean_abs"] is None and r["residual_swing_10s_deg"]["median"] is None
     assert r["peak_swing_deg"]["max"] > 0
-    md = evaluate.markdown_table({"paper": r})
+    evaluate.write_evaluation({"paper": r}, tmp_path)
+    assert strict_json(tmp_path / "evaluation.json")["paper"]["final_error"]["x_m"]["mean_abs"] is None
+    md = (tmp_path / "evaluation.md").read_text()
     row = next(line for line in md.splitlines() if line.startswith("| final error abs(e_x)"))
     assert row.endswith("| — / — |")

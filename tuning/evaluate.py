@@ -176,12 +176,18 @@ def markdown_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def write_evaluation(results: dict, out_dir) -> None:
+    """``evaluate_controllers``' output as ``out_dir``/evaluation.json (strict
+    JSON: null where not available) and evaluation.md (—)."""
+    jsonio.write(os.path.join(out_dir, "evaluation.json"), results)
+    with open(os.path.join(out_dir, "evaluation.md"), "w") as fh:
+        fh.write(markdown_table(results))
+
+
 def evaluate_run(cfg, gains_path, out_dir) -> dict:
     """Held-out check of a finished run: writes evaluation.json/.md to ``out_dir``."""
     tuned = cranejax.Gains.load(gains_path)
     res = evaluate_controllers(cfg, baseline_controllers(cfg, tuned))
-    jsonio.write(os.path.join(out_dir, "evaluation.json"), res)
-    with open(os.path.join(out_dir, "evaluation.md"), "w") as fh:
-        fh.write(markdown_table(res))
+    write_evaluation(res, out_dir)
     return {k: {"objective": v["objective"], "failed": v["failed"],
                 "share_residual_below_0.5deg": v["residual_swing_10s_deg"]["share_below_0.5deg"]} for k, v in res.items()}

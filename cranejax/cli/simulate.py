@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
-DEG = math.pi / 180
+from ..common import jsonio
+from ..common.units import DEG_PER_RAD, RAD_PER_DEG
+
 
 HELP = """Simulate the paper's experiment (default Exp. 1) with the proposed adaptive law, the LQR baseline,
 or both overlaid. Options override the preset. Writes to --out: trajectory.csv (one row per recorded
@@ -149,20 +150,20 @@ def _build(args):
     overrides = {}
     if args.kick is not None:
         t_k, d1, d2 = args.kick
-        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * DEG, d2 * DEG))
+        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * RAD_PER_DEG, d2 * RAD_PER_DEG))
     if args.u_max is not None:
         overrides["u_max"] = tuple(args.u_max)
     if args.sensor_resolution is not None:
         r = args.sensor_resolution
-        overrides["sensor_resolution"] = (r[0] * DEG, r[1], r[2], r[3] * DEG, r[4] * DEG)
+        overrides["sensor_resolution"] = (r[0] * RAD_PER_DEG, r[1], r[2], r[3] * RAD_PER_DEG, r[4] * RAD_PER_DEG)
     if args.mass is not None:
         overrides["m_c"] = args.mass
     if args.target is not None:
         th, x, l = args.target
-        overrides["target"] = (th * DEG, x, l)
+        overrides["target"] = (th * RAD_PER_DEG, x, l)
     if args.start is not None:
         th, x, l, t1, t2 = args.start
-        overrides["start"] = (th * DEG, x, l, t1 * DEG, t2 * DEG)
+        overrides["start"] = (th * RAD_PER_DEG, x, l, t1 * RAD_PER_DEG, t2 * RAD_PER_DEG)
     names = ["proposed", "lqr"] if args.controller == "both" else [args.controller]
     runs = {}
     for name in names:
@@ -200,22 +201,27 @@ def write_csv(path, traj) -> None:
 
 
 def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
-    """metrics.json content for one run (SI units; *_deg duplicates in degrees)."""
+    """metrics.json content for one run (SI units; *_deg duplicates in degrees).
+    Values a failed run does not have (``cranejax.metrics.AFTER_FAILURE``) are
+    NaN, written as null; never-settled times are inf, written as "inf"
+    (``cranejax.common.jsonio``)."""
     import cranejax as cj
 
     m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after).items()}
     fe = m["final_error"]
     out = {
-        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] / DEG, "x_m": fe[1], "l_m": fe[2]},
-        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] / DEG,
+        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
+        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] * DEG_PER_RAD,
         f"residual_swing_after_{residual_after:g}s_rad": m["residual_swing"],
-        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] / DEG,
+        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] * DEG_PER_RAD,
         "settling_time_s": {"theta_s": m["settling_time"][0], "x": m["settling_time"][1], "l": m["settling_time"][2],
                             "swing": m["swing_settling_time"]},
         "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
         "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
-                  "final_swing_above_1deg": bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > DEG)},
+                  # None after a failure: the final state is the frozen last good one
+                  "final_swing_above_1deg": None if m["failed"] else
+                  bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
     }
     if isinstance(ctrl, cj.AdaptiveController) and ctrl.estimator == "paper" and sc.plant.friction is None:
         try:
@@ -225,8 +231,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
             out["predicted_rest_point"] = {"error": str(exc)}
     if isinstance(ctrl, cj.LQRController):
         out["lqr_gains"] = {"ours": np.asarray(ctrl.k).tolist(), "paper": cj.PAPER_LQR_GAINS.tolist()}
-    # inf is not JSON: write null
-    return json.loads(json.dumps(out).replace("Infinity", "null").replace("NaN", "null"))
+    return out
 
 
 def run(args) -> int:
@@ -254,17 +259,19 @@ def run(args) -> int:
         trajs[name] = traj
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
-        flags = metrics[name]["flags"]
-        status = f"FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']})" if flags["failed"] else "ok"
-        print(f"{name}: {status}; final errors θs {metrics[name]['final_error']['theta_s_deg']:.3g}°, "
-              f"x {metrics[name]['final_error']['x_m']:.3g} m, l {metrics[name]['final_error']['l_m']:.3g} m; "
-              f"peak swing {metrics[name]['peak_swing_deg']:.3g}°; m̂c {metrics[name]['final_m_hat_kg']:.3g} kg")
+        m, flags = metrics[name], metrics[name]["flags"]
+        if flags["failed"]:
+            print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "
+                  f"peak swing {m['peak_swing_deg']:.3g}° up to then")
+        else:
+            print(f"{name}: ok; final errors θs {m['final_error']['theta_s_deg']:.3g}°, x {m['final_error']['x_m']:.3g} m, "
+                  f"l {m['final_error']['l_m']:.3g} m; peak swing {m['peak_swing_deg']:.3g}°; "
+                  f"m̂c {m['final_m_hat_kg']:.3g} kg")
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
     body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
                                 "x64": args.x64, "experiment": args.experiment, "controller": args.controller,
                                 "friction": args.friction, "estimator": args.estimator})
-    with open(os.path.join(args.out, "metrics.json"), "w") as fh:
-        json.dump(body, fh, indent=2)
+    jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
         from .. import plots
 

@@ -30,8 +30,8 @@ from dataclasses import dataclass, field
 
 from ..sim.timing import TimeSettings
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError, Distribution, check_support, parse_distribution
+from ..common.units import RAD_PER_DEG
 
-DEG = math.pi / 180
 
 #: Per-scenario metric columns (CSV) and their meaning.
 METRICS = {
@@ -427,7 +427,7 @@ def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
     o = dict(spec.options)
     if spec.type == "lqr":
         t = o.pop("design_target", [45.0, 0.5, 0.5])
-        return cj.build_controller("lqr", design_target=(t[0] * DEG, t[1], t[2]),
+        return cj.build_controller("lqr", design_target=(t[0] * RAD_PER_DEG, t[1], t[2]),
                                    nominal_m_c=float(o.pop("nominal_m_c", 1.0)), **o)
     g = o.get("gains", "paper")
     if isinstance(g, str) and g != "paper":

@@ -7,14 +7,13 @@ noise seeds.  ``to_scenarios(idx)`` builds a batched ``cranejax.Scenario``
 choices (friction on/off, control period, noise on/off).
 
 Files: ``save(path)`` writes NPZ (``.npz``, no pickles: numeric arrays plus
-a JSON string) or JSON (``.json``, floats written with 17 significant
-digits, ``inf`` as the string "inf"); ``ScenarioSet.load`` reads either back
-bit for bit.
+a JSON string) or JSON (``.json``, shortest round-trip floats, ``inf`` as the
+string "inf": ``cranejax.common.jsonio``); ``ScenarioSet.load`` reads either
+back bit for bit.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tempfile
@@ -24,17 +23,18 @@ import numpy as np
 
 from ..sim.timing import whole_multiple
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
+from ..common import jsonio
+from ..common.units import RAD_PER_DEG
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
-DEG = math.pi / 180
 L_MIN, L_MAX = 0.01, 1.0  # the plant's cable bounds (CraneParams defaults), m
 
 
 def resolution_vector(base: dict) -> np.ndarray:
     """Table II–style resolutions (theta_s_deg, x_mm, l_mm, swing_deg) → the
     per-coordinate step (θs rad, x m, l m, θ1 rad, θ2 rad), shape (5,)."""
-    return np.array([base["theta_s_deg"] * DEG, base["x_mm"] * 1e-3, base["l_mm"] * 1e-3,
-                     base["swing_deg"] * DEG, base["swing_deg"] * DEG])
+    return np.array([base["theta_s_deg"] * RAD_PER_DEG, base["x_mm"] * 1e-3, base["l_mm"] * 1e-3,
+                     base["swing_deg"] * RAD_PER_DEG, base["swing_deg"] * RAD_PER_DEG])
 
 
 def atomic_write_bytes(path, data: bytes) -> None:
@@ -51,21 +51,6 @@ def atomic_write_bytes(path, data: bytes) -> None:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-
-
-def _json_value(v):
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    v = float(v)
-    if math.isinf(v):
-        return "inf" if v > 0 else "-inf"
-    return v
-
-
-def _from_json_value(v):
-    if isinstance(v, str):
-        return float(v)
-    return v
 
 
 @dataclass(frozen=True)
@@ -205,11 +190,11 @@ class ScenarioSet:
         defaults = cj.CraneParams()
         plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], g=full(defaults.g), l_min=full(defaults.l_min),
                                l_max=full(defaults.l_max), friction=friction)
-        q0 = np.stack([c["start_theta_s_deg"] * DEG, c["start_x"], c["start_l"],
-                       c["start_theta1_deg"] * DEG, c["start_theta2_deg"] * DEG], axis=-1)
-        target = np.stack([c["target_theta_s_deg"] * DEG, c["target_x"], c["target_l"]], axis=-1)
-        speed = c["kick_speed_deg_s"] * DEG
-        direction = c["kick_direction_deg"] * DEG
+        q0 = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
+                       c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
+        target = np.stack([c["target_theta_s_deg"] * RAD_PER_DEG, c["target_x"], c["target_l"]], axis=-1)
+        speed = c["kick_speed_deg_s"] * RAD_PER_DEG
+        direction = c["kick_direction_deg"] * RAD_PER_DEG
         zeros = np.zeros(b)
         kick_dq = np.stack([zeros, zeros, zeros, speed * np.cos(direction), speed * np.sin(direction)], axis=-1)
         res = resolution_vector(self.sensor_base)
@@ -230,12 +215,12 @@ class ScenarioSet:
 
         r = self.row(i)
         res = resolution_vector(self.sensor_base)
-        sp, dr = r["kick_speed_deg_s"] * DEG, r["kick_direction_deg"] * DEG
+        sp, dr = r["kick_speed_deg_s"] * RAD_PER_DEG, r["kick_direction_deg"] * RAD_PER_DEG
         sc = cj.scenario(
             plant=cj.CraneParams(m_c=r["m_c"], m_t=r["m_t"], J=r["J"], friction=cj.PAPER_FRICTION if r["friction"] else None),
-            start=(r["start_theta_s_deg"] * DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * DEG,
-                   r["start_theta2_deg"] * DEG),
-            target=(r["target_theta_s_deg"] * DEG, r["target_x"], r["target_l"]),
+            start=(r["start_theta_s_deg"] * RAD_PER_DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * RAD_PER_DEG,
+                   r["start_theta2_deg"] * RAD_PER_DEG),
+            target=(r["target_theta_s_deg"] * RAD_PER_DEG, r["target_x"], r["target_l"]),
             kick_time=r["kick_time"], kick_dq=(0.0, 0.0, 0.0, sp * math.cos(dr), sp * math.sin(dr)),
             u_max=(r["u_max_tau_s"], r["u_max_F_x"], r["u_max_F_l"]),
             sensor_resolution=tuple(r["quantization"] * res),
@@ -251,14 +236,14 @@ class ScenarioSet:
         header = {"format": FORMAT, "sensor_base": self.sensor_base, "meta": self.meta}
         if path.endswith(".json"):
             body = dict(header, n=len(self), cell=self.cell.tolist(), noise_seed=self.noise_seed.tolist(),
-                        columns={n: [_json_value(v) for v in self.columns[n]] for n in FACTORS})
-            atomic_write_bytes(path, (json.dumps(body, indent=1) + "\n").encode())
+                        columns={n: self.columns[n] for n in FACTORS})
+            atomic_write_bytes(path, (jsonio.dumps(body, indent=1) + "\n").encode())
         elif path.endswith(".npz"):
             import io
 
             buf = io.BytesIO()
             arrays = {f"factor__{n}": self.columns[n] for n in FACTORS}
-            np.savez(buf, header=np.array(json.dumps(header)), cell=self.cell, noise_seed=self.noise_seed, **arrays)
+            np.savez(buf, header=np.array(jsonio.dumps(header)), cell=self.cell, noise_seed=self.noise_seed, **arrays)
             atomic_write_bytes(path, buf.getvalue())
         else:
             raise ValueError(f"scenario set file must end in .npz or .json, got {path!r}")
@@ -268,16 +253,15 @@ class ScenarioSet:
         """Read a set written by ``save`` (.npz without pickles, or .json)."""
         path = os.fspath(path)
         if path.endswith(".json"):
-            with open(path) as fh:
-                body = json.load(fh)
+            body = jsonio.load(path)
             if body.get("format") != FORMAT:
                 raise ValueError(f"{path}: not a cranejax scenario set (format {body.get('format')!r})")
-            cols = {n: np.asarray([_from_json_value(v) for v in vals]) for n, vals in body["columns"].items()}
+            cols = {n: np.asarray(vals) for n, vals in body["columns"].items()}
             return cls(cols, np.asarray(body["cell"]), np.asarray(body["noise_seed"]), body["sensor_base"],
                        body.get("meta", {}))
         if path.endswith(".npz"):
             with np.load(path, allow_pickle=False) as z:
-                header = json.loads(str(z["header"]))
+                header = jsonio.loads(str(z["header"]))
                 if header.get("format") != FORMAT:
                     raise ValueError(f"{path}: not a cranejax scenario set (format {header.get('format')!r})")
                 cols = {k[len("factor__"):]: z[k] for k in z.files if k.startswith("factor__")}

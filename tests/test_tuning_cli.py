@@ -28,8 +28,9 @@ iterations = 6
 progress = false
 [scenarios]
 batch_size = 4
-mass = [0.5, 3.0]
-swing_deg = 15.0
+m_c = { uniform = [0.5, 3.0] }
+start_theta1_deg = { uniform = [-15.0, 15.0] }
+start_theta2_deg = { uniform = [-15.0, 15.0] }
 [simulation]
 duration = 0.5
 record_every = 0.05
@@ -56,8 +57,8 @@ BAD = [
     ("[optimiser]\nname = 'adam'\n", "optimiser: unknown section"),
     ("[optimizer]\nlearning_rate = -1\n", "optimizer.learning_rate: must be > 0"),
     ("[optimizer]\nname = 'lbfgs'\n", "optimizer.name: must be one of"),
-    ("[scenarios]\nmass = [3.0, 0.5]\n", "scenarios.mass: lower end 3.0 exceeds upper end 0.5"),
-    ("[scenarios]\nmass = 'heavy'\n", "scenarios.mass: must be a number"),
+    ("[scenarios]\nm_c = { uniform = [3.0, 0.5] }\n", "scenarios.m_c.uniform: lower end 3.0 exceeds upper end 0.5"),
+    ("[scenarios]\nm_c = 'heavy'\n", "scenarios.m_c: must be a number"),
     ("[scenarios]\ntarget_l = 1.5\n", "target_l must lie inside the cable bounds"),
     ("[scenarios]\nbatch_size = 2.5\n", "scenarios.batch_size: must be an integer"),
     ("[simulation]\ncontrol_period = 0.0055\n", "simulation.control_period"),
@@ -105,7 +106,8 @@ def test_help(capsys):
 def test_example_config_is_valid():
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     cfg, _ = cfgmod.load(os.path.join(root, "configs", "tune_exp1.toml"))
-    assert cfg["scenarios"]["mass"] == [0.5, 3.0] and cfg["scenarios"]["swing_deg"] == 15.0
+    assert cfg["scenarios"]["m_c"] == {"uniform": [0.5, 3.0]}
+    assert cfg["scenarios"]["start_theta1_deg"] == cfg["scenarios"]["start_theta2_deg"] == {"uniform": [-15.0, 15.0]}
     assert cfg["simulation"]["control_period"] == 0.005 and not cfg["simulation"]["continuous"]
     assert cfg["evaluation"]["seed"] != cfg["run"]["seed"]
 

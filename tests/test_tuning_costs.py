@@ -35,7 +35,7 @@ def make_traj(B=3, th1=0.0, th2=0.0, e=(0.0, 0.0, 0.0), u=None, m_hat=1.0, l=0.5
 
 @pytest.fixture(scope="module")
 def scen():
-    return ScenarioDistribution(mass=1.5).sample(3, 0)
+    return ScenarioDistribution(m_c=1.5).sample(3, 0)
 
 
 S = C.CostSettings(settle_time=2.0, cable_margin=0.05)

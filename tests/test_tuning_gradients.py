@@ -44,7 +44,8 @@ def unflat(v):
 
 @pytest.fixture(scope="module")
 def problem():
-    batch = ScenarioDistribution(mass=(0.7, 2.5), swing_deg=10.0).sample(2, 3)
+    batch = ScenarioDistribution(m_c={"uniform": [0.7, 2.5]}, start_theta1_deg={"uniform": [-10.0, 10.0]},
+                                 start_theta2_deg={"uniform": [-10.0, 10.0]}).sample(2, 3)
     obj = Objective(weights=WEIGHTS, settings=CostSettings(settle_time=0.5, u_limit=(20.0, 20.0, 30.0)),
                     duration=1.0, record_every=0.01, dtype="float64", failure_penalty=0.0)
     ctrl = cranejax.AdaptiveController(gains=SANE)

@@ -2,15 +2,18 @@
 
 Every key is optional except where noted; unknown keys are errors.  A bad
 value raises ``ConfigError`` (a ``ValueError``) whose message names the key,
-e.g. ``optimizer.learning_rate: must be a number > 0, got -1``.  See
+e.g. ``optimizer.learning_rate: must be > 0, got -1`` (the kit of
+``cranejax.common.config``).  See
 ``configs/tune_exp1.toml`` for a fully commented example and docs/tuning.md.
 
 Sections::
 
-  [run]         seed, iterations, progress, checkpoint_every
-  [scenarios]   batch_size, resample, and every ScenarioDistribution field
-                (mass, mass_sampling, swing_deg, start_*, target_*, kick_*,
-                friction, m_t, J, u_max, sensor_resolution, sensor_noise_std)
+  [run]         seed, iterations, progress
+  [scenarios]   batch_size, resample, and factor specs in the one scenario
+                vocabulary (``cranejax.robustness.FACTORS``: m_c, start_*_deg,
+                target_*, kick_*, friction, m_t, J, u_max_*, quantization,
+                noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
+                kick_rate, ...) are refused with the name of their replacement.
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
   [controller]  estimator, filter_init, mcp0, init_gains ("sane" (default,
                 ``SANE_GAINS``), "paper" or a gains JSON path, relative to the
@@ -30,116 +33,44 @@ from __future__ import annotations
 import copy
 import math
 import os
-import tomllib
 
-from .constraints import TRANSFORMS, expand
+from cranejax.common.config import (REQUIRED, ConfigError, boolean, check_keys, choice, either, load_toml, named,
+                                    number, section, sections, string, vector)
+from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES
+
+from .constraints import TRANSFORMS, expand, free_entries
 from .costs import AGGREGATES, FAILED_MODES, TERMS
+from .scenarios import SCENARIO_FACTORS, TUNING_DEFAULTS, ScenarioDistribution
 
 OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop", "adabelief")
 SCHEDULES = ("constant", "cosine", "exponential", "warmup_cosine")
 DTYPES = ("float32", "float64")
 
 
-class ConfigError(ValueError):
-    """A bad configuration value; the message starts with the dotted key."""
-
-
-# ----------------------------------------------------------------- checkers
-def _num(lo=None, hi=None, lo_open=False, integer=False, allow_inf=False):
-    def check(key, v):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and not isinstance(v, int)):
-            raise ConfigError(f"{key}: must be {'an integer' if integer else 'a number'}, got {v!r}")
-        if math.isnan(v) or (math.isinf(v) and not allow_inf):
-            raise ConfigError(f"{key}: must be finite, got {v!r}")
-        if lo is not None and (v < lo or (lo_open and v == lo)):
-            raise ConfigError(f"{key}: must be {'>' if lo_open else '>='} {lo}, got {v!r}")
-        if hi is not None and v > hi:
-            raise ConfigError(f"{key}: must be <= {hi}, got {v!r}")
-        return int(v) if integer else float(v)
-
-    return check
-
-
-def _bool(key, v):
-    if not isinstance(v, bool):
-        raise ConfigError(f"{key}: must be true or false, got {v!r}")
-    return v
-
-
-def _choice(options):
-    def check(key, v):
-        if v not in options:
-            raise ConfigError(f"{key}: must be one of {list(options)}, got {v!r}")
-        return v
-
-    return check
-
-
-def _range(lo=None, lo_open=False):
-    """A number or a pair [lo, hi]."""
-    num = _num(lo, lo_open=lo_open)
-
-    def check(key, v):
-        if isinstance(v, list):
-            if len(v) != 2:
-                raise ConfigError(f"{key}: must be a number or a pair [lo, hi], got {v!r}")
-            a, b = num(key, v[0]), num(key, v[1])
-            if a > b:
-                raise ConfigError(f"{key}: lower end {a} exceeds upper end {b}")
-            return [a, b]
-        return num(key, v)
-
-    return check
-
-
-def _vector(n, lo=None, allow_inf=False):
-    num = _num(lo, allow_inf=allow_inf)
-
-    def check(key, v):
-        if not isinstance(v, list) or len(v) != n:
-            raise ConfigError(f"{key}: must be a list of {n} numbers, got {v!r}")
-        return [num(f"{key}[{i}]", x) for i, x in enumerate(v)]
-
-    return check
-
-
-def _string(key, v):
-    if not isinstance(v, str):
-        raise ConfigError(f"{key}: must be a string, got {v!r}")
-    return v
+_POS = number(0.0, lo_open=True)
+_NONNEG = number(0.0)
+_UNIT = number(0.0, 1.0)
+_COUNT = number(0, integer=True)
 
 
 def _gain_names(key, v):
-    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-        raise ConfigError(f"{key}: must be a list of gain names like [\"kp\", \"phi[1]\", \"km1\"], got {v!r}")
-    for x in v:
-        try:
-            expand(x)
-        except ValueError as exc:
-            raise ConfigError(f"{key}: {exc}") from None
-    return v
+    names = vector(None, string)(key, v) if v != [] else []
+    for x in names:
+        named(f"{key}: ", expand, x)
+    return names
 
 
-def _gain_table(positive=True):
-    def check(key, v):
-        if not isinstance(v, dict):
-            raise ConfigError(f"{key}: must be a table of gain = value")
-        out = {}
-        for name, value in v.items():
-            k = f"{key}.{name}"
-            try:
-                entries = expand(name)
-            except ValueError as exc:
-                raise ConfigError(f"{k}: {exc}") from None
-            if isinstance(value, list):
-                if len(value) != len(entries):
-                    raise ConfigError(f"{k}: must be a number or a list of {len(entries)} numbers, got {value!r}")
-                out[name] = [_num(0.0, lo_open=positive, allow_inf=True)(f"{k}[{i}]", x) for i, x in enumerate(value)]
-            else:
-                out[name] = _num(0.0, lo_open=positive, allow_inf=True)(k, value)
-        return out
-
-    return check
+def _gain_table(key, v):
+    """A table gain = value (or a list of one value per entry), values > 0, inf allowed."""
+    if not isinstance(v, dict):
+        raise ConfigError(f"{key}: must be a table of gain = value")
+    value = number(0.0, lo_open=True, allow_inf=True)
+    out = {}
+    for name, x in v.items():
+        n = len(named(f"{key}.{name}: ", expand, name))
+        one_or_list = either(value, vector(n, value), what=f"a number or a list of {n} numbers")
+        out[name] = one_or_list(f"{key}.{name}", x)
+    return out
 
 
 #: The default start ("sane"): the paper's gains fail on the frictionless plant
@@ -159,33 +90,17 @@ def _init_gains(key, v):
 def _weights(key, v):
     if not isinstance(v, dict):
         raise ConfigError(f"{key}: must be a table of term = weight")
-    out = {}
-    for name, w in v.items():
-        if name not in TERMS:
-            raise ConfigError(f"{key}.{name}: unknown cost term; allowed: {list(TERMS)}")
-        out[name] = _num(0.0)(f"{key}.{name}", w)
-    return out
+    check_keys(f"{key}.", v, TERMS, "cost term")
+    return {name: _NONNEG(f"{key}.{name}", w) for name, w in v.items()}
+
+
+_STAGE = {"from": (_COUNT, REQUIRED), "duration": (_POS, None), "settle_time": (_NONNEG, None)}
 
 
 def _stages(key, v):
     if not isinstance(v, list) or not v:
         raise ConfigError(f"{key}: must be a non-empty list of tables {{from = N, duration = S, settle_time = S}}")
-    out = []
-    for i, st in enumerate(v):
-        k = f"{key}[{i}]"
-        if not isinstance(st, dict):
-            raise ConfigError(f"{k}: must be a table {{from = N, duration = S, settle_time = S}}")
-        unknown = sorted(set(st) - {"from", "duration", "settle_time"})
-        if unknown:
-            raise ConfigError(f"{k}.{unknown[0]}: unknown key; allowed: from, duration, settle_time")
-        if "from" not in st:
-            raise ConfigError(f"{k}.from: missing (the first iteration of this stage)")
-        s = {"from": _num(0, integer=True)(f"{k}.from", st["from"])}
-        if "duration" in st:
-            s["duration"] = _num(0.0, lo_open=True)(f"{k}.duration", st["duration"])
-        if "settle_time" in st:
-            s["settle_time"] = _num(0.0)(f"{k}.settle_time", st["settle_time"])
-        out.append(s)
+    out = [{k: x for k, x in section(f"{key}[{i}]", st, _STAGE).items() if x is not None} for i, st in enumerate(v)]
     if out[0]["from"] != 0:
         raise ConfigError(f"{key}[0].from: the first stage must start at iteration 0, got {out[0]['from']}")
     for i in range(1, len(out)):
@@ -197,88 +112,72 @@ def _stages(key, v):
 INF = math.inf
 SCHEMA = {
     "run": {
-        "seed": (_num(0, integer=True), 0),
-        "iterations": (_num(1, integer=True), 100),
-        "progress": (_bool, True),
+        "seed": (_COUNT, 0),
+        "iterations": (number(1, integer=True), 100),
+        "progress": (boolean, True),
     },
     "scenarios": {
-        "batch_size": (_num(1, integer=True), 32),
-        "resample": (_bool, False),
-        "mass": (_range(0.0, lo_open=True), [0.5, 3.0]),
-        "mass_sampling": (_choice(("uniform", "log")), "uniform"),
-        "swing_deg": (_range(), 15.0),
-        "start_slew_deg": (_range(), 0.0),
-        "start_x": (_range(), 0.0),
-        "start_l": (_range(0.0, lo_open=True), 0.3),
-        "target_slew_deg": (_range(), 45.0),
-        "target_x": (_range(), 0.5),
-        "target_l": (_range(0.0, lo_open=True), 0.5),
-        "kick_probability": (_num(0.0, 1.0), 0.0),
-        "kick_time": (_range(0.0), 8.0),
-        "kick_rate": (_range(0.0), 0.4),
-        "friction": (_bool, False),
-        "m_t": (_range(0.0, lo_open=True), 8.0),
-        "J": (_range(0.0, lo_open=True), 6.8),
-        "u_max": (_vector(3, 0.0, allow_inf=True), [INF, INF, INF]),
-        "sensor_resolution": (_vector(5, 0.0), [0.0] * 5),
-        "sensor_noise_std": (_vector(5, 0.0), None),
+        "batch_size": (number(1, MAX_SCENARIOS, integer=True), 32),
+        "resample": (boolean, False),
+        # factor specs in the scenario vocabulary, checked by scenario_distribution (None: the default)
+        **{name: (lambda key, v: v, copy.deepcopy(TUNING_DEFAULTS.get(name))) for name in SCENARIO_FACTORS},
     },
     "simulation": {
-        "duration": (_num(0.0, lo_open=True), 12.0),
-        "dt": (_num(0.0, lo_open=True), 1e-3),
-        "control_period": (_num(0.0, lo_open=True), 5e-3),
-        "continuous": (_bool, False),
-        "record_every": (_num(0.0, lo_open=True), 0.05),
-        "dtype": (_choice(DTYPES), "float32"),
+        "duration": (_POS, 12.0),
+        "dt": (_POS, 1e-3),
+        "control_period": (_POS, 5e-3),
+        "continuous": (boolean, False),
+        "record_every": (_POS, 0.05),
+        "dtype": (choice(*DTYPES), "float32"),
     },
     "controller": {
-        "estimator": (_choice(("paper", "integral")), "paper"),
-        "filter_init": (_choice(("paper", "plant")), "paper"),
-        "mcp0": (_num(), 0.0),
+        "estimator": (choice("paper", "integral"), "paper"),
+        "filter_init": (choice("paper", "plant"), "paper"),
+        "mcp0": (number(), 0.0),
         "init_gains": (_init_gains, "sane"),
-        "gains": (_gain_table(), {}),
+        "gains": (_gain_table, {}),
     },
     "gains": {
         "free": (_gain_names, None),
         "frozen": (_gain_names, []),
-        "transform": (_choice(TRANSFORMS), "exp"),
-        "floor": (_num(0.0, lo_open=True), 1e-4),
-        "lower": (_gain_table(), {}),
-        "upper": (_gain_table(), {}),
+        "transform": (choice(*TRANSFORMS), "exp"),
+        "floor": (_POS, 1e-4),
+        "lower": (_gain_table, {}),
+        "upper": (_gain_table, {}),
     },
     "cost": {
-        "aggregate": (_choice(AGGREGATES), "mean"),
-        "cvar_alpha": (_num(0.0, 1.0, lo_open=True), 0.2),
-        "failure_penalty": (_num(0.0), 100.0),
-        "failed": (_choice(FAILED_MODES), "penalize"),
-        "settle_time": (_num(0.0), 8.0),
-        "position_axis_weights": (_vector(3, 0.0), [1.0, 1.0, 1.0]),
-        "u_limit": (_vector(3, 0.0, allow_inf=True), [60.0, 60.0, 80.0]),
-        "cable_margin": (_num(0.0), 0.05),
-        "filter_radius": (_num(0.0, lo_open=True), 2.0),
+        "aggregate": (choice(*AGGREGATES), "mean"),
+        "cvar_alpha": (number(0.0, 1.0, lo_open=True), 0.2),
+        "failure_penalty": (_NONNEG, 100.0),
+        "failed": (choice(*FAILED_MODES), "penalize"),
+        "settle_time": (_NONNEG, 8.0),
+        "position_axis_weights": (vector(3, _NONNEG), [1.0, 1.0, 1.0]),
+        "u_limit": (vector(3, number(0.0, allow_inf=True)), [60.0, 60.0, 80.0]),
+        "cable_margin": (_NONNEG, 0.05),
+        "filter_radius": (_POS, 2.0),
         "weights": (_weights, {}),
     },
     "optimizer": {
-        "name": (_choice(OPTIMIZERS), "adam"),
-        "learning_rate": (_num(0.0, lo_open=True), 0.03),
-        "schedule": (_choice(SCHEDULES), "constant"),
-        "warmup": (_num(0, integer=True), 0),
-        "decay_rate": (_num(0.0, 1.0, lo_open=True), 0.1),
-        "final_fraction": (_num(0.0, 1.0), 0.1),
-        "clip_norm": (_num(0.0), 1.0),
-        "b1": (_num(0.0, 1.0), 0.9),
-        "b2": (_num(0.0, 1.0), 0.999),
-        "weight_decay": (_num(0.0), 0.0),
-        "momentum": (_num(0.0, 1.0), 0.0),
+        "name": (choice(*OPTIMIZERS), "adam"),
+        "learning_rate": (_POS, 0.03),
+        "schedule": (choice(*SCHEDULES), "constant"),
+        "warmup": (_COUNT, 0),
+        "decay_rate": (number(0.0, 1.0, lo_open=True), 0.1),
+        "final_fraction": (_UNIT, 0.1),
+        "clip_norm": (_NONNEG, 1.0),
+        "b1": (_UNIT, 0.9),
+        "b2": (_UNIT, 0.999),
+        "weight_decay": (_NONNEG, 0.0),
+        "momentum": (_UNIT, 0.0),
     },
     "curriculum": {
         "stages": (_stages, None),
     },
     "evaluation": {
-        "n": (_num(0, integer=True), 0),
-        "seed": (_num(0, integer=True), 1_000_003),
-        "duration": (_num(0.0, lo_open=True), 30.0),
-        "settle_time": (_num(0.0), 10.0),
+        "n": (number(0, MAX_SCENARIOS, integer=True), 0),
+        "seed": (_COUNT, 1_000_003),
+        "duration": (_POS, 30.0),
+        "settle_time": (_NONNEG, 10.0),
     },
 }
 
@@ -292,19 +191,7 @@ def validate(raw: dict, base_dir: str = ".") -> dict:
     """Check a parsed TOML dict against the schema, fill defaults, resolve the
     init_gains path against ``base_dir``, and check cross-key consistency.
     Returns the resolved config.  Raises ConfigError naming the key."""
-    if not isinstance(raw, dict):
-        raise ConfigError("config: must be a TOML table")
-    cfg = defaults()
-    for sec, body in raw.items():
-        if sec not in SCHEMA:
-            raise ConfigError(f"{sec}: unknown section; allowed: {list(SCHEMA)}")
-        if not isinstance(body, dict):
-            raise ConfigError(f"{sec}: must be a table [{sec}]")
-        for key, value in body.items():
-            if key not in SCHEMA[sec]:
-                raise ConfigError(f"{sec}.{key}: unknown key; allowed in [{sec}]: {list(SCHEMA[sec])}")
-            check, _ = SCHEMA[sec][key]
-            cfg[sec][key] = check(f"{sec}.{key}", value)
+    cfg = sections(raw, SCHEMA, renamed={"scenarios": OLD_NAMES})
     _cross_checks(cfg, base_dir)
     return cfg
 
@@ -322,24 +209,19 @@ def _cross_checks(cfg, base_dir):
         if not os.path.isfile(path):
             raise ConfigError(f"controller.init_gains: no such gains file {path!r}")
         cfg["controller"]["init_gains"] = path
-    _named("simulation.", _check_times, cfg)
+    named("simulation.", _check_times, cfg)
     for i, st in enumerate(cfg["curriculum"]["stages"] or ()):
-        _named(f"curriculum.stages[{i}].", _check_times, cfg, st.get("duration"))
+        named(f"curriculum.stages[{i}].", _check_times, cfg, st.get("duration"))
     if cfg["evaluation"]["n"]:
-        _named("evaluation.", _check_times, cfg, cfg["evaluation"]["duration"])
+        named("evaluation.", _check_times, cfg, cfg["evaluation"]["duration"])
     # build what the run will build, so that a bad value fails here with its section's name
-    _named("scenarios: ", scenario_distribution, cfg)
-    _named("gains: ", gain_space, cfg)
-    _named("cost: ", build_objective, cfg)
-
-
-def _named(prefix, fn, *args):
-    """``fn(*args)``, its ValueError re-raised as a ConfigError whose message
-    starts with ``prefix`` (the config key or section at fault)."""
-    try:
-        return fn(*args)
-    except ValueError as exc:
-        raise ConfigError(f"{prefix}{exc}") from None
+    named("scenarios: ", scenario_distribution, cfg)
+    g = cfg["gains"]
+    if not free_entries(g["free"], g["frozen"]):
+        raise ConfigError(f"gains.{'frozen' if g['frozen'] else 'free'}: leaves no gain entry to tune (free = "
+                          f"{g['free'] or 'all'}, frozen = {g['frozen']}); free at least one")
+    named("gains: ", gain_space, cfg)
+    named("cost: ", build_objective, cfg)
 
 
 def _multiple(name, value, unit, unit_name):
@@ -361,30 +243,17 @@ def _check_times(cfg, duration=None):
 
 def load(path: str) -> tuple[dict, str]:
     """(resolved config, raw TOML text) of the file at ``path``."""
-    try:
-        with open(path, "rb") as fh:
-            text = fh.read().decode("utf-8")
-    except OSError as exc:
-        raise ConfigError(f"--config {path}: {exc.strerror}") from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"--config {path}: not valid TOML ({exc})") from None
+    raw, text = load_toml(path)
     return validate(raw, os.path.dirname(os.path.abspath(path))), text
 
 
 # ------------------------------------------------------------ builders
 def scenario_distribution(cfg):
-    from .scenarios import ScenarioDistribution
-
-    s = dict(cfg["scenarios"])
-    s.pop("batch_size")
-    s.pop("resample")
-    for k in ("u_max", "sensor_resolution"):
-        s[k] = tuple(s[k])
-    if s["sensor_noise_std"] is not None:
-        s["sensor_noise_std"] = tuple(s["sensor_noise_std"])
-    return ScenarioDistribution(**s)
+    """The ``ScenarioDistribution`` of [scenarios], its control period from [simulation]."""
+    s, sim = cfg["scenarios"], cfg["simulation"]
+    check_keys("scenarios.", s, SCHEMA["scenarios"], renamed=OLD_NAMES)  # also a stored config.json on --resume
+    specs = {n: v for n, v in s.items() if n in SCENARIO_FACTORS and v is not None}
+    return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"], **specs)
 
 
 def initial_gains(cfg):
@@ -399,9 +268,7 @@ def initial_gains(cfg):
         base = cranejax.Gains.load(ig)
     overrides = {}
     for name, value in cfg["controller"]["gains"].items():
-        from .constraints import expand as _expand
-
-        entries = _expand(name)
+        entries = expand(name)
         vals = value if isinstance(value, list) else [value] * len(entries)
         for e, v in zip(entries, vals):
             overrides[e] = v

@@ -115,6 +115,14 @@ def _per_entry(spec, default, what) -> dict:
     return out
 
 
+def free_entries(free=None, frozen=None) -> list[str]:
+    """Entry names (``entry_names`` order) in ``free`` (default: all) and not in ``frozen``."""
+    free_set = set(entry_names()) if free is None else {e for n in free for e in expand(n)}
+    for n in frozen or ():
+        free_set -= set(expand(n))
+    return [e for e in entry_names() if e in free_set]
+
+
 class GainSpace:
     """Map between an unconstrained vector z (shape (n_free,)) and ``Gains``.
 
@@ -142,13 +150,12 @@ class GainSpace:
         if not (math.isfinite(floor) and floor > 0):
             raise ValueError(f"floor must be a finite number > 0, got {floor!r}")
         names = entry_names()
-        free_set = set(names) if free is None else {e for n in free for e in expand(n)}
-        for n in frozen or ():
-            free_set -= set(expand(n))
         self.base = base
         self.transform = transform
         self.floor = floor
-        self.names = [e for e in names if e in free_set]
+        self.names = free_entries(free, frozen)
+        if not self.names:
+            raise ValueError(f"no gain entry is left to tune (free = {free or 'all'}, frozen = {frozen})")
         lo = _per_entry(lower, floor, "lower bound")
         hi = _per_entry(upper, math.inf, "upper bound")
         base_flat = _flat(base)

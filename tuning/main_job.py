@@ -31,8 +31,9 @@ progress = true
 
 [scenarios]
 batch_size = 8
-mass = [0.5, 3.0]
-swing_deg = 15.0
+m_c = { uniform = [0.5, 3.0] }
+start_theta1_deg = { uniform = [-15.0, 15.0] }
+start_theta2_deg = { uniform = [-15.0, 15.0] }
 
 [simulation]
 duration = 6.0

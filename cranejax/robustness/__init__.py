@@ -13,10 +13,13 @@ per-scenario metrics (CSV), statistics (JSON) and figures (PNG).
     summary = rb.run_study(cfg, "out/study")  # resumable: resume=True
 
 Command line: ``cranejax robustness --config FILE.toml --out DIR [--resume]``.
-Reference of the config keys: ``docs/robustness.md``.
+Reference of the config keys: ``docs/robustness.md``.  The factors are the
+one scenario vocabulary of cranejax: tuning's ``[scenarios]`` uses the same
+names, parser and sampler (``tuning.ScenarioDistribution``).
 """
 
-from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError, Distribution, generate_columns, parse_distribution
+from ._factors import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ConfigError, Distribution,
+                       generate_columns, parse_distribution, parse_factors, table_size)
 from ._config import METRICS, DEFAULT_CRITERIA, StudyConfig, ControllerSpec, load_config, parse_config, build_controller
 from ._scenario_set import ScenarioSet, GroupKey, resolution_vector
 from ._summary import batch_metrics, success, describe, percentile
@@ -25,7 +28,8 @@ from ._runner import (StudyError, make_scenario_set, run_study, load_results, as
 from ._figures import plot_swing_envelopes, plot_cdfs, plot_heatmap, heatmap_table
 
 __all__ = [
-    "FACTORS", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns", "parse_distribution",
+    "FACTORS", "MAX_SCENARIOS", "OLD_NAMES", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns",
+    "parse_distribution", "parse_factors", "table_size",
     "METRICS", "DEFAULT_CRITERIA", "StudyConfig", "ControllerSpec", "load_config", "parse_config", "build_controller",
     "ScenarioSet", "GroupKey", "resolution_vector",
     "batch_metrics", "success", "describe", "percentile",

@@ -20,7 +20,6 @@ See ``docs/robustness.md`` for the full reference and examples.
 from __future__ import annotations
 
 import copy
-import difflib
 import hashlib
 import json
 import math
@@ -28,7 +27,9 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
-from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError, Distribution, check_support, parse_distribution
+from ..common.config import (REQUIRED, ConfigError, check_keys, choice, either, load_toml, named, number, section,
+                             string, vector)
+from ._factors import FACTORS, TABLE_II_RESOLUTION, parse_factors, table_size
 
 DEG = math.pi / 180
 
@@ -76,55 +77,45 @@ PROPOSED_OPTIONS = ("gains", "friction_feedforward", "filter_init", "estimator",
 LQR_OPTIONS = ("design_target", "nominal_m_c")
 CONTROLLER_TYPES = ("proposed", "lqr")
 
-_SECTIONS = {
-    "study": ("name", "seed", "samples_per_cell", "scenario_file"),
-    "simulation": ("duration", "dt", "record_every", "dtype"),
-    "run": ("batch_size", "max_memory_mb"),
-    "controllers": None,
-    "factors": None,
-    "sensors": tuple(TABLE_II_RESOLUTION),
-    "metrics": ("residual_after",),
-    "criteria": tuple(DEFAULT_CRITERIA),
-    "figures": ("envelope_every", "envelope_percentiles", "cdf", "heatmap"),
+_POSITIVE = number(0.0, lo_open=True)
+_HEATMAP = {
+    "x": (choice(*FACTORS), REQUIRED), "y": (choice(*FACTORS), REQUIRED), "metric": (choice(*METRICS), "success"),
+    "statistic": (choice("mean", "median", "max", "min", "p95"), "mean"), "bins": (number(1, integer=True), 8),
 }
 
 
-def _unknown(key_prefix, got, allowed):
-    for k in got:
-        if k not in allowed:
-            hint = difflib.get_close_matches(k, list(allowed), n=1)
-            sug = f" (did you mean '{hint[0]}'?)" if hint else ""
-            raise ConfigError(f"{key_prefix}{k}: unknown key{sug}; allowed: {', '.join(allowed)}")
+def _percentiles(key, v):
+    pc = vector(None, number(0.0, 100.0))(key, v)
+    if len(pc) not in (3, 5) or sorted(pc) != pc:
+        raise ConfigError(f"{key}: must be 3 or 5 increasing percentiles in [0, 100] (outer band, [inner band,] "
+                          f"median in the middle), got {v!r}")
+    return tuple(pc)
 
 
-def _get(section, key, prefix, kind, default, *, positive=False, nonneg=False, finite=True):
-    if key not in section:
-        return default
-    v = section[key]
-    k = f"{prefix}.{key}"
-    if kind is bool:
-        if not isinstance(v, bool):
-            raise ConfigError(f"{k}: expected true or false, got {v!r}")
-        return v
-    if kind is str:
-        if not isinstance(v, str):
-            raise ConfigError(f"{k}: expected a string, got {v!r}")
-        return v
-    if kind is int:
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ConfigError(f"{k}: expected a whole number, got {v!r}")
-    elif isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{k}: expected a number, got {v!r}")
-    v = kind(v)
-    if isinstance(v, float) and math.isnan(v):
-        raise ConfigError(f"{k}: NaN is not allowed")
-    if finite and not math.isfinite(v):
-        raise ConfigError(f"{k}: must be finite, got {v!r}")
-    if positive and not v > 0:
-        raise ConfigError(f"{k}: must be > 0, got {v!r}")
-    if nonneg and not v >= 0:
-        raise ConfigError(f"{k}: must be >= 0, got {v!r}")
-    return v
+def _heatmaps(key, v):
+    hms = [v] if isinstance(v, dict) else v
+    if not isinstance(hms, list):
+        raise ConfigError(f"{key}: must be [[figures.heatmap]] tables with x, y, metric")
+    return [section(f"{key}[{i}]", hm, _HEATMAP) for i, hm in enumerate(hms)]
+
+
+#: [section] → {key: (spec, default)}; [controllers] and [factors] are parsed on their own.
+SCHEMA = {
+    "study": {"name": (string, "study"), "seed": (number(0, integer=True), 0),
+              "samples_per_cell": (number(1, integer=True), 1), "scenario_file": (string, None)},
+    "simulation": {"duration": (_POSITIVE, 30.0), "dt": (_POSITIVE, 1e-3), "record_every": (_POSITIVE, None),
+                   "dtype": (choice("float32", "float64"), "float32")},
+    "run": {"batch_size": (either(choice("auto"), number(1, integer=True), what='"auto" or a whole number >= 1'),
+                           "auto"),
+            "max_memory_mb": (_POSITIVE, 2048.0)},
+    "sensors": {k: (number(0.0), v) for k, v in TABLE_II_RESOLUTION.items()},
+    "metrics": {"residual_after": (number(0.0), None)},
+    "criteria": {k: (number(0.0, allow_inf=True), v) for k, v in DEFAULT_CRITERIA.items()},
+    "figures": {"envelope_every": (_POSITIVE, None), "envelope_percentiles": (_percentiles, (5.0, 25.0, 50.0, 75.0, 95.0)),
+                "cdf": (vector(None, choice(*[m for m in METRICS if m not in ("success", "failed", "nonfinite")])),
+                        DEFAULT_CDF),
+                "heatmap": (_heatmaps, None)},
+}
 
 
 def resolve_path(p: str, base_dir: str) -> str:
@@ -214,87 +205,61 @@ class StudyConfig:
         return h.hexdigest()
 
 
+def _gains_option(base_dir):
+    def check(key, g):
+        from cranejax import Gains
+
+        if isinstance(g, dict):
+            named(f"{key}: ", Gains.from_dict, g)
+        elif not isinstance(g, str):
+            raise ConfigError(f"{key}: must be \"paper\", a gains JSON file path or a table, got {g!r}")
+        elif g != "paper":
+            try:
+                Gains.load(resolve_path(g, base_dir))
+            except (OSError, ValueError) as exc:
+                raise ConfigError(f"{key}: {exc}") from None
+        return g
+
+    return check
+
+
+def _design_target(key, v):
+    t = vector(3)(key, v)
+    if not 0.01 < t[2] < 1.0:
+        raise ConfigError(f"{key}: l_d must lie in (0.01, 1) m, got {t[2]!r}")
+    return t
+
+
 def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
     p = f"controllers.{name}"
     if not isinstance(spec, dict):
-        raise ConfigError(f"{p}: expected a table with type = \"proposed\" or \"lqr\"")
-    typ = spec.get("type")
-    if typ not in CONTROLLER_TYPES:
-        raise ConfigError(f"{p}.type: must be one of {list(CONTROLLER_TYPES)}, got {typ!r}")
-    allowed = ("type",) + (PROPOSED_OPTIONS if typ == "proposed" else LQR_OPTIONS)
-    _unknown(f"{p}.", spec, allowed)
-    opts = {k: v for k, v in spec.items() if k != "type"}
+        raise ConfigError(f"{p}: must be a table with type = \"proposed\" or \"lqr\"")
+    typ = choice(*CONTROLLER_TYPES)(f"{p}.type", spec.get("type"))
+    schema = {"type": (string, typ)}
     if typ == "proposed":
-        g = opts.get("gains", "paper")
-        if isinstance(g, dict):
-            from cranejax import Gains
-
-            try:
-                Gains.from_dict(g)
-            except ValueError as exc:
-                raise ConfigError(f"{p}.gains: {exc}") from None
-        elif not isinstance(g, str):
-            raise ConfigError(f"{p}.gains: expected \"paper\", a gains JSON file path or a table, got {g!r}")
-        elif g != "paper":
-            path = resolve_path(g, base_dir)
-            from cranejax import Gains
-
-            try:
-                Gains.load(path)
-            except (OSError, ValueError) as exc:
-                raise ConfigError(f"{p}.gains: {exc}") from None
-        ff = opts.get("friction_feedforward", False)
-        if ff not in (True, False, "auto"):
-            raise ConfigError(f"{p}.friction_feedforward: expected true, false or \"auto\", got {ff!r}")
-        if opts.get("filter_init", "paper") not in ("paper", "plant"):
-            raise ConfigError(f"{p}.filter_init: expected \"paper\" or \"plant\", got {opts['filter_init']!r}")
-        if opts.get("estimator", "paper") not in ("paper", "integral"):
-            raise ConfigError(f"{p}.estimator: expected \"paper\" or \"integral\", got {opts['estimator']!r}")
-        _get(opts, "mcp0", p, float, 0.0)
+        schema.update(gains=(_gains_option(base_dir), "paper"), friction_feedforward=(choice(True, False, "auto"), False),
+                      filter_init=(choice("paper", "plant"), "paper"), estimator=(choice("paper", "integral"), "paper"),
+                      mcp0=(number(), 0.0))
     else:
-        t = opts.get("design_target", [45.0, 0.5, 0.5])
-        if (not isinstance(t, list) or len(t) != 3
-                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in t)):
-            raise ConfigError(f"{p}.design_target: expected [theta_sd_deg, x_d_m, l_d_m], got {t!r}")
-        if not 0.01 < t[2] < 1.0:
-            raise ConfigError(f"{p}.design_target: l_d must lie in (0.01, 1) m, got {t[2]!r}")
-        _get(opts, "nominal_m_c", p, float, 1.0, positive=True)
-    return ControllerSpec(name, typ, opts)
+        schema.update(design_target=(_design_target, [45.0, 0.5, 0.5]), nominal_m_c=(_POSITIVE, 1.0))
+    checked = section(p, spec, schema)
+    return ControllerSpec(name, typ, {k: checked[k] for k in spec if k != "type"})
 
 
 def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     """Validate a config dict (the parsed TOML) into a ``StudyConfig``."""
     if not isinstance(data, dict):
-        raise ConfigError("config: expected a TOML table")
-    _unknown("", data, tuple(_SECTIONS))
-    for sec, keys in _SECTIONS.items():
-        if sec == "controllers" and isinstance(data.get(sec), list):
-            continue
-        if sec in data and not isinstance(data[sec], dict):
-            raise ConfigError(f"{sec}: expected a table [{sec}]")
-        if keys is not None and sec in data:
-            _unknown(f"{sec}.", data[sec], keys)
-    cfg = StudyConfig(base_dir=base_dir, raw=copy.deepcopy(data))
-    s = data.get("study", {})
-    cfg.name = _get(s, "name", "study", str, "study")
-    cfg.seed = _get(s, "seed", "study", int, 0, nonneg=True)
-    cfg.samples_per_cell = _get(s, "samples_per_cell", "study", int, 1, positive=True)
-    cfg.scenario_file = _get(s, "scenario_file", "study", str, None)
-
-    sim = data.get("simulation", {})
-    cfg.dt = _get(sim, "dt", "simulation", float, 1e-3, positive=True)
-    cfg.duration = _get(sim, "duration", "simulation", float, 30.0, positive=True)
-    cfg.record_every = _get(sim, "record_every", "simulation", float, None, positive=True)
-    cfg.dtype = _get(sim, "dtype", "simulation", str, "float32")
-    if cfg.dtype not in ("float32", "float64"):
-        raise ConfigError(f"simulation.dtype: expected \"float32\" or \"float64\", got {cfg.dtype!r}")
-
-    run = data.get("run", {})
-    bs = run.get("batch_size", "auto")
-    if bs != "auto" and (isinstance(bs, bool) or not isinstance(bs, int) or bs < 1):
-        raise ConfigError(f"run.batch_size: expected \"auto\" or a whole number >= 1, got {bs!r}")
-    cfg.batch_size = bs
-    cfg.max_memory_mb = _get(run, "max_memory_mb", "run", float, 2048.0, positive=True)
+        raise ConfigError("config: must be a TOML table")
+    check_keys("", data, (*SCHEMA, "controllers", "factors"), "section")
+    sec = {name: section(name, data.get(name, {}), schema) for name, schema in SCHEMA.items()}
+    st, sim, run, fig = sec["study"], sec["simulation"], sec["run"], sec["figures"]
+    cfg = StudyConfig(
+        name=st["name"], seed=st["seed"], samples_per_cell=st["samples_per_cell"], scenario_file=st["scenario_file"],
+        duration=sim["duration"], dt=sim["dt"], record_every=sim["record_every"], dtype=sim["dtype"],
+        batch_size=run["batch_size"], max_memory_mb=run["max_memory_mb"], sensor_base=sec["sensors"],
+        criteria=sec["criteria"], envelope_every=fig["envelope_every"],
+        envelope_percentiles=tuple(fig["envelope_percentiles"]), cdf=list(fig["cdf"]), heatmaps=fig["heatmap"],
+        base_dir=base_dir, raw=copy.deepcopy(data))
 
     ctrls = data.get("controllers", {"proposed": {"type": "proposed"}, "lqr": {"type": "lqr"}})
     if isinstance(ctrls, list):  # shorthand: controllers = ["proposed", "lqr"] (paper gains, default options)
@@ -303,6 +268,8 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
                 raise ConfigError(f"controllers[{i}]: expected \"proposed\" or \"lqr\" (or [controllers.NAME] "
                                   f"tables with options), got {c!r}")
         ctrls = {c: {"type": c} for c in ctrls}
+    if not isinstance(ctrls, dict):
+        raise ConfigError("controllers: must be a table [controllers.NAME] or a list of controller types")
     if not ctrls:
         raise ConfigError("controllers: name at least one controller, e.g. [controllers.proposed] type = \"proposed\"")
     for name, spec in ctrls.items():
@@ -311,66 +278,19 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
         cfg.controllers[name] = _parse_controller(name, spec, base_dir)
 
     facs = data.get("factors", {})
-    _unknown("factors.", facs, tuple(FACTORS))
-    cfg.factors = {n: parse_distribution(f"factors.{n}", v, FACTORS[n]) for n, v in facs.items()}
-    for n, d in cfg.factors.items():
-        check_support(f"factors.{n}", d, FACTORS[n])
+    if not isinstance(facs, dict):
+        raise ConfigError("factors: must be a table [factors]")
+    cfg.factors = parse_factors("factors", facs)
+    table_size(cfg.factors, cfg.samples_per_cell)
     if cfg.scenario_file and facs:
         raise ConfigError("study.scenario_file: give either a scenario file or [factors], not both")
 
-    sens = data.get("sensors", {})
-    for k in TABLE_II_RESOLUTION:
-        cfg.sensor_base[k] = _get(sens, k, "sensors", float, TABLE_II_RESOLUTION[k], nonneg=True)
-
-    met = data.get("metrics", {})
-    cfg.residual_after = _get(met, "residual_after", "metrics", float, None, nonneg=True)
+    cfg.residual_after = sec["metrics"]["residual_after"]
     if cfg.residual_after is None:  # 5 s, as cranejax simulate; half the run when that is shorter
         cfg.residual_after = 5.0 if cfg.duration > 5.0 else cfg.duration / 2
     elif cfg.residual_after >= cfg.duration:
         raise ConfigError(f"metrics.residual_after: {cfg.residual_after} s must be shorter than "
                           f"simulation.duration = {cfg.duration} s")
-    crit = data.get("criteria", {})
-    for k in DEFAULT_CRITERIA:
-        cfg.criteria[k] = _get(crit, k, "criteria", float, DEFAULT_CRITERIA[k], nonneg=True, finite=False)
-
-    fig = data.get("figures", {})
-    cfg.envelope_every = _get(fig, "envelope_every", "figures", float, None, positive=True)
-    if "envelope_percentiles" in fig:
-        pc = fig["envelope_percentiles"]
-        if (not isinstance(pc, list) or len(pc) not in (3, 5)
-                or not all(isinstance(v, (int, float)) and 0 <= v <= 100 for v in pc) or sorted(pc) != pc):
-            raise ConfigError("figures.envelope_percentiles: expected 3 or 5 increasing percentiles in [0, 100] "
-                              f"(outer band, [inner band,] median in the middle), got {pc!r}")
-        cfg.envelope_percentiles = tuple(float(v) for v in pc)
-    if "cdf" in fig:
-        if not isinstance(fig["cdf"], list):
-            raise ConfigError(f"figures.cdf: expected a list of metric names, got {fig['cdf']!r}")
-        for i, m in enumerate(fig["cdf"]):
-            if m not in METRICS or m in ("success", "failed", "nonfinite"):
-                raise ConfigError(f"figures.cdf[{i}]: unknown metric {m!r}; choose from {list(METRICS)[3:]}")
-        cfg.cdf = list(fig["cdf"])
-    if "heatmap" in fig:
-        hms = fig["heatmap"]
-        if isinstance(hms, dict):
-            hms = [hms]
-        if not isinstance(hms, list):
-            raise ConfigError("figures.heatmap: expected [[figures.heatmap]] tables with x, y, metric")
-        cfg.heatmaps = []
-        for i, hm in enumerate(hms):
-            p = f"figures.heatmap[{i}]"
-            if not isinstance(hm, dict):
-                raise ConfigError(f"{p}: expected a table with x, y, metric")
-            _unknown(f"{p}.", hm, ("x", "y", "metric", "statistic", "bins"))
-            for ax in ("x", "y"):
-                if hm.get(ax) not in FACTORS:
-                    raise ConfigError(f"{p}.{ax}: expected a factor name, got {hm.get(ax)!r}; choose from {list(FACTORS)}")
-            if hm.get("metric", "success") not in METRICS:
-                raise ConfigError(f"{p}.metric: unknown metric {hm.get('metric')!r}; choose from {list(METRICS)}")
-            if hm.get("statistic", "mean") not in ("mean", "median", "max", "min", "p95"):
-                raise ConfigError(f"{p}.statistic: expected mean, median, max, min or p95, got {hm.get('statistic')!r}")
-            bins = _get(hm, "bins", p, int, 8, positive=True)
-            cfg.heatmaps.append({"x": hm["x"], "y": hm["y"], "metric": hm.get("metric", "success"),
-                                 "statistic": hm.get("statistic", "mean"), "bins": bins})
 
     # time settings: the same checks simulate makes, reported with config keys
     def multiple(name, value, unit_name, unit):
@@ -404,13 +324,7 @@ def load_config(source) -> StudyConfig:
         return parse_config(source)
     text = os.fspath(source)
     if os.path.exists(text) or text.endswith(".toml"):
-        try:
-            with open(text, "rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError:
-            raise ConfigError(f"config file {text} not found") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"config file {text}: invalid TOML ({exc})") from None
+        data, _ = load_toml(text, "config file")
         return parse_config(data, os.path.dirname(os.path.abspath(text)))
     try:
         data = tomllib.loads(text)

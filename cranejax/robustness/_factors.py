@@ -1,4 +1,9 @@
-"""The factors a robustness study can vary, and how they are sampled.
+"""The one scenario vocabulary of cranejax: factors, distributions, sampling.
+
+Robustness studies (``[factors]``) and tuning's training and held-out
+distributions (``[scenarios]`` of ``cranejax tune``, ``tuning.ScenarioDistribution``)
+use these names, this parser and this sampler, so the same spec and seed draw
+the same scenarios in both.
 
 Every scenario of a study is one row of a table of *factors* (one column per
 factor, see ``FACTORS``).  Units are part of the names: angles in degrees
@@ -20,12 +25,12 @@ Grid factors form a full Cartesian product (declaration order, the last
 varying fastest); each grid cell gets ``samples_per_cell`` rows in which the
 random factors are drawn.  Every random factor has its own generator seeded
 from (study seed, CRC-32 of the factor name), so adding or removing one
-factor leaves the draws of the others unchanged.
+factor leaves the draws of the others unchanged.  A grid larger than
+``MAX_SCENARIOS`` rows is refused before anything is allocated.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 import zlib
 from dataclasses import dataclass
@@ -33,8 +38,11 @@ from dataclasses import dataclass
 import numpy as np
 
 
-class ConfigError(ValueError):
-    """A bad study configuration; the message starts with the offending key."""
+from ..common.config import ConfigError, boolean, check_keys, number, pair, vector
+
+#: The most scenarios one factor table may hold (grid cells × samples per cell):
+#: 10⁶ rows are ~170 MB of factor columns and far more simulation than a study can run.
+MAX_SCENARIOS = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -50,6 +58,7 @@ class Factor:
     low_closed: bool = False
     high_closed: bool = False
     allow_inf: bool = False  # +inf allowed (no kick, no saturation)
+    where: str = "in"  # how errors name the range: "must lie <where> (low, high) unit"
 
     def range_text(self) -> str:
         lo = "[" if self.low_closed else "("
@@ -75,12 +84,14 @@ _F = [
     Factor("J", "kg·m²", 6.8, "true jib inertia (controllers keep the nominal 6.8 kg·m²: parameter mismatch)", low=0.0),
     Factor("start_theta_s_deg", "deg", 0.0, "initial slew angle θs(0)"),
     Factor("start_x", "m", 0.0, "initial trolley position x(0)"),
-    Factor("start_l", "m", 0.3, "initial cable length l(0), in (l_min, l_max) = (0.01, 1)", low=0.01, high=1.0),
+    Factor("start_l", "m", 0.3, "initial cable length l(0), in (l_min, l_max) = (0.01, 1)", low=0.01, high=1.0,
+           where="inside the cable bounds"),
     Factor("start_theta1_deg", "deg", 0.0, "initial radial swing θ1(0), in (-90, 90)", low=-90.0, high=90.0),
     Factor("start_theta2_deg", "deg", 0.0, "initial tangential swing θ2(0), in (-90, 90)", low=-90.0, high=90.0),
     Factor("target_theta_s_deg", "deg", 45.0, "target slew angle θsd"),
     Factor("target_x", "m", 0.5, "target trolley position x_d"),
-    Factor("target_l", "m", 0.5, "target cable length l_d, in (l_min, l_max)", low=0.01, high=1.0),
+    Factor("target_l", "m", 0.5, "target cable length l_d, in (l_min, l_max)", low=0.01, high=1.0,
+           where="inside the cable bounds"),
     Factor("kick_time", "s", math.inf, "time of a knock on the cargo (inf: none)", allow_inf=True),
     Factor("kick_speed_deg_s", "deg/s", 0.0, "size of the knock: jump of the swing-rate vector (θ̇1, θ̇2)", low=0.0, low_closed=True),
     Factor("kick_direction_deg", "deg", 45.0,
@@ -139,77 +150,73 @@ class Distribution:
             d["weights"] = list(self.weights)
         return d
 
-
-def _num(key, v, kind):
-    if kind == "bool":
-        if not isinstance(v, bool):
-            raise ConfigError(f"{key}: expected true or false, got {v!r}")
-        return v
-    if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{key}: expected a number, got {v!r}")
-    if math.isnan(v):
-        raise ConfigError(f"{key}: NaN is not allowed")
-    return float(v)
+    @property
+    def n_values(self) -> int:
+        """How many values a swept distribution takes (without building them)."""
+        return len(self.args) if self.kind == "grid" else int(self.args[2])
 
 
-def _list(key, v, kind, n=None):
-    if not isinstance(v, list) or not v:
-        raise ConfigError(f"{key}: expected a non-empty list, got {v!r}")
-    if n is not None and len(v) != n:
-        raise ConfigError(f"{key}: expected a list of {n} numbers, got {v!r}")
-    return tuple(_num(f"{key}[{i}]", x, kind) for i, x in enumerate(v))
+#: Keys of the old tuning vocabulary and what replaced them (tuning ``[scenarios]``).
+OLD_NAMES = {
+    "mass": "m_c (kg), e.g. m_c = { uniform = [0.5, 3.0] }",
+    "mass_sampling": "m_c = { loguniform = [lo, hi] } for log-uniform masses",
+    "swing_deg": "start_theta1_deg and start_theta2_deg (deg); swing_deg = s was each = { uniform = [-s, s] }",
+    "start_slew_deg": "start_theta_s_deg (deg)",
+    "target_slew_deg": "target_theta_s_deg (deg)",
+    "kick_rate": "kick_speed_deg_s and kick_direction_deg; kick_rate = r rad/s (±r on θ̇1 and θ̇2) was "
+                 "kick_speed_deg_s = r·√2·180/π and kick_direction_deg = { choice = [45, 135, 225, 315] }",
+    "kick_probability": "kick_time = { choice = [t, inf], weights = [p, 1 - p] } (inf: no knock)",
+    "u_max": "u_max_tau_s, u_max_F_x and u_max_F_l (N·m, N, N)",
+    "sensor_resolution": "quantization (a multiple of the Table II resolutions, see [sensors])",
+    "sensor_noise_std": "noise (a multiple of the Table II resolutions, see [sensors])",
+}
 
 
-def parse_distribution(key: str, spec, factor: Factor) -> Distribution:
+def _value(factor: Factor):
+    return boolean if factor.kind == "bool" else number(allow_inf=True)
+
+
+def parse_distribution(key: str, spec, factor: Factor, kinds=DISTRIBUTIONS) -> Distribution:
     """Parse one factor's TOML value (see the module docstring); ``key`` is
-    the dotted config key used in error messages (e.g. ``factors.m_c``)."""
+    the dotted config key used in error messages (e.g. ``factors.m_c``);
+    ``kinds``: the distributions the caller accepts."""
     if not isinstance(spec, dict):
-        return Distribution("value", (_num(key, spec, factor.kind),))
-    kinds = [k for k in spec if k in DISTRIBUTIONS]
-    if len(kinds) != 1:
+        if isinstance(spec, list):
+            raise ConfigError(f"{key}: must be a value or a table such as {{ uniform = [lo, hi] }} or "
+                              f"{{ grid = [...] }}, got {spec!r}")
+        return Distribution("value", (_value(factor)(key, spec),))
+    kind = [k for k in spec if k in DISTRIBUTIONS]
+    if len(kind) != 1:
         raise ConfigError(f"{key}: give exactly one of {list(DISTRIBUTIONS)}, got keys {sorted(spec)}")
-    kind = kinds[0]
-    allowed = {kind, *_EXTRA_KEYS.get(kind, ())}
-    extra = sorted(set(spec) - allowed)
-    if extra:
-        raise ConfigError(f"{key}.{extra[0]}: not allowed with '{kind}' (allowed: {sorted(allowed)})")
-    if factor.discrete and kind not in ("value", "grid", "linspace", "choice"):
-        raise ConfigError(f"{key}.{kind}: {factor.name} can only take listed values (value, grid, linspace or choice)")
-    if factor.kind == "bool" and kind not in ("value", "grid", "choice"):
-        raise ConfigError(f"{key}.{kind}: {factor.name} is true/false; use value, grid or choice")
+    kind = kind[0]
+    check_keys(f"{key}.", spec, (kind, *_EXTRA_KEYS.get(kind, ())), f"key with '{kind}'")
+    allowed = [k for k in kinds if not (factor.discrete and k in ("uniform", "loguniform", "normal"))
+               and not (factor.kind == "bool" and k in ("linspace", "uniform", "loguniform", "normal"))]
     k = f"{key}.{kind}"
+    if kind not in allowed:
+        raise ConfigError(f"{k}: {factor.name} takes {', '.join(allowed)} here")
     v = spec[kind]
     if kind == "value":
-        return Distribution("value", (_num(k, v, factor.kind),))
+        return Distribution("value", (_value(factor)(k, v),))
     if kind in ("grid", "choice"):
-        args = _list(k, v, factor.kind)
+        args = tuple(vector(None, _value(factor))(k, v))
         weights = None
         if kind == "choice" and "weights" in spec:
-            weights = _list(f"{key}.weights", spec["weights"], "float", len(args))
-            if any(w < 0 for w in weights) or sum(weights) <= 0:
-                raise ConfigError(f"{key}.weights: must be >= 0 with a positive sum, got {list(weights)}")
+            weights = tuple(vector(len(args), number(0.0))(f"{key}.weights", spec["weights"]))
+            if sum(weights) <= 0:
+                raise ConfigError(f"{key}.weights: must have a positive sum, got {list(weights)}")
         return Distribution(kind, args, weights=weights)
     if kind == "linspace":
-        start, stop, num = _list(k, v, "float", 3)
-        if num != int(num) or num < 1:
-            raise ConfigError(f"{k}: expected [start, stop, count] with a whole count >= 1, got {v!r}")
+        start, stop, num = vector(3, number())(k, v)
+        number(1, integer=True)(f"{k}[2]", int(num) if num == int(num) else num)
         return Distribution(kind, (start, stop, int(num)))
-    a, b = _list(k, v, "float", 2)
-    if kind in ("uniform", "loguniform") and not a <= b:
-        raise ConfigError(f"{k}: expected [low, high] with low <= high, got {v!r}")
-    if kind == "loguniform" and a <= 0:
-        raise ConfigError(f"{k}: loguniform needs low > 0, got {v!r}")
-    if kind in ("uniform", "loguniform") and not (math.isfinite(a) and math.isfinite(b)):
-        raise ConfigError(f"{k}: bounds must be finite, got {v!r}")
-    clip = None
     if kind == "normal":
-        if not (b >= 0 and math.isfinite(a) and math.isfinite(b)):
-            raise ConfigError(f"{k}: expected [mean, std] with finite mean and std >= 0, got {v!r}")
-        if "clip" in spec:
-            clip = _list(f"{key}.clip", spec["clip"], "float", 2)
-            if not clip[0] <= clip[1]:
-                raise ConfigError(f"{key}.clip: expected [low, high] with low <= high, got {spec['clip']!r}")
-    return Distribution(kind, (a, b), clip=clip)
+        mean, std = vector(2, number())(k, v)
+        number(0.0)(f"{k}[1]", std)
+        clip = tuple(pair()(f"{key}.clip", spec["clip"])) if "clip" in spec else None
+        return Distribution(kind, (mean, std), clip=clip)
+    lo, hi = pair(number(0.0, lo_open=True) if kind == "loguniform" else None)(k, v)
+    return Distribution(kind, (lo, hi))
 
 
 def check_support(key: str, dist: Distribution, factor: Factor) -> None:
@@ -222,7 +229,7 @@ def check_support(key: str, dist: Distribution, factor: Factor) -> None:
     if dist.kind == "normal":
         if dist.clip is None:
             if bounded and dist.args[1] > 0:
-                raise ConfigError(f"{where}: {factor.name} must lie in {factor.range_text()}; a normal draw can "
+                raise ConfigError(f"{where}: {factor.name} must lie {factor.where} {factor.range_text()}; a normal draw can "
                                   f"leave it: add clip = [low, high]")
             vals = [dist.args[0]]
         else:
@@ -238,11 +245,37 @@ def check_support(key: str, dist: Distribution, factor: Factor) -> None:
         ok &= np.isfinite(vals)
     if not np.all(ok):
         bad = vals[~ok][0]
-        raise ConfigError(f"{where}: {factor.name} must lie in {factor.range_text()}, got {bad:g}")
+        raise ConfigError(f"{where}: {factor.name} must lie {factor.where} {factor.range_text()}, got {bad:g}")
 
 
-def _rng(seed: int, name: str) -> np.random.Generator:
-    return np.random.default_rng([int(seed), zlib.crc32(name.encode())])
+def parse_factors(key: str, specs: dict, names=tuple(FACTORS), kinds=DISTRIBUTIONS, renamed=None) -> dict:
+    """{name: Distribution} of a table of factor specs at dotted ``key``
+    (e.g. ``factors``): unknown names (``renamed``: old names → hint) and
+    values a distribution can push out of a factor's range are errors."""
+    check_keys(f"{key}.", specs, names, renamed=renamed)
+    out = {n: parse_distribution(f"{key}.{n}", v, FACTORS[n], kinds) for n, v in specs.items()}
+    for n, d in out.items():
+        check_support(f"{key}.{n}", d, FACTORS[n])
+    return out
+
+
+def table_size(dists: dict, samples_per_cell: int, key: str = "factors") -> int:
+    """Rows of the factor table (grid cells × ``samples_per_cell``), computed
+    without building it; more than ``MAX_SCENARIOS`` raises ConfigError
+    naming the swept factors."""
+    swept = {n: d.n_values for n, d in dists.items() if d.swept}
+    n = math.prod(swept.values()) * int(samples_per_cell)
+    if n > MAX_SCENARIOS:
+        grid = " × ".join(f"{k} ({v})" for k, v in swept.items()) or "1 cell"
+        raise ConfigError(f"{key}: {grid} × samples_per_cell ({samples_per_cell}) = {n:.3g} scenarios exceeds "
+                          f"the limit of {MAX_SCENARIOS:,} (cranejax.robustness.MAX_SCENARIOS)")
+    return n
+
+
+def _rng(seed, name: str) -> np.random.Generator:
+    """The generator of one factor: seeded from (seed..., CRC-32 of its name);
+    ``seed`` is an int or a sequence of ints (tuning: [run seed, iteration])."""
+    return np.random.default_rng([*(int(s) for s in np.atleast_1d(seed)), zlib.crc32(name.encode())])
 
 
 def _draw(dist: Distribution, rng: np.random.Generator, n: int, kind: str) -> np.ndarray:
@@ -268,16 +301,16 @@ def generate_columns(dists: dict, seed: int, samples_per_cell: int):
     Returns (columns, cell, noise_seed): columns maps every factor of
     ``FACTORS`` to an array of shape (N,), cell (N,) the grid-cell index of
     each row, noise_seed (N,) int32 per-scenario seeds of the sensor noise.
+    Raises ConfigError when N would exceed ``MAX_SCENARIOS``.
     """
-    swept = [(n, d.grid_values()) for n, d in dists.items() if d.swept]
-    n_cells = math.prod(len(v) for _, v in swept) if swept else 1
-    n = n_cells * samples_per_cell
-    cell = np.repeat(np.arange(n_cells), samples_per_cell)
     columns = {}
-    combos = list(itertools.product(*[range(len(v)) for _, v in swept])) if swept else [()]
-    for j, (name, values) in enumerate(swept):
-        per_cell = np.asarray([values[c[j]] for c in combos])
-        columns[name] = np.repeat(per_cell, samples_per_cell)
+    n = table_size(dists, samples_per_cell)
+    swept = [(name, d.grid_values()) for name, d in dists.items() if d.swept]
+    shape = [len(v) for _, v in swept]
+    cell = np.repeat(np.arange(math.prod(shape)), samples_per_cell)
+    # cell index → one index per swept factor (declaration order, the last varying fastest)
+    for (name, values), idx in zip(swept, np.unravel_index(cell, shape) if swept else ()):
+        columns[name] = values[idx]
     for name, f in FACTORS.items():
         d = dists.get(name)
         dtype = bool if f.kind == "bool" else float

@@ -214,7 +214,7 @@ def _gains_option(base_dir):
         from cranejax import Gains
 
         if isinstance(g, dict):
-            named(f"{key}: ", Gains.from_dict, g)
+            Gains.from_dict(g, source=key)
         elif not isinstance(g, str):
             raise ConfigError(f"{key}: must be \"paper\", a gains JSON file path or a table, got {g!r}")
         elif g != "paper":

@@ -66,7 +66,7 @@ def load_run_config(args):
     try:
         return cfgmod.load(args.config)
     except cfgmod.ConfigError as exc:
-        raise _usage(f"{args.config}: {exc}") from None
+        raise _usage(str(exc)) from None
 
 
 def run(args) -> int:

@@ -248,9 +248,13 @@ def _itemsize(cfg):
 
 
 def load(path: str) -> tuple[dict, str]:
-    """(resolved config, raw TOML text) of the file at ``path``."""
-    raw, text = load_toml(path)
-    return validate(raw, os.path.dirname(os.path.abspath(path))), text
+    """(resolved config, raw TOML text) of the file at ``path``; every
+    ConfigError names the file."""
+    raw, text = load_toml(path)  # its errors start with "--config PATH:"
+    try:
+        return validate(raw, os.path.dirname(os.path.abspath(path))), text
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
 
 
 # ------------------------------------------------------------ builders

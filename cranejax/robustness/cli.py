@@ -179,16 +179,12 @@ def run(args) -> int:
         raise _usage("--config FILE.toml is required (or --list-factors)")
     if args.batch_size is not None and args.batch_size < 1:
         raise _usage(f"--batch-size must be >= 1, got {args.batch_size}")
-    from ._config import load_config
-    from ._factors import ConfigError
+    from ..common.config import ConfigError, load_toml
+    from ._config import parse_config
 
     try:
-        with open(args.config, "rb") as fh:
-            text = fh.read().decode()
-    except OSError as exc:
-        raise _usage(f"--config {args.config}: {exc.strerror}") from None
-    try:
-        cfg = load_config(args.config)
+        data, text = load_toml(args.config)
+        cfg = parse_config(data, os.path.dirname(os.path.abspath(args.config)))
         if args.scenarios:
             if cfg.factors:
                 raise ConfigError("--scenarios: the config also declares [factors]; use one or the other")

@@ -188,3 +188,20 @@ def test_refusals_via_the_command_lines(tmp_path, monkeypatch, capsys):
         assert "Traceback" not in stderr
         if out:
             assert not (tmp_path / out / "history.jsonl").exists() and not (tmp_path / out / "plan.json").exists()
+
+
+def test_a_loaded_scenario_set_is_checked_against_the_vocabulary_ranges():
+    sset = rb.make_scenario_set(rb.load_config({"study": {"samples_per_cell": 3}, "factors": {"kick_time": 1.0}}))
+    sset.columns["u_max_F_l"][:] = math.inf  # inf where the vocabulary allows it
+    sset.validate()
+    for name, value, message in [
+        ("m_c", -1.0, "factors.m_c: must lie in (0, inf) kg; got -1.0 (scenario 1)"),
+        ("start_l", 1.0, "factors.start_l: must lie inside the cable bounds (0.01, 1) m; got 1.0 (scenario 1)"),
+        ("start_x", math.inf, "factors.start_x: must lie in (-inf, inf) m; got inf (scenario 1)"),
+        ("noise", -0.5, "factors.noise: must lie in [0, inf) × Table II; got -0.5 (scenario 1)"),
+    ]:
+        bad = rb.ScenarioSet({k: v.copy() for k, v in sset.columns.items()}, sset.cell, sset.noise_seed)
+        bad.columns[name][1] = value
+        with pytest.raises(rb.ConfigError) as e:
+            bad.validate()
+        assert str(e.value) == message

@@ -27,7 +27,6 @@ from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 DEG = math.pi / 180
-L_MIN, L_MAX = 0.01, 1.0  # the plant's cable bounds (CraneParams defaults), m
 
 
 def resolution_vector(base: dict) -> np.ndarray:
@@ -135,23 +134,12 @@ class ScenarioSet:
         def bad(name, ok, what):
             if not np.all(ok):
                 i = int(np.flatnonzero(~np.asarray(ok))[0])
-                raise ConfigError(f"factors.{name}: {what}; got {c[name][i]!r} (scenario {i})")
+                raise ConfigError(f"factors.{name}: {what}; got {c[name][i].item()!r} (scenario {i})")
 
-        for name in ("m_c", "m_t", "J"):
-            bad(name, np.isfinite(c[name]) & (c[name] > 0), f"must be finite and > 0 {FACTORS[name].unit}")
-        for name in ("start_l", "target_l"):
-            bad(name, (c[name] > L_MIN) & (c[name] < L_MAX), f"must lie in ({L_MIN}, {L_MAX}) m (the cable bounds)")
-        for name in ("start_theta1_deg", "start_theta2_deg"):
-            bad(name, np.abs(c[name]) < 90, "must lie in (-90, 90) deg")
-        for name in ("start_theta_s_deg", "start_x", "target_theta_s_deg", "target_x", "kick_direction_deg"):
-            bad(name, np.isfinite(c[name]), "must be finite")
-        bad("kick_time", ~np.isnan(c["kick_time"]) & (c["kick_time"] > -np.inf), "must be a time in s or inf")
-        for name in ("kick_speed_deg_s", "quantization", "noise"):
-            bad(name, np.isfinite(c[name]) & (c[name] >= 0), "must be finite and >= 0")
-        for name in ("u_max_tau_s", "u_max_F_x", "u_max_F_l"):
-            bad(name, c[name] > 0, "must be > 0 (inf: no saturation)")
+        for name, f in FACTORS.items():  # the ranges the vocabulary declares (inf only where allowed)
+            if f.kind != "bool":
+                bad(name, f.contains(c[name]) & (np.isfinite(c[name]) | f.allow_inf), f"must lie {f.where} {f.range_text()}")
         ts = c["control_period"]
-        bad("control_period", np.isfinite(ts) & (ts >= 0), "must be >= 0 s (0: continuous control)")
         periods, row = np.unique(ts, return_inverse=True)  # few distinct periods: check each once
         whole = np.array([t == 0 or (t > 0 and whole_multiple(float(t), dt) is not None) for t in periods], bool)
         bad("control_period", whole[row.reshape(ts.shape)],

@@ -27,8 +27,8 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
-from ..common.config import (REQUIRED, ConfigError, check_keys, choice, either, load_toml, named, number, section,
-                             string, vector)
+from ..common.config import (REQUIRED, ConfigError, choice, either, load_toml, number, section, sections, string,
+                             vector)
 from ..sim.timing import TimeSettings
 from ._factors import FACTORS, TABLE_II_RESOLUTION, parse_factors, table_size
 
@@ -252,10 +252,7 @@ def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
 
 def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     """Validate a config dict (the parsed TOML) into a ``StudyConfig``."""
-    if not isinstance(data, dict):
-        raise ConfigError("config: must be a TOML table")
-    check_keys("", data, (*SCHEMA, "controllers", "factors"), "section")
-    sec = {name: section(name, data.get(name, {}), schema) for name, schema in SCHEMA.items()}
+    sec = sections(data, SCHEMA, extra=("controllers", "factors"))
     st, sim, run, fig = sec["study"], sec["simulation"], sec["run"], sec["figures"]
     cfg = StudyConfig(
         name=st["name"], seed=st["seed"], samples_per_cell=st["samples_per_cell"], scenario_file=st["scenario_file"],

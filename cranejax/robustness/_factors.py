@@ -132,10 +132,6 @@ class Distribution:
     def swept(self) -> bool:
         return self.kind in ("grid", "linspace")
 
-    @property
-    def random(self) -> bool:
-        return self.kind in ("uniform", "loguniform", "normal", "choice")
-
     def grid_values(self) -> np.ndarray:
         if self.kind == "grid":
             return np.asarray(self.args)
@@ -167,8 +163,8 @@ OLD_NAMES = {
                  "kick_speed_deg_s = r·√2·180/π and kick_direction_deg = { choice = [45, 135, 225, 315] }",
     "kick_probability": "kick_time = { choice = [t, inf], weights = [p, 1 - p] } (inf: no knock)",
     "u_max": "u_max_tau_s, u_max_F_x and u_max_F_l (N·m, N, N)",
-    "sensor_resolution": "quantization (a multiple of the Table II resolutions, see [sensors])",
-    "sensor_noise_std": "noise (a multiple of the Table II resolutions, see [sensors])",
+    "sensor_resolution": "quantization (a multiple of the paper's Table II resolutions)",
+    "sensor_noise_std": "noise (a multiple of the paper's Table II resolutions)",
 }
 
 

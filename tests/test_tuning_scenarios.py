@@ -116,3 +116,13 @@ def test_tuning_and_robustness_draw_the_same_scenarios():
                                                  "factors": dict(SPECS)}))
     for name in ("m_c", "start_theta1_deg", "start_theta2_deg", "target_x", "kick_direction_deg", "m_t"):
         assert not np.array_equal(sset.columns[name], other.columns[name]), name
+
+
+@pytest.mark.parametrize("spec,on", [(True, True), (False, False), ({"value": True}, True), ({"value": False}, False)])
+def test_friction_is_one_value_and_reaches_the_replay_command(spec, on):
+    from tuning.optimize import simulate_command
+
+    cfg = cfgmod.validate({"scenarios": {"friction": spec}})
+    assert cfgmod.scenario_distribution(cfg).friction is on
+    assert ("--friction" in simulate_command("g.json", cfg).split()) is on
+    assert (cfgmod.scenario_distribution(cfg).sample(2, 0).plant.friction is not None) is on

@@ -168,7 +168,7 @@ def simulate_command(gains_path, cfg) -> str:
              "--filter-init", c["filter_init"]]
     if c["mcp0"]:
         parts += ["--mcp0", repr(c["mcp0"])]
-    if cfg["scenarios"]["friction"]:
+    if cfgmod.scenario_distribution(cfg).friction:
         parts.append("--friction")
     if cfg["simulation"]["continuous"]:
         parts.append("--continuous")

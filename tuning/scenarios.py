@@ -57,9 +57,15 @@ class ScenarioDistribution:
         specs = {**TUNING_DEFAULTS, **specs}
         period = specs.pop("control_period", 0.005)
         self.factors = parse_factors(key, specs, SCENARIO_FACTORS, KINDS, renamed=OLD_NAMES)
-        if self.factors.get("friction") is not None and self.factors["friction"].kind != "value":
+        if "friction" in self.factors and self.factors["friction"].kind != "value":
             raise ConfigError(f"{key}.friction: must be a fixed true or false (one batch is one compiled rollout)")
         self.factors["control_period"] = parse_factors(key, {"control_period": period}, kinds=("value",))["control_period"]
+
+    @property
+    def friction(self) -> bool:
+        """Whether the plant has the paper's friction (one value for the whole batch)."""
+        d = self.factors.get("friction")
+        return bool(d.args[0]) if d is not None else FACTORS["friction"].default
 
     def to_dict(self) -> dict:
         return {n: d.to_dict() for n, d in self.factors.items()}

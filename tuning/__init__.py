@@ -5,7 +5,7 @@ Uses the simulator only through its public API (``cranejax.simulate``,
 
     GainSpace                 constraints: unconstrained z ↔ valid Gains (exp/softplus, bounds, frozen)
     costs.*, Objective        documented differentiable cost terms, mean/CVaR/worst aggregation
-    ScenarioDistribution      the scenario family (mass, swings, targets, knocks, friction, sensors)
+    ScenarioDistribution      the scenario family, in the robustness factor vocabulary (m_c, start_*_deg, ...)
     Tuner                     optax loop: clipping, schedules, non-finite guard, history, resume
     run_cma                   CMA-ES baseline (population evaluated as one batch)
     evaluate_controllers      held-out comparison (paper gains vs LQR vs tuned)

@@ -1,10 +1,12 @@
-"""The one config kit: every TOML/JSON setting cranejax reads is checked here.
+"""The one config kit: the error type for bad user input and the checks of config files.
 
-``cranejax tune`` (``tuning.config``), ``cranejax robustness``
-(``cranejax.robustness``) and the gains file loader describe their keys with
-the same declarative field specs and raise the same ``ConfigError``, whose
-message is one line that starts with the dotted key and states what is
-allowed, e.g. ``optimizer.learning_rate: must be > 0, got -1``.
+``cranejax tune`` (``tuning.config``) and ``cranejax robustness``
+(``cranejax.robustness``) describe their keys with the declarative field
+specs below; they, the gains file loader (``cranejax.Gains.load``) and the
+time settings (``cranejax.TimeSettings``) raise the one ``ConfigError``,
+whose message is one line that starts with the dotted key, flag or file at
+fault and states what is allowed, e.g. ``optimizer.learning_rate: must be >
+0, got -1``.
 
 A schema is a dict ``{key: (spec, default)}``; a spec is any callable
 ``spec(key, value) -> checked value`` that raises ``ConfigError``.  The specs
@@ -19,8 +21,8 @@ directory, non-UTF-8 bytes or invalid TOML into a one-line ``ConfigError``.
 Why not pydantic (or attrs/cattrs, voluptuous): their messages are
 multi-line reports keyed by tuple locations, their schemas are classes, and
 they would be a new dependency for about 150 lines of checks; here each error
-is the single line the command line prints (exit code 2), and the schemas are
-plain data that the configs' documentation can be checked against.
+is the single line the command line prints (exit code 2), and a schema is
+plain data next to the defaults it documents.
 """
 
 from __future__ import annotations
@@ -33,7 +35,8 @@ import tomllib
 
 
 class ConfigError(ValueError):
-    """A bad configuration value; the message starts with the dotted key (one line)."""
+    """A bad user-supplied value (config key, CLI flag, file); the one-line
+    message starts with the key, flag or file at fault."""
 
 
 # ------------------------------------------------------------------ specs

@@ -10,7 +10,7 @@ import cranejax as cj
 from cranejax.common.config import ConfigError
 from cranejax.control.build import LAWS, register_law
 
-DEG = math.pi / 180
+from cranejax.common.units import RAD_PER_DEG as DEG
 
 
 def _same_tree(a, b):

@@ -48,7 +48,7 @@ STUDY = {"study": {"name": "fuzz", "seed": 1, "samples_per_cell": 1},
          "factors": {"m_c": {"grid": [1.0, 2.0]}, "start_theta1_deg": 3.0},
          "run": {"batch_size": 2}}
 TUNE = {"run": {"seed": 1, "iterations": 2, "progress": False},
-        "scenarios": {"batch_size": 2, "mass": [0.8, 1.5]},
+        "scenarios": {"batch_size": 2, "m_c": {"uniform": [0.8, 1.5]}},
         "simulation": {"duration": 0.2, "record_every": 0.05},
         "cost": {"settle_time": 0.1}}
 
@@ -150,8 +150,6 @@ def assert_one_line_error(rc, err, *names):
 UNWRITABLE = "/proc/cranejax-test/out"  # mkdir fails there, also for root
 S = ["simulate", "--no-plots", "--duration", "0.02"]
 R = ["robustness", "--quiet", "--no-figures"]
-NAMES_FLAG_LATER = pytest.mark.xfail(reason="non-UTF-8 config: one line and exit 2 already (the guard), but the "
-                                            "flag is named only once the config loader reports it", strict=False)
 
 CASES = [
     # --- simulate: output folder
@@ -204,8 +202,7 @@ CASES = [
     (R + ["--config", "missing.toml", "--dry-run"], "--config"),
     (R + ["--config", "dir", "--dry-run"], "--config"),
     (R + ["--config", "text.toml", "--dry-run"], "text.toml"),
-    (R + ["--config", "bin.toml", "--dry-run"], ""),  # one line, exit 2 ...
-    pytest.param(R + ["--config", "bin.toml", "--dry-run"], "--config", marks=NAMES_FLAG_LATER),  # ... naming it
+    (R + ["--config", "bin.toml", "--dry-run"], "--config"),
     (R + ["--config", "slash.toml"], "study.name"),
     # --- robustness: output folder and files
     (R + ["--config", "study.toml", "--out", ""], "--out"),
@@ -250,8 +247,7 @@ CASES = [
     (["tune", "--config", "missing.toml", "--out", "o"], "--config"),
     (["tune", "--config", "dir", "--out", "o"], "--config"),
     (["tune", "--config", "text.toml", "--out", "o"], "TOML"),
-    (["tune", "--config", "bin.toml", "--out", "o"], ""),
-    pytest.param(["tune", "--config", "bin.toml", "--out", "o"], "--config", marks=NAMES_FLAG_LATER),
+    (["tune", "--config", "bin.toml", "--out", "o"], "--config"),
 ]
 
 
@@ -316,7 +312,7 @@ ROBUSTNESS_OPTIONAL = ["study.scenario_file", "simulation.dt", "simulation.dtype
                        "factors.quantization", "factors.noise", "factors.u_max_F_l", "controllers.p.gains",
                        "controllers.p.estimator", "controllers.q.type", "run.max_memory_mb",
                        "metrics.residual_after", "criteria.max_final_error_x_m", "figures.cdf", "figures.heatmap"]
-TUNE_OPTIONAL = ["scenarios.swing_deg", "scenarios.friction", "simulation.continuous", "simulation.control_period",
+TUNE_OPTIONAL = ["scenarios.start_theta1_deg", "scenarios.kick_speed_deg_s", "scenarios.friction", "scenarios.mass", "simulation.continuous", "simulation.control_period",
                  "simulation.dtype", "controller.estimator", "controller.init_gains", "controller.gains",
                  "gains.free", "gains.frozen", "gains.upper", "cost.aggregate", "cost.weights",
                  "optimizer.learning_rate", "optimizer.schedule", "curriculum.stages", "evaluation.n"]

@@ -8,10 +8,10 @@ imports this package.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import shlex
 
+from cranejax.common import jsonio
 from cranejax.common.io import check_out_dir
 
 HELP = """Tune the gains of the adaptive output-feedback law by gradients through batched closed-loop
@@ -71,14 +71,13 @@ def load_run_config(args):
         if not (args.resume and os.path.isfile(stored)):
             raise _usage("--config is required (or --resume with an --out that holds a run)")
         try:
-            with open(stored, "rb") as fh:
-                return json.loads(fh.read().decode()), None
+            return jsonio.load(stored), None
         except (OSError, ValueError) as exc:
             raise _usage(f"--resume: {stored} cannot be read ({exc}); give --config") from None
     try:
         return cfgmod.load(args.config)
     except cfgmod.ConfigError as exc:
-        raise _usage(f"{args.config}: {exc}") from None
+        raise _usage(str(exc)) from None
 
 
 def run(args) -> int:

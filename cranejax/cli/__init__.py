@@ -37,6 +37,7 @@ import importlib
 import sys
 from importlib.metadata import entry_points
 
+
 BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
 
 

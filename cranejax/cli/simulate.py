@@ -5,15 +5,15 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import os
 
 import numpy as np
 
+from ..common import jsonio
 from ..common.io import check_out_dir, make_out_dir
+from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 
-DEG = math.pi / 180
 
 HELP = """Simulate the paper's experiment (default Exp. 1) with the proposed adaptive law, the LQR baseline,
 or both overlaid. Options override the preset. Writes to --out: trajectory.csv (one row per recorded
@@ -81,10 +81,6 @@ def _usage(msg):
 def _check_args(args, l_min=0.01, l_max=1.0):
     if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
         raise _usage(f"--mass must be a finite number > 0 kg, got {args.mass}")
-    for name in ("duration", "dt", "control_period", "record_every"):
-        v = getattr(args, name)
-        if v is not None and not (math.isfinite(v) and v > 0):
-            raise _usage(f"--{name.replace('_', '-')} must be a finite number > 0 s, got {v}")
     for name, vals in (("--target", args.target), ("--start", args.start)):
         if vals is None:
             continue
@@ -96,6 +92,8 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--start THETA1_DEG THETA2_DEG must lie in (-90, 90) deg, got {args.start[3:]}")
     if args.gains is not None and args.controller == "lqr":
         raise _usage("--gains applies to the proposed law; use --controller proposed or both")
+    if args.gains is not None and not args.gains.strip():
+        raise _usage("--gains: expected the path of a gains JSON file, got an empty string")
     for name in ("m_t", "J"):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
@@ -122,12 +120,34 @@ def _check_magnitudes(args):
                          f"{'' if args.x64 else ' (float32; --x64 allows 1.8e308)'}, got {v}")
 
 
-def _record_every(args):
-    if args.record_every is not None:
-        return args.record_every
-    period = args.dt if args.continuous else args.control_period
-    n = 0.01 / period
-    return 0.01 if abs(n - round(n)) < 1e-9 and round(n) >= 1 else period
+#: The flag that sets each ``TimeSettings`` field, for its error messages.
+TIME_FLAGS = {"dt": "--dt", "control_period": "--control-period", "continuous": "--continuous",
+              "duration": "--duration", "record_every": "--record-every"}
+
+
+def time_settings(args, default_duration):
+    """The run's ``TimeSettings`` (validated; errors name the flags), refused
+    when one run's recorded trajectory would exceed ``MEMORY_BUDGET``."""
+    from ..sim.timing import TimeSettings
+
+    time = TimeSettings(dt=args.dt, control_period=args.control_period, continuous=args.continuous,
+                        duration=default_duration if args.duration is None else args.duration,
+                        record_every=args.record_every, names=TIME_FLAGS)
+    time.check_memory(batch=1, itemsize=8 if args.x64 else 4)
+    return time
+
+
+def _load_gains(path):
+    import cranejax as cj
+
+    if path is None:
+        return cj.PAPER_GAINS
+    try:
+        return cj.Gains.load(path)
+    except OSError as exc:
+        raise _usage(f"--gains: cannot read {path}: {exc.strerror}") from None
+    except ValueError as exc:
+        raise _usage(f"--gains: {exc}") from None
 
 
 def _build(args):
@@ -143,20 +163,20 @@ def _build(args):
     overrides = {}
     if args.kick is not None:
         t_k, d1, d2 = args.kick
-        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * DEG, d2 * DEG))
+        overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * RAD_PER_DEG, d2 * RAD_PER_DEG))
     if args.u_max is not None:
         overrides["u_max"] = tuple(args.u_max)
     if args.sensor_resolution is not None:
         r = args.sensor_resolution
-        overrides["sensor_resolution"] = (r[0] * DEG, r[1], r[2], r[3] * DEG, r[4] * DEG)
+        overrides["sensor_resolution"] = (r[0] * RAD_PER_DEG, r[1], r[2], r[3] * RAD_PER_DEG, r[4] * RAD_PER_DEG)
     if args.mass is not None:
         overrides["m_c"] = args.mass
     if args.target is not None:
         th, x, l = args.target
-        overrides["target"] = (th * DEG, x, l)
+        overrides["target"] = (th * RAD_PER_DEG, x, l)
     if args.start is not None:
         th, x, l, t1, t2 = args.start
-        overrides["start"] = (th * DEG, x, l, t1 * DEG, t2 * DEG)
+        overrides["start"] = (th * RAD_PER_DEG, x, l, t1 * RAD_PER_DEG, t2 * RAD_PER_DEG)
     names = ["proposed", "lqr"] if args.controller == "both" else [args.controller]
     runs = {}
     for name in names:
@@ -165,16 +185,11 @@ def _build(args):
         except ValueError as exc:
             raise _usage(str(exc)) from None
         if name == "proposed":
-            try:
-                gains = cj.Gains.load(args.gains) if args.gains else cj.PAPER_GAINS
-            except (OSError, ValueError) as exc:
-                raise _usage(f"--gains {args.gains}: {exc}") from None
-            ctrl = cj.AdaptiveController(
-                gains=gains, estimator=args.estimator, filter_init=args.filter_init, mcp0=args.mcp0,
-                friction_feedforward=cj.PAPER_FRICTION if args.friction_feedforward else None,
-            )
+            ctrl = cj.build_controller("proposed", gains=_load_gains(args.gains), estimator=args.estimator,
+                                       filter_init=args.filter_init, mcp0=args.mcp0,
+                                       friction_feedforward=args.friction_feedforward)
         else:
-            ctrl = ex.make_controller("lqr", exp.target)
+            ctrl = cj.build_controller("lqr", design_target=exp.target)
         runs[name] = (ctrl, sc)
     return exp, runs
 
@@ -199,22 +214,27 @@ def write_csv(path, traj) -> None:
 
 
 def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
-    """metrics.json content for one run (SI units; *_deg duplicates in degrees)."""
+    """metrics.json content for one run (SI units; *_deg duplicates in degrees).
+    Values a failed run does not have (``cranejax.metrics.AFTER_FAILURE``) are
+    NaN, written as null; never-settled times are inf, written as "inf"
+    (``cranejax.common.jsonio``)."""
     import cranejax as cj
 
     m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after).items()}
     fe = m["final_error"]
     out = {
-        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] / DEG, "x_m": fe[1], "l_m": fe[2]},
-        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] / DEG,
+        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
+        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] * DEG_PER_RAD,
         f"residual_swing_after_{residual_after:g}s_rad": m["residual_swing"],
-        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] / DEG,
+        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] * DEG_PER_RAD,
         "settling_time_s": {"theta_s": m["settling_time"][0], "x": m["settling_time"][1], "l": m["settling_time"][2],
                             "swing": m["swing_settling_time"]},
         "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
         "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
-                  "final_swing_above_1deg": bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > DEG)},
+                  # None after a failure: the final state is the frozen last good one
+                  "final_swing_above_1deg": None if m["failed"] else
+                  bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
     }
     if isinstance(ctrl, cj.AdaptiveController) and ctrl.estimator == "paper" and sc.plant.friction is None:
         try:
@@ -224,8 +244,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
             out["predicted_rest_point"] = {"error": str(exc)}
     if isinstance(ctrl, cj.LQRController):
         out["lqr_gains"] = {"ours": np.asarray(ctrl.k).tolist(), "paper": cj.PAPER_LQR_GAINS.tolist()}
-    # inf is not JSON: write null
-    return json.loads(json.dumps(out).replace("Infinity", "null").replace("NaN", "null"))
+    return out
 
 
 def run(args) -> int:
@@ -240,10 +259,11 @@ def run(args) -> int:
 
     import cranejax as cj
 
+    from ..experiments import get_experiment
+
+    time = time_settings(args, get_experiment(args.experiment).duration)
     exp, runs = _build(args)
-    duration = args.duration if args.duration is not None else exp.duration
-    settings = dict(duration=duration, dt=args.dt, control_period=args.control_period, continuous=args.continuous,
-                    record_every=_record_every(args), dtype=jnp.float64 if args.x64 else jnp.float32)
+    settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():
         try:
@@ -254,17 +274,19 @@ def run(args) -> int:
         make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
-        flags = metrics[name]["flags"]
-        status = f"FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']})" if flags["failed"] else "ok"
-        print(f"{name}: {status}; final errors θs {metrics[name]['final_error']['theta_s_deg']:.3g}°, "
-              f"x {metrics[name]['final_error']['x_m']:.3g} m, l {metrics[name]['final_error']['l_m']:.3g} m; "
-              f"peak swing {metrics[name]['peak_swing_deg']:.3g}°; m̂c {metrics[name]['final_m_hat_kg']:.3g} kg")
+        m, flags = metrics[name], metrics[name]["flags"]
+        if flags["failed"]:
+            print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "
+                  f"peak swing {m['peak_swing_deg']:.3g}° up to then")
+        else:
+            print(f"{name}: ok; final errors θs {m['final_error']['theta_s_deg']:.3g}°, x {m['final_error']['x_m']:.3g} m, "
+                  f"l {m['final_error']['l_m']:.3g} m; peak swing {m['peak_swing_deg']:.3g}°; "
+                  f"m̂c {m['final_m_hat_kg']:.3g} kg")
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
     body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
                                 "x64": args.x64, "experiment": args.experiment, "controller": args.controller,
                                 "friction": args.friction, "estimator": args.estimator})
-    with open(os.path.join(args.out, "metrics.json"), "w") as fh:
-        json.dump(body, fh, indent=2)
+    jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
         from .. import plots
 

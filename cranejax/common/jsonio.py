@@ -24,6 +24,8 @@ import os
 
 import numpy as np
 
+from .io import atomic_write_bytes
+
 INF, NEG_INF = "inf", "-inf"
 
 
@@ -94,11 +96,7 @@ def load(path):
 
 def write(path, obj, indent=2, default=None) -> None:
     """Write ``obj`` as strict JSON (and a final newline) to ``path``,
-    creating its folder; atomic (temporary file, then rename)."""
+    creating its folder; atomic (``cranejax.common.io.atomic_write_bytes``)."""
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    tmp = f"{path}.tmp{os.getpid()}"
-    with open(tmp, "w") as fh:
-        fh.write(dumps(obj, indent=indent, default=default) + "\n")
-    os.replace(tmp, path)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    atomic_write_bytes(path, (dumps(obj, indent=indent, default=default) + "\n").encode())

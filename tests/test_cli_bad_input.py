@@ -170,8 +170,7 @@ CASES = [
     (["simulate", "--dt", "-inf"], "--dt"),
     (S + ["--control-period", "0.0055"], "control-period"),
     (S + ["--record-every", "0.003"], "record-every"),
-    pytest.param(S + ["--control-period", "1e-320"], "control-period", marks=pytest.mark.xfail(
-        reason="the default record interval (0.01 s / period) overflows to inf: OverflowError", strict=False)),
+    (S + ["--control-period", "1e-320"], "control-period"),  # 0.01 s / period overflowed (found by (b))
     (["simulate", "--mass", "-1"], "--mass"),
     (["simulate", "--mass", "nan"], "--mass"),
     (S + ["--mass", "1e39"], "--mass"),

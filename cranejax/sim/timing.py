@@ -50,8 +50,12 @@ FIELDS = ("dt", "control_period", "continuous", "duration", "record_every")
 
 
 def whole_multiple(value: float, unit: float) -> int | None:
-    """k when ``value = k·unit`` for a whole k >= 1 (to 1e-9 relative), else None."""
-    k = round(value / unit)
+    """k when ``value = k·unit`` for a whole k >= 1 (to 1e-9 relative), else None
+    (also when value / unit overflows, e.g. a unit of 1e-320 s)."""
+    ratio = value / unit
+    if not math.isfinite(ratio):
+        return None
+    k = round(ratio)
     if k < 1 or abs(k * unit - value) > 1e-9 * max(1.0, abs(value)):
         return None
     return k

@@ -1,27 +1,34 @@
-"""Speed of the cranejax core, measured against its own pre-optimisation version.
+"""Speed of the cranejax core, optionally against an earlier revision of it.
 
-    python benchmarks/core_speed.py --out DIR [--quick]
+    python benchmarks/core_speed.py --out DIR [--quick] [--baseline-rev REV]
 
 writes ``DIR/core_speed.json`` and prints a summary.  Everything is measured in
 one run, on this machine, so that the ratios are meaningful even when other
 jobs load it (the load average is recorded before and after):
 
 - forward throughput, float32, Exp. 1 scenarios (cargo masses spread over
-  0.5–2 kg), for B = 1, 64, 1024, 4096, 16384: ``cranejax.simulate`` ("new")
-  and the frozen copy of the core before the performance work
-  (``benchmarks/_baseline_core.py``, "baseline"), the two interleaved repeat by
-  repeat; median and best of the repeats, compilation excluded and reported
+  0.5–2 kg), for B = 1, 64, 1024, 4096, 16384: ``cranejax.simulate`` ("new");
+  median and best of the repeats, compilation excluded and reported
   separately.  One scenario-step = one 1 ms plant RK4 step of one scenario in
   closed loop (controller every 5 ms, zero-order hold), records every 10 ms;
 - gradient / forward time of a batched objective (mean squared swing plus
   cable-length error over the recorded samples, w.r.t. all 18 gains) at
-  B = 1024 over a short horizon, with the compiled programs' temporary memory;
+  B = 512 and 1024 over a short horizon, with the compiled programs'
+  temporary memory;
 - first-call time of a 30 s single-scenario ``simulate`` in a fresh process
   (import excluded), and the steady-state time of the same call;
 - 1 vs 2 host devices (``XLA_FLAGS=--xla_force_host_platform_device_count``),
   each in its own subprocess, same batch and duration;
 - flops per scenario-step and the fraction of the machine's ceiling (see
   ``flop_counts``).
+
+``--baseline-rev REV`` (a git revision of this repository, e.g. ``3088e87``,
+the core before the performance work of issue 4) also times that revision's
+``cranejax.simulate`` ("baseline"): it is checked out with ``git worktree
+add`` into a temporary folder and run in subprocesses with that tree on
+``PYTHONPATH``, right after the current core's timings (forward, gradient at
+the largest batch, first call); the worktree is removed at the end.  Without
+it the JSON has no baseline rows.
 
 ``--quick`` shrinks every size so the script finishes in well under a minute
 (used by the smoke test); its numbers are not meaningful.
@@ -35,8 +42,10 @@ import math
 import os
 import platform
 import re
+import shutil
 import subprocess
 import sys
+import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -48,10 +57,9 @@ FULL = dict(
     batches=(1, 64, 1024, 4096, 16384),
     durations={1: 10.0, 64: 2.0, 1024: 1.0, 4096: 0.5, 16384: 0.25},
     repeats=5,
-    grad_batches=(512, 1024),  # the baseline at the last only
+    grad_batches=(512, 1024),  # a baseline at the last only
     grad_duration=0.5,
     grad_repeats=5,
-    grad_impls=("new", "baseline"),
     devices_batch=4096,
     devices_duration=0.5,
     compile_duration=30.0,
@@ -64,7 +72,6 @@ QUICK = dict(
     grad_batches=(32,),
     grad_duration=0.05,
     grad_repeats=2,
-    grad_impls=("new",),
     devices_batch=128,
     devices_duration=0.05,
     compile_duration=0.5,
@@ -75,11 +82,31 @@ QUICK = dict(
 # ---------------------------------------------------------------- helpers
 
 
-def _impls():
-    import cranejax as cj
-    from benchmarks import _baseline_core as baseline
+#: Which core this process times: "new" (this tree), or "baseline" in a
+#: worker started with ``--baseline-rev``'s tree first on ``sys.path``.
+IMPL = "new"
 
-    return {"new": cj.simulate, "baseline": baseline.simulate}
+
+def _simulate():
+    import cranejax as cj
+
+    return cj.simulate
+
+
+def baseline_tree(rev: str, parent: str) -> str:
+    """Check out revision ``rev`` of this repository into ``parent``/tree
+    (``git worktree add --detach``); returns that folder."""
+    path = os.path.join(parent, "tree")
+    res = subprocess.run(["git", "-C", ROOT, "worktree", "add", "--detach", path, rev], capture_output=True, text=True)
+    if res.returncode != 0:
+        why = (res.stderr.strip().splitlines() or ["git worktree add failed"])[-1]
+        print(f"core_speed.py: error: --baseline-rev {rev}: not a revision of this repository ({why})", file=sys.stderr)
+        raise SystemExit(2)
+    return path
+
+
+def remove_tree(path: str) -> None:
+    subprocess.run(["git", "-C", ROOT, "worktree", "remove", "--force", path], capture_output=True, text=True)
 
 
 def _batch(n):
@@ -157,38 +184,45 @@ def machine_info() -> dict:
 # ---------------------------------------------------------------- forward
 
 
-def forward(cfg) -> list:
-    """Throughput of new vs baseline for each batch size, interleaved."""
+def forward_rows(cfg) -> list:
+    """Throughput of this process's core (``IMPL``) for each batch size."""
     import cranejax as cj
 
-    impls = _impls()
+    sim = _simulate()
     ctrl = cj.AdaptiveController()
     rows = []
     for B in cfg["batches"]:
         dur = cfg["durations"][B]
         batch = _batch(B)
         steps = B * round(dur / DT)
-        first = {}
-        for name, sim in impls.items():
+        t0 = time.perf_counter()
+        _block(sim(ctrl, batch, duration=dur).q)
+        first = time.perf_counter() - t0
+        times = []
+        for _ in range(cfg["repeats"]):
             t0 = time.perf_counter()
             _block(sim(ctrl, batch, duration=dur).q)
-            first[name] = time.perf_counter() - t0
-        times = {name: [] for name in impls}
-        for _ in range(cfg["repeats"]):
-            for name, sim in impls.items():
-                t0 = time.perf_counter()
-                _block(sim(ctrl, batch, duration=dur).q)
-                times[name].append(time.perf_counter() - t0)
-        for name in impls:
-            st = _stats(times[name], steps)
-            rows.append({
-                "impl": name, "dtype": "float32", "batch": B, "duration_s": dur, "steps": steps,
-                "first_call_s": first[name], "compile_s_est": max(first[name] - st["median_s"], 0.0), **st,
-            })
-        new, base = (next(r for r in rows[-2:] if r["impl"] == k) for k in ("new", "baseline"))
-        print(f"  B={B:6d}: new {new['median_steps_per_s']:.3g} steps/s (best {new['max_steps_per_s']:.3g}), "
-              f"baseline {base['median_steps_per_s']:.3g}; ×{new['median_steps_per_s'] / base['median_steps_per_s']:.1f}"
-              f"  (first calls {new['first_call_s']:.1f} s / {base['first_call_s']:.1f} s)", flush=True)
+            times.append(time.perf_counter() - t0)
+        st = _stats(times, steps)
+        rows.append({
+            "impl": IMPL, "dtype": "float32", "batch": B, "duration_s": dur, "steps": steps,
+            "first_call_s": first, "compile_s_est": max(first - st["median_s"], 0.0), **st,
+        })
+        print(f"  B={B:6d}: {IMPL} {st['median_steps_per_s']:.3g} steps/s (best {st['max_steps_per_s']:.3g}); "
+              f"first call {first:.1f} s", flush=True)
+    return rows
+
+
+def forward(cfg, quick, tree=None) -> list:
+    """Forward throughput of the current core, then of the baseline tree (if any)."""
+    rows = forward_rows(cfg)
+    if tree:
+        base = _spawn({"kind": "forward", "quick": quick, "tree": tree})
+        for b in base:
+            n = next(r for r in rows if r["batch"] == b["batch"])
+            print(f"  B={b['batch']:6d}: baseline {b['median_steps_per_s']:.3g} steps/s; "
+                  f"new ×{n['median_steps_per_s'] / b['median_steps_per_s']:.1f}", flush=True)
+        rows += base
     return rows
 
 
@@ -223,10 +257,18 @@ def _time_alternating(f, g, x, repeats):
     return first_f, first_g, tf, tg
 
 
-def gradient(cfg) -> list:
+def gradient(cfg, quick, tree=None) -> list:
     """Gradient / forward time of a batched objective for each of
-    ``grad_batches`` (the baseline core at the largest only), forward and
-    gradient alternated."""
+    ``grad_batches`` (the baseline tree, if any, at the largest only)."""
+    out = gradient_rows(cfg, cfg["grad_batches"])
+    if tree:
+        out += _spawn({"kind": "gradient", "quick": quick, "tree": tree, "batches": cfg["grad_batches"][-1:]})
+    return out
+
+
+def gradient_rows(cfg, batches) -> list:
+    """Gradient / forward time of this process's core for each of ``batches``,
+    forward and gradient alternated."""
     import jax
     import jax.numpy as jnp
 
@@ -235,9 +277,9 @@ def gradient(cfg) -> list:
     dur = cfg["grad_duration"]
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     out = []
-    runs = [(B, "new") for B in cfg["grad_batches"][:-1]] + [(cfg["grad_batches"][-1], n) for n in cfg["grad_impls"]]
-    for B, name in runs:
-        sim, batch = _impls()[name], _batch(B)
+    name = IMPL
+    for B in batches:
+        sim, batch = _simulate(), _batch(B)
 
         f, g = _objective(sim, batch, dur)
         cf, cg, tf, tg = _time_alternating(f, g, gains, cfg["grad_repeats"])
@@ -265,19 +307,19 @@ def gradient(cfg) -> list:
 # ---------------------------------------------------------------- subprocess workers
 
 
-def _worker_compile(impl, duration):
+def _worker_compile(duration):
     """First call of a single-scenario run in this fresh process."""
     t0 = time.perf_counter()
     import cranejax as cj  # noqa: F401
 
-    sim = _impls()[impl]
+    sim = _simulate()
     t_import = time.perf_counter() - t0
     sc, ctrl = cj.scenario(), cj.AdaptiveController()
     t0 = time.perf_counter(); _block(sim(ctrl, sc, duration=duration).q); first = time.perf_counter() - t0
     runs = []
     for _ in range(3):
         t0 = time.perf_counter(); _block(sim(ctrl, sc, duration=duration).q); runs.append(time.perf_counter() - t0)
-    return {"impl": impl, "duration_s": duration, "import_s": t_import, "first_call_s": first,
+    return {"impl": IMPL, "duration_s": duration, "import_s": t_import, "first_call_s": first,
             "steady_call_s": min(runs), "compile_s_est": first - min(runs)}
 
 
@@ -308,17 +350,17 @@ def _spawn(args, env_extra=None):
     env = dict(os.environ)
     env.pop("XLA_FLAGS", None)
     env.update(env_extra or {})
-    env.setdefault("PYTHONPATH", ROOT)
+    env["PYTHONPATH"] = args.get("tree") or env.get("PYTHONPATH") or ROOT
     res = subprocess.run([sys.executable, os.path.abspath(__file__), "--worker", json.dumps(args)],
                          capture_output=True, text=True, env=env, cwd=ROOT)
-    lines = [l for l in res.stdout.splitlines() if l.startswith("{")]
+    lines = [l for l in res.stdout.splitlines() if l.startswith(("{", "["))]
     if res.returncode != 0 or not lines:
         raise RuntimeError(f"worker {args} failed:\n{res.stdout}\n{res.stderr}")
     return json.loads(lines[-1])
 
 
-def compile_times(cfg) -> list:
-    out = [_spawn({"kind": "compile", "impl": impl, "duration": cfg["compile_duration"]}) for impl in ("new", "baseline")]
+def compile_times(cfg, tree=None) -> list:
+    out = [_spawn({"kind": "compile", "duration": cfg["compile_duration"], "tree": t}) for t in [None] + [tree] * bool(tree)]
     for r in out:
         print(f"  {r['impl']}: first call of a {r['duration_s']:g} s single run {r['first_call_s']:.1f} s "
               f"(≈{r['compile_s_est']:.1f} s compile), steady {r['steady_call_s'] * 1e3:.0f} ms", flush=True)
@@ -410,29 +452,24 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
     import jax.numpy as jnp
 
     import cranejax as cj
-    from benchmarks import _baseline_core as baseline
-    from cranejax.sim import fusion as _fusion
-    from cranejax.sim import rollout as S
-    from cranejax.plant.dynamics import _rows
-    from cranejax.sim.integrate import plant_step_rows
+    from cranejax import internal as S
+    from cranejax.internal import plant_step_rows, rows
 
     B = cfg["flops_batch"]
-    sc = S._cast(_batch(B), jnp.float32)
-    ctrl = S._cast(cj.AdaptiveController(), jnp.float32)
-    sc_t = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1), sc)
-    ctrl_t = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (B,)), ctrl)
+    sc = S.cast(_batch(B), jnp.float32)
+    ctrl = S.cast(cj.AdaptiveController(), jnp.float32)
+    ctrl_t, sc_t = S.batch_minor(ctrl, sc)
     feats = S.features_of(sc, B)
-    token = _fusion.runtime_token if feats.barriers else (lambda: None)
+    token = S.fusion.runtime_token if feats.barriers else (lambda: None)
     cfg1 = S.make_config(duration=DT, dt=DT, control_period=DT, record_every=DT)
-    state0, why0, ft0 = jax.vmap(S._init_one, in_axes=(-1, -1), out_axes=-1)(ctrl_t, sc_t)
+    state0 = S.over_batch(S.init_state, S.Loop(ctrl_t, sc_t, None, cfg1, feats), out_axes=S.STATE_AXES)
 
     def plant(p, q, dq, u):
         return jax.vmap(lambda p_, q_, dq_, u_: tuple(map(jnp.stack, plant_step_rows(
-            p_, _rows(q_, 5), _rows(dq_, 5), _rows(u_, 3), DT, token()))), in_axes=-1, out_axes=-1)(p, q, dq, u)
+            p_, rows(q_, 5), rows(dq_, 5), rows(u_, 3), DT, token()))), in_axes=-1, out_axes=-1)(p, q, dq, u)
 
-    def tick(c, s, st, why, ft):
-        return jax.vmap(lambda c_, s_, st_, w_, ft_: S._tick_one(c_, s_, st_, jnp.int32(0), w_, ft_, token(), cfg1, feats),
-                        in_axes=(-1, -1, -1, -1, -1), out_axes=-1)(c, s, st, why, ft)
+    def tick(c, s, st):
+        return S.over_batch(S.period, S.Loop(c, s, token(), cfg1, feats), st, out_axes=S.STATE_AXES)
 
     def cost(fn, *args):
         c = jax.jit(fn).lower(*args).compile().cost_analysis()
@@ -440,25 +477,21 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
         return float(c.get("flops", 0.0)) / B, float(c.get("transcendentals", 0.0)) / B
 
     u0 = jnp.zeros((3, B), jnp.float32)
-    step_f, step_t = cost(plant, sc_t.plant, state0[0], state0[1], u0)
-    tick_f, tick_t = cost(tick, ctrl_t, sc_t, state0, why0, ft0)
+    step_f, step_t = cost(plant, sc_t.plant, state0.q, state0.dq, u0)
+    tick_f, tick_t = cost(tick, ctrl_t, sc_t, state0)
     n_sub = 5
     executed = step_f + (tick_f - step_f) / n_sub
     executed_t = step_t + (tick_t - step_t) / n_sub
 
-    # the baseline's plant step, batch-first as it ran
-    p_b = sc.plant
-    base_step_f, base_step_t = cost(jax.vmap(lambda p_, q_, dq_, u_: baseline.plant_step(p_, q_, dq_, u_, DT)),
-                                    p_b, sc.q0, sc.dq0, jnp.zeros((B, 3), jnp.float32))
-
     # intrinsic: jaxpr of one scenario (unbatched), no barriers
     one = jax.tree.map(lambda x: x[..., 0], sc_t)
     c1 = jax.tree.map(lambda x: x[..., 0], ctrl_t)
-    st1, why1, ft1 = jax.tree.map(lambda x: x[..., 0], (state0, why0, ft0))
+    st1 = jax.tree.map(lambda x: x[..., 0], state0.replace(k=None))
+    st1 = st1.replace(k=state0.k)
     feats0 = feats._replace(barriers=False)
-    jp_step = jax.make_jaxpr(lambda p_, q_, dq_, u_: plant_step_rows(p_, _rows(q_, 5), _rows(dq_, 5), _rows(u_, 3), DT))(
-        one.plant, st1[0], st1[1], jnp.zeros(3, jnp.float32))
-    jp_tick = jax.make_jaxpr(lambda: S._tick_one(c1, one, st1, jnp.int32(0), why1, ft1, None, cfg1, feats0))()
+    jp_step = jax.make_jaxpr(lambda p_, q_, dq_, u_: plant_step_rows(p_, rows(q_, 5), rows(dq_, 5), rows(u_, 3), DT))(
+        one.plant, st1.q, st1.dq, jnp.zeros(3, jnp.float32))
+    jp_tick = jax.make_jaxpr(lambda: S.period(S.Loop(c1, one, None, cfg1, feats0), st1))()
     i_step, i_step_t = _jaxpr_counts(jp_step.jaxpr)
     i_tick, i_tick_t = _jaxpr_counts(jp_tick.jaxpr)
     intrinsic = i_step + (i_tick - i_step) / n_sub
@@ -476,8 +509,6 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
         "executed_flops_per_step": executed,
         "executed_transcendentals_per_step": executed_t,
         "executed_plant_step_flops": step_f,
-        "baseline_executed_plant_step_flops": base_step_f,
-        "baseline_executed_plant_step_transcendentals": base_step_t,
         "intrinsic_flops_per_step": intrinsic,
         "intrinsic_transcendentals_per_step": intrinsic_t,
         "flops_batch": B,
@@ -492,7 +523,7 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
         "how": flop_counts.__doc__.strip(),
     }
     print(f"  executed {executed:.0f} flops + {executed_t:.1f} transcendentals per scenario-step "
-          f"(baseline plant step alone: {base_step_f:.0f} + {base_step_t:.0f}); intrinsic {intrinsic:.0f} + {intrinsic_t:.1f}", flush=True)
+          f"(plant step alone: {step_f:.0f} + {step_t:.0f}); intrinsic {intrinsic:.0f} + {intrinsic_t:.1f}", flush=True)
     if peak:
         print(f"  peak {peak / 1e9:.0f} GFLOP/s float32 ({machine['cores']} cores) → ceiling {peak / executed:.3g} steps/s "
               f"at the executed count; best new {best_all:.3g} steps/s = {100 * out['fraction_of_peak_executed']:.1f} % of peak "
@@ -509,35 +540,62 @@ def main(argv=None):
     ap.add_argument("--out", help="output folder (core_speed.json)")
     ap.add_argument("--quick", action="store_true", help="tiny sizes: a smoke run, not a measurement")
     ap.add_argument("--skip", default="", help="comma list of sections to skip: forward,gradient,compile,devices,flops")
+    ap.add_argument("--baseline-rev", metavar="REV",
+                    help="also time this git revision's core (checked out with git worktree add into a temp dir)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
-        w = json.loads(args.worker)
-        res = _worker_compile(w["impl"], w["duration"]) if w["kind"] == "compile" else \
-            _worker_devices(w["batch"], w["duration"], w["repeats"])
-        print(json.dumps(res))
+        print(json.dumps(_worker(json.loads(args.worker))))
         return 0
     if not args.out:
         ap.error("--out is required")
     os.makedirs(args.out, exist_ok=True)
     cfg = QUICK if args.quick else FULL
+    tmp = tempfile.mkdtemp(prefix="core_speed_baseline_") if args.baseline_rev else None
+    try:
+        tree = baseline_tree(args.baseline_rev, tmp) if tmp else None
+        return _run(args, cfg, argv, tree)
+    finally:
+        if tmp:
+            remove_tree(os.path.join(tmp, "tree"))
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _worker(w: dict):
+    """One measurement in this fresh process: ``w["kind"]`` with its sizes;
+    with ``w["tree"]``, of the core in that folder (the baseline)."""
+    global IMPL
+    if w.get("tree"):
+        sys.path.insert(0, w["tree"])
+        IMPL = "baseline"
+    cfg = QUICK if w.get("quick") else FULL
+    if w["kind"] == "compile":
+        return _worker_compile(w["duration"])
+    if w["kind"] == "forward":
+        return forward_rows(cfg)
+    if w["kind"] == "gradient":
+        return gradient_rows(cfg, w["batches"])
+    return _worker_devices(w["batch"], w["duration"], w["repeats"])
+
+
+def _run(args, cfg, argv, tree) -> int:
     skip = set(filter(None, args.skip.split(",")))
     machine = machine_info()
     result = {"command": " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
-              "quick": args.quick, "machine": machine, "loadavg_start": os.getloadavg(), "config": {
+              "quick": args.quick, "baseline_rev": args.baseline_rev, "machine": machine, "loadavg_start": os.getloadavg(), "config": {
                   k: (v if not isinstance(v, dict) else {str(a): b for a, b in v.items()}) for k, v in cfg.items()}}
     print(f"{machine['cpu']}, {machine['cores']} cores at {machine['clock_mhz']} MHz, "
           f"load {result['loadavg_start'][0]:.1f}; jax {machine['jax']}, devices {machine['devices']}", flush=True)
     t0 = time.perf_counter()
     if "forward" not in skip:
         print("forward throughput (float32, steps/s; median of repeats):", flush=True)
-        result["forward"] = forward(cfg)
+        result["forward"] = forward(cfg, args.quick, tree)
     if "gradient" not in skip:
         print(f"gradient vs forward (B={cfg['grad_batches']}, {cfg['grad_duration']} s):", flush=True)
-        result["gradient"] = gradient(cfg)
+        result["gradient"] = gradient(cfg, args.quick, tree)
     if "compile" not in skip:
         print("first call, single scenario (fresh process):", flush=True)
-        result["compile"] = compile_times(cfg)
+        result["compile"] = compile_times(cfg, tree)
     if "devices" not in skip:
         print("1 vs 2 host devices (fresh processes):", flush=True)
         result["devices"] = devices(cfg)

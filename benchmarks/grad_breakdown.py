@@ -21,8 +21,8 @@ repeat, in this one process, so that machine load hits them alike:
   residual stores.
 
 The parts add up to G by construction.  The two trivial variants give wrong
-gradients on purpose (they are timing probes, patched in for their trace only:
-``cranejax.sim.integrate._smooth_step`` is swapped and restored).  Timings on a
+gradients on purpose (they are timing probes, traced inside
+``cranejax.internal.swapped_adjoint`` only).  Timings on a
 shared machine move by ±20 %; ``PJRT_NPROC=1`` (XLA:CPU's thread pool cut to
 one thread) makes them steadier.  Compare numbers from the same run only.
 
@@ -43,21 +43,14 @@ if ROOT not in sys.path:
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 
 
-def _trivial_step(read_residuals: bool):
-    """A stand-in for ``_integrate._smooth_step``: the same forward (and the
-    same residuals), and a trivial backward rule."""
-    from functools import partial
-
+def _trivial_adjoint(read_residuals: bool):
+    """A backward rule for ``cranejax.internal.swapped_adjoint``: cotangents
+    q̄ ← q̄', dq̄ ← dq̄' + h q̄', ū ← h dq̄', reading every residual the real
+    adjoint reads (or none)."""
     import jax
     import jax.numpy as jnp
 
-    from cranejax.sim import integrate as I
-
-    original = I._smooth_step  # captured: the module attribute is swapped while tracing
-
-    @partial(jax.custom_vjp, nondiff_argnums=(5,))
-    def step(params, q, dq, u, token, h):
-        return original(params, q, dq, u, token, h)
+    from cranejax.internal import sum_to
 
     def bwd(h, res, g):
         params, q, dq, u, token, T1, cores = res
@@ -65,38 +58,35 @@ def _trivial_step(read_residuals: bool):
         # 0·(sum of the residuals) keeps them alive without changing a value
         # XLA could fold away (0·x is not 0 for x = inf or nan)
         keep = 0.0 * (sum(sum(c) for c in cores) + sum(T1)) if read_residuals else 0.0
-        G_q = tuple(I._sum_to(a + keep, qi) for a, qi in zip(gq, q))
-        G_dq = tuple(I._sum_to(b + h * a + keep, vi) for a, b, vi in zip(gq, gdq, dq))
-        G_u = tuple(I._sum_to(h * gdq[i] + keep, ui) for i, ui in enumerate(u))
+        G_q = tuple(sum_to(a + keep, qi) for a, qi in zip(gq, q))
+        G_dq = tuple(sum_to(b + h * a + keep, vi) for a, b, vi in zip(gq, gdq, dq))
+        G_u = tuple(sum_to(h * gdq[i] + keep, ui) for i, ui in enumerate(u))
         return jax.tree.map(jnp.zeros_like, params), G_q, G_dq, G_u, None
 
-    step.defvjp(I._smooth_step_fwd, bwd)
-    return step
+    return bwd
 
 
 def measure(batch: int, duration: float, repeats: int) -> dict:
+    import contextlib
+
     import jax
     import jax.numpy as jnp
 
     import cranejax as cj
     from benchmarks.core_speed import _batch, _objective
-    from cranejax.sim import integrate as _integrate
+    from cranejax.internal import swapped_adjoint
 
     sc = _batch(batch)
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     programs = {}
-    original = _integrate._smooth_step
-    for name, step in (("gradient", None), ("no_adjoint", _trivial_step(True)), ("no_residuals", _trivial_step(False))):
-        jax.clear_caches()  # retrace the simulator with this variant's plant step
-        _integrate._smooth_step = step or original
-        try:
+    variants = (("gradient", None), ("no_adjoint", _trivial_adjoint(True)), ("no_residuals", _trivial_adjoint(False)))
+    for name, bwd in variants:
+        # the simulator is traced anew with this variant's plant adjoint (the block clears JAX's caches)
+        with swapped_adjoint(bwd) if bwd else contextlib.nullcontext():
             f, g = _objective(cj.simulate, sc, duration)
             if name == "gradient":
                 programs["forward"] = f.lower(gains).compile()
             programs[name] = g.lower(gains).compile()
-        finally:
-            _integrate._smooth_step = original
-    jax.clear_caches()
     times = {name: [] for name in programs}
     outputs = {name: jax.block_until_ready(p(gains)) for name, p in programs.items()}
     # a probe that left the gradient unchanged was not patched in: its timing would be the gradient's

@@ -121,12 +121,12 @@ def measure(batch: int, duration: float) -> dict:
 
     import cranejax as cj
     from benchmarks.core_speed import DT, _batch, _objective
-    from cranejax.sim import sharding as _sharding
+    from cranejax.internal import sharding
 
     sc = _batch(batch)
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     f, g = _objective(cj.simulate, sc, duration)
-    tiles = max(1, -(-batch // (_sharding.tile_size(batch) or batch)))
+    tiles = max(1, -(-batch // (sharding.tile_size(batch) or batch)))
     per = round(duration / DT) * tiles  # plant steps executed per scenario-element
     fo, fk = executed(f.lower(gains).compile().as_text())
     go, gk = executed(g.lower(gains).compile().as_text())

@@ -6,6 +6,7 @@ Public API (see README.md)::
 
     CraneParams, Friction, PAPER_FRICTION          plant parameters
     mass_matrix, bias_forces, forward_dynamics     closed-form equations of motion
+    Controller, Measurement                        the controller interface (a Protocol)
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
     Scenario, scenario, stack_scenarios            what to simulate
@@ -26,7 +27,7 @@ from .plant.lagrangian import (
     lagrangian_forward_dynamics,
 )
 from .control.gains import Gains, PAPER_GAINS
-from .control.base import Measurement
+from .control.base import Controller, Measurement
 from .control.adaptive import AdaptiveController, AdaptiveState
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
@@ -40,7 +41,7 @@ __all__ = [
     "mass_matrix", "bias_forces", "forward_dynamics",
     "kinetic_energy", "potential_energy", "total_energy", "cargo_position",
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
-    "Gains", "PAPER_GAINS", "Measurement", "AdaptiveController", "AdaptiveState",
+    "Gains", "PAPER_GAINS", "Controller", "Measurement", "AdaptiveController", "AdaptiveState",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",

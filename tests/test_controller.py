@@ -9,7 +9,7 @@ import pytest
 
 import cranejax as cj
 from cranejax.control.barrier import barrier_force, barrier_potential
-from cranejax.sim.rollout import _measure
+from cranejax.internal import measurement as _measure
 
 pytestmark = pytest.mark.usefixtures("strict_promotion")
 TARGET = jnp.array([math.pi / 4, 0.5, 0.5])
@@ -76,9 +76,12 @@ def test_filter_realisation_matches_second_order_form():
     st = cj.AdaptiveState(qv=jnp.array([0.1, 0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(0.0), l0=jnp.asarray(0.3))
     meas = cj.Measurement(q)
     d = ctrl.rates(st, meas, TARGET)
-    dqv = d.qv
-    # q̈_v = (ξ̇ − φ q̇_v)/m_v
-    ddqv = (d.xi - g.phi * dqv) / g.mv
+    # q̇_v from the state by eq. (6), independently of ``rates``
+    dqv = (st.xi - g.phi * st.qv) / g.mv
+    np.testing.assert_allclose(d.qv, dqv, rtol=1e-12)
+    # q̈_v of the realisation, (ξ̇ − φ q̇_v)/m_v with both rates from ``rates``,
+    # against eq. (5) with the q̇_v above
+    ddqv = (d.xi - g.phi * d.qv) / g.mv
     rhs = (-g.kv1 * (st.qv - q[:3]) + g.kv2 * (TARGET - st.qv) - g.phi * dqv) / g.mv
     np.testing.assert_allclose(ddqv, rhs, rtol=1e-12)
     assert float(d.I) == pytest.approx(float(q[2] - TARGET[2]))
@@ -122,3 +125,49 @@ def test_gains_json_round_trip(tmp_path):
         cj.Gains.from_dict({"kq": [1, 2, 3]})
     with pytest.raises(ValueError, match="list of 3"):
         cj.Gains.from_dict({"kp": [1, 2]})
+
+
+def test_controllers_satisfy_the_protocol():
+    """The adaptive law and the LQR are ``cj.Controller``s; an object missing
+    a method or ``reads_velocity`` is not; and a law written against the
+    protocol alone (a PD law on positions) runs in ``simulate``."""
+    from cranejax.common.pytree import pytree_dataclass
+
+    assert isinstance(cj.AdaptiveController(), cj.Controller)
+    assert isinstance(cj.LQRController.design(), cj.Controller)
+
+    @pytree_dataclass
+    class PD:
+        kp: jnp.ndarray = 20.0
+        reads_velocity = False
+
+        def init(self, q0, target):
+            return q0[:3]  # the previous sample, for a backward difference
+
+        def rates(self, state, meas, target):
+            return jnp.zeros_like(state)
+
+        def force(self, state, meas, target):
+            return -self.kp * (meas.q[:3] - target) + jnp.array([0.0, 0.0, -9.8])
+
+        def mass_estimate(self, state, meas, target):
+            return jnp.asarray(1.0, meas.q.dtype)
+
+    class NoRates:
+        reads_velocity = False
+
+        def init(self, q0, target): ...
+        def force(self, state, meas, target): ...
+        def mass_estimate(self, state, meas, target): ...
+
+    class NoFlag:
+        def init(self, q0, target): ...
+        def force(self, state, meas, target): ...
+        def rates(self, state, meas, target): ...
+        def mass_estimate(self, state, meas, target): ...
+
+    assert isinstance(PD(), cj.Controller)
+    assert not isinstance(NoRates(), cj.Controller) and not isinstance(NoFlag(), cj.Controller)
+    tr = cj.simulate(PD(), cj.scenario(), duration=0.2, dtype=jnp.float64)
+    assert tr.u.shape == (21, 3) and np.isfinite(np.asarray(tr.q)).all()
+    np.testing.assert_allclose(tr.m_hat, 1.0)

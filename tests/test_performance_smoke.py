@@ -20,9 +20,9 @@ import numpy as np
 import pytest
 
 import cranejax as cj
-from cranejax.sim import fusion as _fusion
-from cranejax.plant.dynamics import _rows, _trig, accelerations, accelerations_vjp
-from cranejax.sim.integrate import _rotate, _smooth_step, friction_step, rk4
+from cranejax import internal
+from cranejax.internal import accelerations, accelerations_vjp, friction_step, fusion, rk4
+from cranejax.internal import rotate as _rotate, smooth_step as _smooth_step, trig as _trig
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 F64 = jnp.float64
@@ -61,7 +61,7 @@ def test_step_adjoint_equals_autodiff_of_plain_rk4(barriers):
     adjoint) against jax.vjp of textbook RK4 on the exact closed form."""
     p, q, dq, u = _rows_batch(100, 2, scale=3.0)
     h = 1e-3
-    token = _fusion.runtime_token() if barriers else None
+    token = fusion.runtime_token() if barriers else None
     G = (_rows_batch(100, 3)[1], _rows_batch(100, 4)[2])
 
     def plain(p_, q_, dq_, u_):
@@ -109,7 +109,7 @@ def test_barriers_do_not_change_results(monkeypatch):
     _, batch = _mixed_batch()
     ctrl = cj.AdaptiveController(gains=DAMPED)
     on = cj.simulate(ctrl, batch, duration=0.5, dtype=F64)
-    monkeypatch.setattr(_fusion, "MIN_BATCH", 10**9)
+    monkeypatch.setattr(fusion, "MIN_BATCH", 10**9)
     off = cj.simulate(ctrl, batch, duration=0.5, dtype=F64)
     for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-13)
@@ -118,16 +118,14 @@ def test_barriers_do_not_change_results(monkeypatch):
 def test_tiled_batch_equals_whole_batch(monkeypatch):
     """Cache blocking (the batch simulated tile by tile, padded) changes
     nothing: the same results as the whole batch at once, failures included."""
-    from cranejax.sim import sharding as _sharding
-
     scs, _ = _mixed_batch(40)
     scs[3] = cj.scenario(m_c=1.7, target=(0.3, 0.4, 0.6), kick_time=0.2, kick_dq=(0, 0, 0, 25.0, 0))
     batch = cj.stack_scenarios(scs)
     ctrl = cj.AdaptiveController(gains=DAMPED)
-    monkeypatch.setattr(_sharding, "TILE_MAX", 16)
-    assert _sharding.tile_size(40) == 16
+    monkeypatch.setattr(internal.sharding, "TILE_MAX", 16)
+    assert internal.sharding.tile_size(40) == 16
     tiled = cj.simulate(ctrl, batch, duration=1.0, dtype=F64)
-    monkeypatch.setattr(_sharding, "TILE_MAX", 10**6)
+    monkeypatch.setattr(internal.sharding, "TILE_MAX", 10**6)
     whole = cj.simulate(ctrl, batch, duration=1.0, dtype=F64)
     assert bool(tiled.failed[3]) and int(tiled.failed.sum()) == 1
     for a, b in zip(jax.tree.leaves(tiled), jax.tree.leaves(whole)):
@@ -137,15 +135,14 @@ def test_tiled_batch_equals_whole_batch(monkeypatch):
 def test_static_feature_switches_match_general_path():
     """A batch with no quantisation, saturation or kick skips that work; the
     result equals the general path (forced on) exactly."""
-    from cranejax.sim import rollout as S
-
+    S = internal
     batch = cj.stack_scenarios([cj.scenario(m_c=m) for m in (0.8, 1.0, 1.3)])
     assert S.features_of(batch)[:3] == (False, False, False)
     ctrl = cj.AdaptiveController(gains=DAMPED)
     cfg = S.make_config(0.5)
-    args = (S._cast(ctrl, F64), S._cast(batch, F64), cfg, True)
-    fast = S._rollout_jit(*args, S.features_of(batch), 1)
-    general = S._rollout_jit(*args, S.Features(True, True, True, False), 1)
+    args = (S.cast(ctrl, F64), S.cast(batch, F64), cfg, True)
+    fast = S.rollout_jit(*args, S.features_of(batch), 1)
+    general = S.rollout_jit(*args, S.Features(True, True, True, False), 1)
     np.testing.assert_array_equal(np.asarray(fast.q), np.asarray(general.q))
     np.testing.assert_array_equal(np.asarray(fast.u), np.asarray(general.u))
 
@@ -175,6 +172,7 @@ _TWO_DEVICES = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_host_devices_equal_one(tmp_path):
     """The batch split over 2 CPU devices (odd size: padded, then stripped)
     gives the 1-device result, failure flags and gradient included, and its
@@ -203,17 +201,45 @@ def test_two_host_devices_equal_one(tmp_path):
     np.testing.assert_allclose(out[1]["grad"], out[2]["grad"], rtol=1e-4, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path):
     res = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "core_speed.py"), "--quick",
                           "--skip", "gradient,compile,devices", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
     data = json.loads((tmp_path / "core_speed.json").read_text())
-    assert {r["impl"] for r in data["forward"]} == {"new", "baseline"}
+    assert {r["impl"] for r in data["forward"]} == {"new"}  # no --baseline-rev: no baseline rows
     assert {r["batch"] for r in data["forward"]} == {1, 64}
     for r in data["forward"]:
         assert r["median_steps_per_s"] > 0 and r["first_call_s"] > 0
     assert data["flops"]["executed_flops_per_step"] > 0 and data["machine"]["cores"] >= 1
+
+
+#: the core before the performance work of issue 4 (the README's historical numbers)
+BASELINE_REV = "3088e87"
+
+
+@pytest.mark.slow
+def test_core_speed_times_a_pinned_baseline_revision(tmp_path):
+    """``--baseline-rev`` checks the revision out in a temporary git worktree,
+    times its core in a subprocess beside the current one, and removes the
+    worktree afterwards."""
+    if subprocess.run(["git", "-C", ROOT, "cat-file", "-e", BASELINE_REV + "^{commit}"]).returncode != 0:
+        pytest.skip(f"revision {BASELINE_REV} not in this clone")
+    worktrees = lambda: {line.split()[0] for line in subprocess.run(
+        ["git", "-C", ROOT, "worktree", "list"], capture_output=True, text=True).stdout.splitlines()}
+    before = worktrees()
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "core_speed.py"), "--quick",
+                          "--skip", "gradient,compile,devices,flops", "--baseline-rev", BASELINE_REV,
+                          "--out", str(tmp_path)],
+                         capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    data = json.loads((tmp_path / "core_speed.json").read_text())
+    rows = {(r["impl"], r["batch"]): r for r in data["forward"]}
+    assert set(rows) == {("new", 1), ("new", 64), ("baseline", 1), ("baseline", 64)}
+    assert all(r["median_steps_per_s"] > 0 for r in rows.values())
+    assert data["baseline_rev"] == BASELINE_REV
+    assert worktrees() == before  # the temporary worktree is gone
 
 
 def test_hlo_op_count_of_forward_and_gradient():
@@ -230,20 +256,19 @@ def test_hlo_op_count_of_forward_and_gradient():
     assert res["gradient_kernels_per_step"] > res["forward_kernels_per_step"] > 10
 
 
+@pytest.mark.slow
 def test_grad_breakdown_probes_change_only_the_plant_adjoint():
     """benchmarks/grad_breakdown at a tiny size: its probes swap the plant
-    step's adjoint for their trace only (the simulator's own gradient is the
-    same object and value afterwards), and every timed program ran."""
+    step's adjoint for their trace only (the simulator's own gradient has the
+    same value afterwards), and every timed program ran."""
     from benchmarks import grad_breakdown
     from benchmarks.core_speed import _batch, _objective
-    from cranejax.sim import integrate as _integrate
 
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     _, g = _objective(cj.simulate, _batch(16), 0.02)
     before = g(gains)
     res = grad_breakdown.measure(16, 0.02, 1)  # clears JAX's caches: g is traced anew below
-    assert _integrate._smooth_step is _smooth_step
-    after = g(gains)
+    after = g(gains)  # with the simulator's own adjoint again, or it would differ
     for a, b in zip(jax.tree.leaves(before), jax.tree.leaves(after)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert res["probe_changed_gradient"] == {"no_adjoint": True, "no_residuals": True}

@@ -80,7 +80,7 @@ def test_fail_reason_names_the_first_broken_bound():
     assert bool(tr.failed) and int(tr.fail_reason) == 2, cj.FAIL_REASONS[int(tr.fail_reason)]
     assert cj.FAIL_REASONS[2].startswith("cable")
     assert float(np.max(tr.q[:, 2])) < cable.plant.l_max  # frozen before it left
-    from cranejax.sim.rollout import _failure
+    from cranejax.internal import failure_code as _failure
 
     sc = cj.scenario()
     cs = ctrl.init(sc.q0, sc.target)
@@ -199,7 +199,7 @@ def test_kick_changes_swing_rate_at_kick_time():
 
 
 def test_sensor_quantisation():
-    from cranejax.sim.rollout import _measure
+    from cranejax.internal import measurement as _measure
 
     res = np.array([0.036, 0.013e-3, 0.006e-3, 0.045, 0.045]) * np.array([math.pi / 180, 1, 1, math.pi / 180, math.pi / 180])
     sc = jax.tree.map(jnp.asarray, cj.scenario(sensor_resolution=res))

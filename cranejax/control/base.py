@@ -1,18 +1,27 @@
-"""The small interface every controller implements, and the measurement type.
+"""The interface every controller implements, and the measurement type.
 
-A controller is an immutable pytree with three pure methods::
+A controller is an immutable pytree (its gains and options are the leaves
+that ``jax.grad`` differentiates) with four pure methods and one class
+attribute, the ``Controller`` protocol::
 
-    init(q0, target)              -> state            # controller state pytree
-    force(state, meas, target)    -> u, shape (3,)    # (τs N·m, Fx N, Fl N)
-    rates(state, meas, target)    -> d state / dt     # same pytree as state
-    mass_estimate(state, meas, target) -> m̂_c, kg   # for recording
+    init(q0, target)                   -> state        # controller state pytree
+    force(state, meas, target)         -> u, (3,)      # (τs N·m, Fx N, Fl N)
+    rates(state, meas, target)         -> d state/dt   # same pytree as state
+    mass_estimate(state, meas, target) -> m̂_c, kg      # for recording
+    reads_velocity: bool                               # class attribute
 
-plus a class attribute ``reads_velocity``.  The simulator builds
-``Measurement(q, dq)`` with ``dq=None`` for controllers that do not read
-velocities, so an output-feedback law never receives a velocity at all.
+``q0``: (5,) initial positions (θs rad, x m, l m, θ1 rad, θ2 rad); ``target``:
+(3,) (θsd rad, x_d m, l_d m); ``meas``: a ``Measurement``.  The simulator
+builds ``Measurement(q, dq)`` with ``dq=None`` for controllers that do not
+read velocities, so an output-feedback law never receives a velocity at all.
+Under sampled control ``force`` is held over each period Ts while the state
+advances by one RK4 step of ``rates`` (``cranejax.sim.rollout.control``).
+``AdaptiveController`` (eqs. 5–15) and ``LQRController`` implement it.
 """
 
 from __future__ import annotations
+
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from ..common.pytree import pytree_dataclass
 
@@ -27,3 +36,31 @@ class Measurement:
 
     q: object
     dq: object = None
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A control law as ``simulate`` drives it (see the module docstring).
+
+    All methods are pure functions of their arguments and of the
+    controller's own pytree leaves (no side effects, traceable by ``jit``,
+    ``vmap`` and ``grad``).  ``isinstance(obj, Controller)`` checks that the
+    four methods and ``reads_velocity`` exist (not their signatures)."""
+
+    reads_velocity: ClassVar[bool]
+
+    def init(self, q0: Any, target: Any) -> Any:
+        """The controller state at t = 0 for initial positions ``q0`` (5,)."""
+        ...
+
+    def force(self, state: Any, meas: Measurement, target: Any) -> Any:
+        """The actuator input u = (τs N·m, Fx N, Fl N), shape (3,)."""
+        ...
+
+    def rates(self, state: Any, meas: Measurement, target: Any) -> Any:
+        """d state / dt, a pytree shaped like ``state``."""
+        ...
+
+    def mass_estimate(self, state: Any, meas: Measurement, target: Any) -> Any:
+        """The controller's cargo-mass estimate m̂_c, kg (scalar)."""
+        ...

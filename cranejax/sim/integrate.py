@@ -52,7 +52,7 @@ Performance (issue 4; ``benchmarks/core_speed.py`` measures it).
 
 from __future__ import annotations
 
-from functools import partial
+import contextlib
 
 import jax
 import jax.numpy as jnp
@@ -217,14 +217,16 @@ def _sum_to(g, like):
     return jnp.broadcast_to(g, like.shape).astype(like.dtype)
 
 
-@partial(jax.custom_vjp, nondiff_argnums=(5,))
-def _smooth_step(params, q, dq, u, token, h):
-    """``_rk4_smooth`` with barriers bound to ``token`` (None: none), and a
-    hand-written reverse mode: the forward rule keeps each stage's sines,
-    cosines and ``acceleration_core`` rows (36 rows per step, inside one
-    control period when rematerialised), the backward rule runs the discrete
-    adjoint of RK4 through them (``_smooth_step_bwd``)."""
+def _smooth_primal(params, q, dq, u, token, h):
+    """``_rk4_smooth`` with barriers bound to ``token`` (None: none)."""
     return _rk4_smooth(params, q, dq, u, h, _fusion.make(token, token is not None))
+
+
+#: ``_smooth_primal`` with a hand-written reverse mode: the forward rule keeps
+#: each stage's sines, cosines and ``acceleration_core`` rows (36 rows per
+#: step, inside one control period when rematerialised), the backward rule
+#: runs the discrete adjoint of RK4 through them (``_smooth_step_bwd``).
+_smooth_step = jax.custom_vjp(_smooth_primal, nondiff_argnums=(5,))
 
 
 def _smooth_step_fwd(params, q, dq, u, token, h):
@@ -303,6 +305,32 @@ def _smooth_step_bwd(h, res, g):
 
 _smooth_step.defvjp(_smooth_step_fwd, _smooth_step_bwd)
 
+#: Stand-ins for ``_smooth_step`` entered by ``swapped_adjoint`` (innermost last).
+_swapped = []
+
+
+@contextlib.contextmanager
+def swapped_adjoint(bwd):
+    """Within the block, the frictionless plant step is traced with the
+    backward rule ``bwd(h, residuals, cotangents)`` instead of the discrete
+    adjoint ``_smooth_step_bwd``; forward and residuals are unchanged
+    (``residuals`` = (params, q, dq, u, token, start-of-step trig 4-tuple,
+    the four stages' ``acceleration_core`` 5-tuples), ``cotangents`` =
+    (q̄', dq̄') rows; it returns cotangents of (params, q, dq, u, token)).
+    For timing probes (``benchmarks/grad_breakdown.py``): programs traced
+    inside compute wrong gradients on purpose.  JAX's caches are cleared on
+    entry and exit, so nothing traced inside is reused outside, nor the
+    reverse.  Yields the stand-in step."""
+    step = jax.custom_vjp(_smooth_primal, nondiff_argnums=(5,))
+    step.defvjp(_smooth_step_fwd, bwd)
+    jax.clear_caches()
+    _swapped.append(step)
+    try:
+        yield step
+    finally:
+        _swapped.remove(step)
+        jax.clear_caches()
+
 
 def plant_step_rows(params, q, dq, u, h, token=None):
     """One plant step on rows (``q``, ``dq``: 5-tuples, ``u``: 3-tuple held):
@@ -313,7 +341,8 @@ def plant_step_rows(params, q, dq, u, h, token=None):
     the code as written."""
     barrier = _fusion.make(token, token is not None)
     if params.friction is None:
-        return _smooth_step(params, tuple(q), tuple(dq), tuple(u), token, h)
+        step = _swapped[-1] if _swapped else _smooth_step
+        return step(params, tuple(q), tuple(dq), tuple(u), token, h)
     dq = barrier(friction_step_rows(params, q, dq, h / 2, barrier))
     q, dq = _rk4_smooth(params, q, dq, u, h, barrier)
     return q, friction_step_rows(params, q, dq, h / 2, barrier)

@@ -11,6 +11,14 @@ zero-order-hold system to 4th order.
 Continuous mode.  The plant and the controller states form one ODE,
 integrated by RK4 at dt with the control recomputed at every stage.
 
+Loop.  The scan carry is a ``SimState`` (q, dq, controller state, held
+input, period index, failure reason and time).  One control period
+(``period``) is the sequence of stages ``guard_gradients`` → ``apply_kick``
+→ ``control`` → ``plant_steps`` (sampled) or ``continuous_step`` →
+``check_failure_and_freeze``, each a pure function of the ``Loop`` (the
+controller, any object satisfying ``control.base.Controller``; the scenario;
+the static settings) and the state, written for one scenario.
+
 Failures.  After every period a scenario whose state is non-finite, whose
 cable left (l_min, l_max), or whose swing reached ±π/2 is flagged, and its
 state is frozen at the last good value; the rest of the batch is unaffected.
@@ -56,7 +64,7 @@ from . import sharding as _sharding
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
 from .integrate import friction_step, plant_steps_rows, rk4
-from ..common.pytree import pytree_dataclass
+from ..common.pytree import pytree_dataclass, static_field
 from .scenario import HALF_PI, Scenario
 
 
@@ -189,7 +197,11 @@ def features_of(sc: Scenario, per_device_batch: int | None = None) -> Features:
     )
 
 
-def _measure(sc: Scenario, q, dq, k, reads_velocity, quantise=True):
+def measurement(sc: Scenario, q, dq, k, reads_velocity, quantise=True) -> Measurement:
+    """What the sensors report at control instant ``k`` (int32) for the true
+    state ``q``, ``dq`` (5,): positions rounded to ``sc.sensor_resolution``
+    (when ``quantise``), plus seeded Gaussian noise; ``dq`` only for a
+    controller that ``reads_velocity``."""
     qm = q
     if quantise:
         res = sc.sensor_resolution
@@ -201,7 +213,7 @@ def _measure(sc: Scenario, q, dq, k, reads_velocity, quantise=True):
     return Measurement(q=qm, dq=dq if reads_velocity else None)
 
 
-def _failure(sc: Scenario, q, dq, cs):
+def failure_code(sc: Scenario, q, dq, cs):
     """The ``FAIL_REASONS`` code of a state (int32 scalar; 0: healthy)."""
     leaves = [q, dq] + [jnp.ravel(x) for x in jax.tree.leaves(cs)]
     finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in leaves]))
@@ -211,67 +223,173 @@ def _failure(sc: Scenario, q, dq, cs):
     return jnp.where(~finite, 1, jnp.where(~cable, 2, jnp.where(~swing, 3, 0))).astype(jnp.int32)
 
 
-def _applied(ctrl, sc, cs, meas, feats):
-    u = ctrl.force(cs, meas, sc.target)
-    return jnp.clip(u, -sc.u_max, sc.u_max) if feats.saturate else u
+@pytree_dataclass
+class SimState:
+    """The loop's carry: everything one scenario's rollout holds from one
+    control period to the next (the unbatched view; inside the loop every
+    leaf but ``k`` has the batch as its minor axis, ``STATE_AXES``).
+
+    q, dq: (5,) plant positions (rad, m) and velocities (rad/s, m/s).
+    ctrl: the controller's state pytree (``Controller.init``).
+    u: (3,) the input (τs N·m, Fx N, Fl N) held over the last sampled period
+      (zero before the first period, and in continuous mode; not frozen).
+    k: int32 scalar, the index of the next control period, shared by the batch.
+    reason: int32, the ``FAIL_REASONS`` code so far (0: not failed).
+    fail_time: s, the end of the period in which it failed (inf: none).
+    """
+
+    q: jnp.ndarray
+    dq: jnp.ndarray
+    ctrl: object
+    u: jnp.ndarray
+    k: jnp.ndarray
+    reason: jnp.ndarray
+    fail_time: jnp.ndarray
 
 
-def _tick_one(ctrl, sc: Scenario, state, k, reason, fail_t, token, cfg: SimConfig, feats: Features):
-    """One control period of one scenario (unbatched view; ``_rollout`` maps
-    it over the batch on the minor axis).  ``reason``: the ``FAIL_REASONS``
-    code so far (0: not failed).  Returns (state, reason, fail_t)."""
-    reads_v = type(ctrl).reads_velocity
-    target = sc.target
-    dtype = sc.q0.dtype
-    ctrl, (q, dq, cs) = _finite_grad((ctrl, state))
-    t = k.astype(dtype) * cfg.period
-    if feats.kick:
-        # the first control instant at or after kick_time; t_{k-1} by the same
-        # formula as t_k (not t_k − Ts), so that in float32 exactly one k qualifies
-        t_prev = (k - 1).astype(dtype) * cfg.period
-        kicked = (t >= sc.kick_time) & (t_prev < sc.kick_time)
-        dq = dq + jnp.where(kicked, sc.kick_dq, jnp.zeros_like(dq))
-    if cfg.continuous:
-        h = cfg.dt
-        q_, dq_, cs_ = q, dq, cs
-        if sc.plant.friction is not None:
-            dq_ = friction_step(sc.plant, q_, dq_, h / 2)
+#: ``vmap`` axes of a ``SimState`` inside the loop: the batch minor, ``k`` shared.
+STATE_AXES = SimState(q=-1, dq=-1, ctrl=-1, u=-1, k=None, reason=-1, fail_time=-1)
 
-        def f(y):
-            qs, dqs, css = y
-            meas = _measure(sc, qs, dqs, k, reads_v, feats.quantise)
-            u = _applied(ctrl, sc, css, meas, feats)
-            return dqs, forward_dynamics(sc.plant, qs, dqs, u), ctrl.rates(css, meas, target)
 
-        q_, dq_, cs_ = rk4(f, (q_, dq_, cs_), h)
-        if sc.plant.friction is not None:
-            dq_ = friction_step(sc.plant, q_, dq_, h / 2)
-        new = (q_, dq_, cs_)
-    else:
-        meas = _measure(sc, q, dq, k, reads_v, feats.quantise)
-        u = _applied(ctrl, sc, cs, meas, feats)
-        cs_ = rk4(lambda s: ctrl.rates(s, meas, target), cs, cfg.period)
-        q_, dq_ = plant_steps_rows(sc.plant, _rows(q, 5), _rows(dq, 5), _rows(u, 3), cfg.dt, cfg.n_sub, token)
-        new = (jnp.stack(q_), jnp.stack(dq_), cs_)
-    new_reason = jnp.where(reason != 0, reason, _failure(sc, *new))
+@pytree_dataclass
+class Loop:
+    """What a period of one scenario reads besides its ``SimState``: the first
+    argument of every stage.  ``controller`` and ``scenario`` are batched like
+    the state (``loop_axes``); ``token`` is the fusion-barrier token
+    (``fusion.runtime_token``, shared) or None; ``cfg`` and ``feats`` are the
+    static time and compile settings."""
+
+    controller: object
+    scenario: Scenario
+    token: object = None
+    cfg: SimConfig = static_field(default=None)
+    feats: Features = static_field(default=Features())
+
+
+def loop_axes(loop: Loop) -> Loop:
+    """``vmap`` axes of ``loop`` inside the loop: controller and scenario
+    batch-minor, the token shared."""
+    return loop.replace(controller=-1, scenario=-1, token=None)
+
+
+def over_batch(stage, loop: Loop, *states: SimState, out_axes=-1):
+    """``stage(loop, *states)`` (written for one scenario) mapped over the
+    batch-minor axis of ``loop`` and ``states``."""
+    return jax.vmap(stage, in_axes=(loop_axes(loop),) + (STATE_AXES,) * len(states), out_axes=out_axes)(loop, *states)
+
+
+def init_state(loop: Loop) -> SimState:
+    """The state at t = 0: ``scenario.q0``, ``dq0``, the controller's
+    ``init``, failed at once (fail_time 0) if the start itself is bad."""
+    sc = loop.scenario
+    cs0 = loop.controller.init(sc.q0, sc.target)
+    code = failure_code(sc, sc.q0, sc.dq0, cs0)
+    return SimState(q=sc.q0, dq=sc.dq0, ctrl=cs0, u=jnp.zeros_like(sc.q0[:3]), k=jnp.zeros((), jnp.int32),
+                    reason=code, fail_time=jnp.where(code == 0, jnp.inf, 0.0).astype(sc.q0.dtype))
+
+
+def _time(loop: Loop, k):
+    return k.astype(loop.scenario.q0.dtype) * loop.cfg.period
+
+
+def measure(loop: Loop, s: SimState) -> Measurement:
+    """The controller's ``Measurement`` of ``s`` at its control instant."""
+    return measurement(loop.scenario, s.q, s.dq, s.k, type(loop.controller).reads_velocity, loop.feats.quantise)
+
+
+def _applied(loop: Loop, cs, meas):
+    sc = loop.scenario
+    u = loop.controller.force(cs, meas, sc.target)
+    return jnp.clip(u, -sc.u_max, sc.u_max) if loop.feats.saturate else u
+
+
+def guard_gradients(loop: Loop, s: SimState):
+    """(loop, s) unchanged; in the backward pass the cotangents of the
+    controller and of q, dq and the controller state are zeroed where not
+    finite, per scenario and per period."""
+    ctrl, (q, dq, cs) = _finite_grad((loop.controller, (s.q, s.dq, s.ctrl)))
+    return loop.replace(controller=ctrl), s.replace(q=q, dq=dq, ctrl=cs)
+
+
+def apply_kick(loop: Loop, s: SimState) -> SimState:
+    """Add ``kick_dq`` to dq at the first control instant at or after
+    ``kick_time`` (compiled only with ``feats.kick``)."""
+    if not loop.feats.kick:
+        return s
+    sc = loop.scenario
+    # t_{k-1} by the same formula as t_k (not t_k − Ts), so that in float32 exactly one k qualifies
+    kicked = (_time(loop, s.k) >= sc.kick_time) & (_time(loop, s.k - 1) < sc.kick_time)
+    return s.replace(dq=s.dq + jnp.where(kicked, sc.kick_dq, jnp.zeros_like(s.dq)))
+
+
+def control(loop: Loop, s: SimState) -> SimState:
+    """Sampled control: measure, compute the input to hold (saturated), and
+    advance the controller's state over the period by one RK4 step of Ts with
+    that measurement held."""
+    meas = measure(loop, s)
+    target = loop.scenario.target
+    u = _applied(loop, s.ctrl, meas)
+    cs = rk4(lambda c: loop.controller.rates(c, meas, target), s.ctrl, loop.cfg.period)
+    return s.replace(u=u, ctrl=cs)
+
+
+def plant_steps(loop: Loop, s: SimState) -> SimState:
+    """The plant over one sampled period: ``cfg.n_sub`` steps of ``cfg.dt``
+    with ``s.u`` held (``integrate.plant_steps_rows``)."""
+    cfg = loop.cfg
+    q, dq = plant_steps_rows(loop.scenario.plant, _rows(s.q, 5), _rows(s.dq, 5), _rows(s.u, 3), cfg.dt, cfg.n_sub,
+                             loop.token)
+    return s.replace(q=jnp.stack(q), dq=jnp.stack(dq))
+
+
+def continuous_step(loop: Loop, s: SimState) -> SimState:
+    """Continuous control: plant and controller as one ODE, one RK4 step of
+    ``cfg.dt`` with the control recomputed at every stage (friction, if any,
+    Strang-split around it)."""
+    sc, ctrl, h = loop.scenario, loop.controller, loop.cfg.dt
+    q_, dq_, cs_ = s.q, s.dq, s.ctrl
+    if sc.plant.friction is not None:
+        dq_ = friction_step(sc.plant, q_, dq_, h / 2)
+
+    def f(y):
+        qs, dqs, css = y
+        meas = measurement(sc, qs, dqs, s.k, type(ctrl).reads_velocity, loop.feats.quantise)
+        u = _applied(loop, css, meas)
+        return dqs, forward_dynamics(sc.plant, qs, dqs, u), ctrl.rates(css, meas, sc.target)
+
+    q_, dq_, cs_ = rk4(f, (q_, dq_, cs_), h)
+    if sc.plant.friction is not None:
+        dq_ = friction_step(sc.plant, q_, dq_, h / 2)
+    return s.replace(q=q_, dq=dq_, ctrl=cs_)
+
+
+def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimState:
+    """``end`` of the period, or ``start`` (q, dq and controller state frozen)
+    if the scenario has failed by then; sets ``reason`` and ``fail_time`` at
+    the first failure and advances ``k``."""
+    reason = jnp.where(start.reason != 0, start.reason, failure_code(loop.scenario, end.q, end.dq, end.ctrl))
     # saved by the rematerialisation policy of ``_rollout_tile``: the backward
     # pass then needs neither the period's end state nor the failure test
-    keep = checkpoint_name(new_reason != 0, "freeze")
-    state = jax.tree.map(lambda old, nw: jnp.where(keep, old, nw), (q, dq, cs), new)
-    fail_t = jnp.where(keep & (reason == 0), t + cfg.period, fail_t)
-    return state, new_reason, fail_t
+    keep = checkpoint_name(reason != 0, "freeze")
+    q, dq, cs = jax.tree.map(lambda old, nw: jnp.where(keep, old, nw), (start.q, start.dq, start.ctrl),
+                             (end.q, end.dq, end.ctrl))
+    fail_time = jnp.where(keep & (start.reason == 0), _time(loop, start.k) + loop.cfg.period, start.fail_time)
+    return end.replace(q=q, dq=dq, ctrl=cs, k=start.k + 1, reason=reason, fail_time=fail_time)
 
 
-def _record_one(ctrl, sc: Scenario, state, k, feats: Features):
-    q, dq, cs = state
-    meas = _measure(sc, q, dq, k, type(ctrl).reads_velocity, feats.quantise)
-    return q, dq, _applied(ctrl, sc, cs, meas, feats), ctrl.mass_estimate(cs, meas, sc.target), cs
+def period(loop: Loop, s: SimState) -> SimState:
+    """One control period of one scenario (the unbatched view; ``_rollout_tile``
+    maps it over the batch-minor axis): the stages in order."""
+    loop, s = guard_gradients(loop, s)
+    start = apply_kick(loop, s)
+    end = continuous_step(loop, start) if loop.cfg.continuous else plant_steps(loop, control(loop, start))
+    return check_failure_and_freeze(loop, start, end)
 
 
-def _init_one(ctrl, sc: Scenario):
-    cs0 = ctrl.init(sc.q0, sc.target)
-    code = _failure(sc, sc.q0, sc.dq0, cs0)
-    return (sc.q0, sc.dq0, cs0), code, jnp.where(code == 0, jnp.inf, 0.0).astype(sc.q0.dtype)
+def record(loop: Loop, s: SimState):
+    """The recorded sample of ``s``: (q, dq, u applied now, m̂_c, controller state)."""
+    meas = measure(loop, s)
+    return s.q, s.dq, _applied(loop, s.ctrl, meas), loop.controller.mass_estimate(s.ctrl, meas, loop.scenario.target), s.ctrl
 
 
 def _cast(tree, dtype):
@@ -311,47 +429,47 @@ def _rollout_local(controller, scenarios: Scenario, cfg: SimConfig, batched: boo
                       failed=reason != 0, fail_time=fail_time, fail_reason=reason)
 
 
+def batch_minor(controller, sc: Scenario):
+    """(controller, scenarios) in the loop's layout: every scenario leaf with
+    its leading batch axis B moved last, the shared controller broadcast to
+    (..., B).  Broadcasting the controller once keeps its per-scenario
+    cotangents (zeroed per scenario and period by ``guard_gradients``)
+    contiguous (.., B) accumulators inside the loop, summed over the batch
+    once at the end instead of every period."""
+    sc = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1), sc)
+    B = sc.q0.shape[-1]
+    controller = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (B,)), controller)
+    return controller, sc
+
+
 def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
     """Roll out a batch of scenarios (leaves with a leading axis B); returns
     (records (q, dq, u, m_hat, cs) with leaves (B, T, ...), fail_reason (B,),
     fail_time (B,)).  Layout: the batch is the minor (last) axis of every
-    array inside the loop (states (5, B), controller states (3, B) and (B,)),
-    so that each coordinate is a contiguous row and the per-scenario code
-    (``_tick_one``, written for (5,) vectors) vectorises along the batch after
-    ``vmap(in_axes=-1, out_axes=-1)``.  The records are transposed once at the
-    end to the (B, T, ...) layout of ``Trajectory``."""
-    sc = jax.tree.map(lambda x: jnp.moveaxis(x, 0, -1), sc)
-    B = sc.q0.shape[-1]
-    # The controller is shared by the batch; broadcasting it once to the same
-    # batch-minor layout keeps its per-scenario cotangents (zeroed per scenario
-    # and period by ``_finite_grad``) contiguous (.., B) accumulators inside the
-    # loop, summed over the batch once at the end instead of every period.
-    controller = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x)[..., None], jnp.shape(x) + (B,)), controller)
-    state0, reason0, fail_t0 = jax.vmap(_init_one, in_axes=(-1, -1), out_axes=-1)(controller, sc)
-    tick_b = jax.vmap(partial(_tick_one, cfg=cfg, feats=feats), in_axes=(-1, -1, -1, None, -1, -1, None), out_axes=-1)
+    array inside the loop (``batch_minor``: states (5, B), controller states
+    (3, B) and (B,)), so that each coordinate is a contiguous row and the
+    per-scenario stages (written for (5,) vectors) vectorise along the batch
+    (``over_batch``).  The records are transposed once at the end to the
+    (B, T, ...) layout of ``Trajectory``."""
+    controller, sc = batch_minor(controller, sc)
     token = _fusion.runtime_token() if feats.barriers else None
-    record_b = jax.vmap(partial(_record_one, feats=feats), in_axes=(-1, -1, -1, None), out_axes=-1)
+    loop = Loop(controller, sc, token, cfg, feats)
+    state0 = over_batch(init_state, loop, out_axes=STATE_AXES)
 
     @partial(jax.checkpoint, policy=jax.checkpoint_policies.save_only_these_names("freeze"))
-    def tick(carry, _):
-        state, k, reason, fail_t = carry
-        state, reason, fail_t = tick_b(controller, sc, state, k, reason, fail_t, token)
-        return (state, k + 1, reason, fail_t), None
+    def tick(s, _):
+        return over_batch(period, loop, s, out_axes=STATE_AXES), None
 
-    def record(carry):
-        return record_b(controller, sc, carry[0], carry[1])
+    def chunk(s, _):
+        rec = over_batch(record, loop, s)
+        s, _ = jax.lax.scan(tick, s, None, length=cfg.n_per_record)
+        return s, rec
 
-    def chunk(carry, _):
-        rec = record(carry)
-        carry, _ = jax.lax.scan(tick, carry, None, length=cfg.n_per_record)
-        return carry, rec
-
-    carry0 = (state0, jnp.zeros((), jnp.int32), reason0, fail_t0)
-    carry, recs = jax.lax.scan(chunk, carry0, None, length=cfg.n_records)
-    last = record(carry)
+    s, recs = jax.lax.scan(chunk, state0, None, length=cfg.n_records)
+    last = over_batch(record, loop, s)
     # (T, ..., B) -> (B, T, ...)
     recs = jax.tree.map(lambda r, l: jnp.moveaxis(jnp.concatenate([r, l[None]], axis=0), -1, 0), recs, last)
-    return recs, carry[2], carry[3]
+    return recs, s.reason, s.fail_time
 
 
 _rollout_jit = jax.jit(_rollout, static_argnums=(2, 3, 4, 5))

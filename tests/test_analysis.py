@@ -22,8 +22,14 @@ def test_lyapunov_nonincreasing_when_mcs_negligible():
     assert V.shape == (301,) and np.all(V >= 0)
     assert V[-1] < 0.5 * V[0]
     assert np.diff(V).max() < 1e-7 * V[0]
-    # ... and the monitor can detect an increase: V of the time-reversed run increases
-    assert np.diff(V[::-1]).max() > 0
+    # ... and the monitor can detect an increase: a kick that speeds up both
+    # swings at t = 1.5 s raises V there (by the kinetic energy it adds), and
+    # only there
+    kicked = cj.scenario(start=(0.0, 0.0, 0.3, 0.1, -0.1), kick_time=1.5, kick_dq=(0, 0, 0, -1.0, 1.0))
+    tk = cj.simulate(ctrl, kicked, duration=3.0, continuous=True, dtype=jnp.float64, record_every=0.01)
+    dV = np.diff(np.asarray(cj.lyapunov(ctrl, kicked.plant, tk)))
+    assert int(np.argmax(dV)) == 150 and dV[150] > 1e-3 * V[0]
+    assert np.delete(dV, 150).max() < 1e-7 * V[0]
 
 
 def test_lyapunov_batched_shape():

@@ -181,3 +181,19 @@ def test_public_functions_accept_leading_batch_axes(states):
     per = cj.CraneParams(m_c=np.array([0.5, 2.0]))
     h = cj.bias_forces(per, q[:2], dq[:2])
     np.testing.assert_allclose(h[1], cj.bias_forces(cj.CraneParams(m_c=2.0), jnp.asarray(q[1]), jnp.asarray(dq[1])), rtol=1e-13)
+
+
+def test_closed_form_module_has_the_public_shapes(states):
+    """``cranejax.plant.dynamics`` (no vmap: arrays of rows) returns what the
+    public, vmapped functions return for a batch: M (B, 5, 5), h (B, 5)."""
+    from cranejax.plant import dynamics
+
+    q, dq, _, params = states
+    p = params[0]
+    M = dynamics.mass_matrix(p, jnp.asarray(q))
+    assert M.shape == cj.mass_matrix(p, q).shape == (len(q), 5, 5)
+    np.testing.assert_allclose(M, cj.mass_matrix(p, q), rtol=1e-14)
+    np.testing.assert_allclose(M[7], paper_mass_matrix(p, q[7]), rtol=1e-12, atol=1e-12)
+    h = dynamics.bias_forces(p, jnp.asarray(q), jnp.asarray(dq))
+    assert h.shape == (len(q), 5)
+    np.testing.assert_allclose(h, cj.bias_forces(p, q, dq), rtol=1e-13)

@@ -28,6 +28,7 @@ def test_notebook_is_clean_and_introduced(path):
             assert cell.outputs == [] and cell.execution_count is None, "store notebooks without outputs"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_notebook_executes(path, tmp_path, monkeypatch):
     from nbclient import NotebookClient

@@ -12,6 +12,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 
 CONFIG = """
 [study]
@@ -43,7 +44,7 @@ def _cli(config, out, *extra):
     env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=cache,
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
     env.pop("XLA_FLAGS", None)
-    return [sys.executable, "-m", "cranejax.cli", "robustness", "--config", config, "--out", out,
+    return [sys.executable, "-m", "cranejax", "robustness", "--config", config, "--out", out,
             "--quiet", "--no-figures", *extra], env
 
 
@@ -51,6 +52,7 @@ def _batches(out):
     return sorted(glob.glob(os.path.join(out, "batches", "*", "*.npz")))
 
 
+@pytest.mark.slow
 def test_resume_after_sigkill_loses_nothing(tmp_path):
     config = str(tmp_path / "resume.toml")
     (tmp_path / "resume.toml").write_text(CONFIG)

@@ -81,15 +81,17 @@ def _dot3(a, b):
 
 
 def mass_matrix(params: CraneParams, q):
-    """Inertia matrix M(q), kg / kg·m / kg·m², shape (5, 5), symmetric positive
-    definite for l·cosθ2 ≠ 0.  ``q`` has shape (5,)."""
+    """Inertia matrix M(q), kg / kg·m / kg·m², symmetric positive definite for
+    l·cosθ2 ≠ 0.  ``q``: shape (..., 5) (or 5 rows of shape (...), with
+    ``params`` scalar or of that shape); returns shape (..., 5, 5), the layout
+    of the public ``cranejax.mass_matrix``."""
     q = _rows(q, 5)
     cols, _ = _cargo_jacobian(q, _trig(q))
     m_c, m_t, x = params.m_c, params.m_t, q[1]
     rows = [[m_c * _dot3(cols[i], cols[j]) for j in range(5)] for i in range(5)]
     rows[0][0] = rows[0][0] + params.J + m_t * x * x
     rows[1][1] = rows[1][1] + m_t
-    return jnp.stack([jnp.stack(r) for r in rows])
+    return jnp.stack([jnp.stack(jnp.broadcast_arrays(*r), axis=-1) for r in rows], axis=-2)
 
 
 def _cargo_bias_acceleration(q, dq, trig, p):
@@ -123,7 +125,8 @@ def _bias(params: CraneParams, q, dq, trig):
 
 
 def bias_forces(params: CraneParams, q, dq):
-    """h(q, q̇) = C(q, q̇) q̇ + G(q), N / N·m, shape (5,).  q, dq shape (5,)."""
+    """h(q, q̇) = C(q, q̇) q̇ + G(q), N / N·m.  q, dq: shape (..., 5); returns
+    shape (..., 5), as the public ``cranejax.bias_forces``."""
     q, dq = _rows(q, 5), _rows(dq, 5)
     h, _ = _bias(params, q, dq, _trig(q))
     return jnp.stack(h, axis=-1)

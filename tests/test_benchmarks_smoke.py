@@ -33,6 +33,7 @@ def bench(tmp_path_factory):
     return json.loads((out / "bench.json").read_text())
 
 
+@pytest.mark.slow
 def test_machine_info(bench):
     m = bench["machine"]
     for key in ("cpu_model", "cores", "python", "date_utc", "versions"):
@@ -40,6 +41,7 @@ def test_machine_info(bench):
     assert m["versions"]["jax"] and m["versions"]["numpy"]
 
 
+@pytest.mark.slow
 def test_records_have_required_keys(bench):
     recs = bench["records"]
     assert recs
@@ -57,6 +59,7 @@ def test_records_have_required_keys(bench):
     assert any(r["impl"] == "cranejax" for r in recs)   # present, timed or skipped
 
 
+@pytest.mark.slow
 def test_peers_agree_with_numpy_reference(bench):
     """Every sampled-data closed-loop peer ends where the float64 NumPy loop does."""
     for r in bench["records"]:
@@ -66,6 +69,7 @@ def test_peers_agree_with_numpy_reference(bench):
         assert r["max_abs_err_vs_numpy_f64"] < tol, r
 
 
+@pytest.mark.slow
 def test_flops_ceiling(bench):
     fl = bench["flops"]
     assert fl["per_scenario_step"]["closed_form"]["flops_per_step"] > 100
@@ -75,6 +79,7 @@ def test_flops_ceiling(bench):
             assert 0 < r["fraction_of_peak"] < 1, r
 
 
+@pytest.mark.slow
 def test_mujoco_reported(bench):
     recs = [r for r in bench["records"] if r["impl"].startswith("mujoco")]
     assert recs

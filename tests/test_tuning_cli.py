@@ -19,7 +19,10 @@ import pytest
 import cranejax
 from cranejax.cli import main
 from tuning import config as cfgmod
-from tuning.optimize import NAN_ENV, SLEEP_ENV, guarded_update, make_optimizer, read_history
+from tuning.optimize import guarded_update, make_optimizer, read_history
+
+#: ``cranejax tune`` with a test callback (``Tuner(on_iteration=...)``): --sleep S, --nan-at K
+HOOKED = os.path.join(os.path.dirname(os.path.abspath(__file__)), "tune_hooked.py")
 
 TINY = """
 [run]
@@ -132,13 +135,11 @@ def env(tmp_path_factory):
     e = dict(os.environ)
     e.update(JAX_COMPILATION_CACHE_DIR=str(cache), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
              JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0", JAX_PLATFORMS="cpu")
-    e.pop(SLEEP_ENV, None)
-    e.pop(NAN_ENV, None)
     return e
 
 
 def tune(args, env, **kw):
-    return subprocess.run([sys.executable, "-m", "cranejax.cli", "tune", *args], env=env, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "cranejax", "tune", *args], env=env, capture_output=True,
                           text=True, timeout=900, **kw)
 
 
@@ -157,6 +158,7 @@ def load_gains(path):
     return cranejax.Gains.load(path).to_dict()
 
 
+@pytest.mark.slow
 def test_run_writes_history_best_gains_and_result(reference):
     cfg, out = reference
     rows = read_history(out / "history.jsonl")
@@ -173,19 +175,19 @@ def test_run_writes_history_best_gains_and_result(reference):
     assert float(best.kl) == pytest.approx(0.01)  # frozen
 
 
+@pytest.mark.slow
 def test_existing_out_without_resume_is_refused(reference, capsys):
     cfg, out = reference
     assert main(["tune", "--config", str(cfg), "--out", str(out)]) == 2
     assert "--resume" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_kill_and_resume_loses_nothing_and_matches_uninterrupted(reference, env, tmp_path):
     cfg, ref_out = reference
     out = tmp_path / "killed"
-    slow = dict(env)
-    slow[SLEEP_ENV] = "1.5"
-    proc = subprocess.Popen([sys.executable, "-m", "cranejax.cli", "tune", "--config", str(cfg), "--out", str(out)],
-                            env=slow, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    proc = subprocess.Popen([sys.executable, HOOKED, "--sleep", "1.5", "--config", str(cfg), "--out", str(out)],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 600
     try:
         while time.time() < deadline and len(read_history(out / "history.jsonl")) < 2:
@@ -219,12 +221,12 @@ def test_kill_and_resume_loses_nothing_and_matches_uninterrupted(reference, env,
     assert load_gains(out / "best_gains.json") == load_gains(ref_out / "best_gains.json")
 
 
+@pytest.mark.slow
 def test_non_finite_step_is_skipped_and_reported(reference, env, tmp_path):
     cfg, _ = reference
-    e = dict(env)
-    e[NAN_ENV] = "2"
     out = tmp_path / "nan"
-    r = tune(["--config", str(cfg), "--out", str(out)], e)
+    r = subprocess.run([sys.executable, HOOKED, "--nan-at", "2", "--config", str(cfg), "--out", str(out)], env=env,
+                       capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr
     rows = read_history(out / "history.jsonl")
     assert rows[2]["skipped"] is True and "non-finite gradient" in rows[2]["reason"]

@@ -69,13 +69,14 @@ def load_run_config(args):
         raise _usage(f"{args.config}: {exc}") from None
 
 
-def run(args) -> int:
+def run(args, on_iteration=None) -> int:
+    """``cranejax tune`` for parsed ``args``; ``on_iteration``: passed to ``Tuner``."""
     cfg, text = load_run_config(args)
     from .optimize import RunDirError, Tuner
 
     try:
         tuner = Tuner(cfg, args.out, config_text=text, resume=args.resume,
-                      progress=False if args.no_progress else None)
+                      progress=False if args.no_progress else None, on_iteration=on_iteration)
     except (RunDirError, ValueError) as exc:
         raise _usage(str(exc)) from None
     try:

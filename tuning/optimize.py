@@ -8,7 +8,9 @@ config's distribution.  Each iteration k:
 2. takes the training batch (fixed, drawn once from ``run.seed``; or, with
    ``scenarios.resample``, a fresh one drawn from (seed, k));
 3. evaluates J(z_k) and ∇J(z_k) in one jitted ``value_and_grad`` through
-   ``cranejax.simulate``;
+   ``cranejax.simulate``, then hands ∇J to the ``on_iteration`` callback, if
+   any, which returns the gradient to use (the tests inject a NaN or slow a
+   run down with it; see ``Tuner``);
 4. **guard**: if J or any gradient entry is non-finite, or the update would
    make z non-finite, the step is *skipped* (z and the optimiser state stay
    as they were) and the history line says so (``skipped``, ``reason``);
@@ -52,12 +54,6 @@ import numpy as np
 import optax
 
 from . import config as cfgmod
-
-#: Test hook: seconds to sleep after each checkpoint (lets a test kill a run mid-way).
-SLEEP_ENV = "CRANEJAX_TUNE_TEST_SLEEP"
-#: Test hook: comma-separated iterations at which the gradient is replaced by NaN.
-NAN_ENV = "CRANEJAX_TUNE_TEST_NAN_AT"
-
 
 class RunDirError(ValueError):
     """The output folder does not fit the request (exists without --resume, etc.)."""
@@ -184,11 +180,15 @@ class Tuner:
     cfg: a resolved config (``tuning.config.validate``/``load``);
     config_text: the TOML text to store (default: the resolved config as JSON);
     resume: continue from ``out_dir/checkpoint.npz``;
-    progress: show the tqdm bar (default: the config's ``run.progress``).
+    progress: show the tqdm bar (default: the config's ``run.progress``);
+    on_iteration: ``callable(iteration, grad) -> grad`` called once per
+      iteration with the iteration index k and ∇J(z_k) (a 1-D array over the
+      free gains), before the guarded update; the update uses what it returns.
+      None: the gradient as computed.
     """
 
     def __init__(self, cfg: dict, out_dir: str, config_text: str | None = None, resume: bool = False,
-                 progress: bool | None = None):
+                 progress: bool | None = None, on_iteration=None):
         self.cfg = cfg
         self.out = out_dir
         self.resume = resume
@@ -205,8 +205,7 @@ class Tuner:
             config="config.toml", config_json="config.json", history="history.jsonl", checkpoint="checkpoint.npz",
             best="best_gains.json", final="final_gains.json", result="result.json").items()}
         self._prepare_dir(config_text)
-        nan_at = os.environ.get(NAN_ENV, "")
-        self._nan_at = {int(x) for x in nan_at.split(",") if x.strip()}
+        self.on_iteration = on_iteration
 
     # ---------------------------------------------------------- folder
     def _prepare_dir(self, config_text):
@@ -311,7 +310,6 @@ class Tuner:
         else:
             st = self._fresh_state()
             self._truncate_history(0)
-        sleep = float(os.environ.get(SLEEP_ENV, "0") or 0)
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -328,8 +326,6 @@ class Tuner:
                     bar.set_postfix(cost=f"{row['cost']:.4g}" if row["cost"] is not None else "nan",
                                     best=f"{st['best']['cost']:.4g}" if st["best"]["cost"] is not None else "-",
                                     failed=row["n_failed"], skipped=st["skipped"])
-                if sleep:
-                    time.sleep(sleep)
         finally:
             if bar is not None:
                 bar.close()
@@ -343,8 +339,8 @@ class Tuner:
             st["best"] = {"stage": stage_idx, "cost": None, "iteration": None, "z": np.asarray(st["z"])}
         vg = self.value_and_grad(stage)
         (J, aux), grad = vg(st["z"], self.batch(k))
-        if k in self._nan_at:
-            grad = grad * jnp.nan
+        if self.on_iteration is not None:
+            grad = self.on_iteration(k, grad)
         J_f = float(J)
         grad_norm = float(jnp.sqrt(jnp.sum(grad * grad)))
         lr = float(self.schedule(st["updates"]))

@@ -242,6 +242,7 @@ def test_core_speed_times_a_pinned_baseline_revision(tmp_path):
     assert worktrees() == before  # the temporary worktree is gone
 
 
+@pytest.mark.slow
 def test_hlo_op_count_of_forward_and_gradient():
     """benchmarks/hlo_ops at a tiny size: the executed work per plant step is
     the order of the closed form (≈ 1.2·10³ elementwise ops), and the

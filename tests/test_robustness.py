@@ -137,6 +137,7 @@ def test_batched_scenarios_equal_single_scenarios():
                                2.0 * np.array([0.036 * DEG, 0.013e-3, 0.006e-3, 0.045 * DEG, 0.045 * DEG]))
 
 
+@pytest.mark.slow
 def test_zero_noise_rows_in_a_noisy_batch_are_noise_free():
     data = {"study": {"samples_per_cell": 2}, "factors": {"noise": {"grid": [0.0, 50.0]},
                                                          "start_theta1_deg": {"uniform": [-5, 5]}}}

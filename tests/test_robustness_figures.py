@@ -47,6 +47,7 @@ def test_figures_write_pngs(tmp_path):
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
 
 
+@pytest.mark.slow
 def test_animation_writes_a_gif(tmp_path):
     from PIL import Image
 

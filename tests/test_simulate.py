@@ -90,6 +90,7 @@ def test_fail_reason_names_the_first_broken_bound():
     assert int(_failure(sc, sc.q0, sc.dq0, cs)) == 0
 
 
+@pytest.mark.slow
 def test_gradient_finite_with_failed_scenario(failing_batch):
     batch = cj.stack_scenarios(failing_batch)
 

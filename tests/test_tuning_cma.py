@@ -23,6 +23,7 @@ def setup():
     return space, cranejax.AdaptiveController(gains=SANE), obj, batch
 
 
+@pytest.mark.slow
 def test_population_is_one_batched_call_equal_to_single_evaluations(setup):
     space, ctrl, obj, batch = setup
     f = population_objective(space, ctrl, obj, batch)
@@ -34,6 +35,7 @@ def test_population_is_one_batched_call_equal_to_single_evaluations(setup):
     np.testing.assert_allclose(vals, single, rtol=2e-4)
 
 
+@pytest.mark.slow
 def test_cma_reduces_the_cost(setup):
     space, ctrl, obj, batch = setup
     res = run_cma(space, ctrl, obj, batch, sigma0=0.3, popsize=6, seed=0, max_generations=4)

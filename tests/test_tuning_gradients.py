@@ -52,6 +52,7 @@ def problem():
     return jax.jit(J), jax.jit(jax.grad(J))
 
 
+@pytest.mark.slow
 def test_gradient_matches_central_differences_for_every_gain(problem):
     J, dJ = problem
     v0 = flat(SANE)

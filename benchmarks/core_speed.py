@@ -51,6 +51,7 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
+from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 
 DT = 1e-3
 FULL = dict(
@@ -568,6 +569,10 @@ def _worker(w: dict):
     if w.get("tree"):
         sys.path.insert(0, w["tree"])
         IMPL = "baseline"
+        import cranejax
+
+        if not os.path.abspath(cranejax.__file__).startswith(os.path.abspath(w["tree"]) + os.sep):
+            raise RuntimeError(f"the baseline worker imported {cranejax.__file__}, not the core in {w['tree']}")
     cfg = QUICK if w.get("quick") else FULL
     if w["kind"] == "compile":
         return _worker_compile(w["duration"])
@@ -605,8 +610,7 @@ def _run(args, cfg, argv, tree) -> int:
     result["loadavg_end"] = os.getloadavg()
     result["wall_s"] = time.perf_counter() - t0
     path = os.path.join(args.out, "core_speed.json")
-    with open(path, "w") as fh:
-        json.dump(result, fh, indent=2, default=str)
+    write_json(path, result, default=str)
     print(f"wrote {path} ({result['wall_s']:.0f} s)")
     return 0
 

@@ -9,12 +9,16 @@ Public API (see README.md)::
     Controller, Measurement                        the controller interface (a Protocol)
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
+    build_controller, LAWS                         a controller from options
     Scenario, scenario, stack_scenarios            what to simulate
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
+    TimeSettings                                   validated time settings
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
+    RAD_PER_DEG, DEG_PER_RAD                       degree/radian factors (cranejax.common.units)
 """
 
+from .common.units import RAD_PER_DEG, DEG_PER_RAD
 from .plant.params import CraneParams, Friction, PAPER_FRICTION
 from .plant.batching import mass_matrix, bias_forces, forward_dynamics
 from .plant.lagrangian import (
@@ -30,8 +34,10 @@ from .control.gains import Gains, PAPER_GAINS
 from .control.base import Controller, Measurement
 from .control.adaptive import AdaptiveController, AdaptiveState
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
+from .control.build import LAWS, build_controller
 from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
+from .sim.timing import TimeSettings
 from .analysis.equilibrium import rest_point, lyapunov
 from .analysis import metrics
 from . import experiments
@@ -42,7 +48,8 @@ __all__ = [
     "kinetic_energy", "potential_energy", "total_energy", "cargo_position",
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
     "Gains", "PAPER_GAINS", "Controller", "Measurement", "AdaptiveController", "AdaptiveState",
-    "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS",
+    "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
-    "Trajectory", "simulate", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
+    "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
+    "RAD_PER_DEG", "DEG_PER_RAD",
 ]

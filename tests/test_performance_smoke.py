@@ -7,7 +7,6 @@ sines/cosines, the structured friction solve, the fusion barriers, the static
 feature switches and the sharding over devices — and that the benchmark runs.
 """
 
-import json
 import math
 import os
 import subprocess
@@ -21,6 +20,7 @@ import pytest
 
 import cranejax as cj
 from cranejax import internal
+from cranejax.common import jsonio
 from cranejax.internal import accelerations, accelerations_vjp, friction_step, fusion, rk4
 from cranejax.internal import rotate as _rotate, smooth_step as _smooth_step, trig as _trig
 
@@ -202,12 +202,13 @@ def test_two_host_devices_equal_one(tmp_path):
 
 
 @pytest.mark.slow
-def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path):
+def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path, strict_json):
     res = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "core_speed.py"), "--quick",
                           "--skip", "gradient,compile,devices", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    data = json.loads((tmp_path / "core_speed.json").read_text())
+    strict_json(tmp_path / "core_speed.json")  # no NaN / Infinity written
+    data = jsonio.load(tmp_path / "core_speed.json")
     assert {r["impl"] for r in data["forward"]} == {"new"}  # no --baseline-rev: no baseline rows
     assert {r["batch"] for r in data["forward"]} == {1, 64}
     for r in data["forward"]:
@@ -234,7 +235,7 @@ def test_core_speed_times_a_pinned_baseline_revision(tmp_path):
                           "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
-    data = json.loads((tmp_path / "core_speed.json").read_text())
+    data = jsonio.load(tmp_path / "core_speed.json")
     rows = {(r["impl"], r["batch"]): r for r in data["forward"]}
     assert set(rows) == {("new", 1), ("new", 64), ("baseline", 1), ("baseline", 64)}
     assert all(r["median_steps_per_s"] > 0 for r in rows.values())

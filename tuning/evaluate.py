@@ -11,15 +11,18 @@ the full horizon (default 30 s) and reports, per controller:
   scenario never counts as under, whatever its frozen swing);
 - settling times per axis (θs, x, l; 2 % band, ``cranejax.metrics``) and of
   the swing (0.5° band): median over the scenarios that settle, and the count
-  that never do;
+  that did not fail and never settle;
 - final errors |e_i(T)| (mean and worst), final m̂_c error |m̂_c(T) − m_c|;
 - the number of non-finite / failed scenarios.
+
+A failed scenario has no residual swing, settling time, final error or final
+m̂_c (``cranejax.metrics.summary`` gives NaN): those statistics are over the
+scenarios that did not fail, None (— in ``evaluation.md``) when every one
+failed.  The peak swing (up to the failure) counts for all.
 """
 
 from __future__ import annotations
 
-import json
-import math
 import os
 
 import jax.numpy as jnp
@@ -27,10 +30,11 @@ import numpy as np
 
 import cranejax
 from cranejax import metrics
+from cranejax.common.units import DEG_PER_RAD
+from cranejax.common import jsonio
 
 from . import config as cfgmod
 
-DEG = math.pi / 180
 RESIDUAL_AFTER = 10.0
 RESIDUAL_BAND_DEG = 0.5
 
@@ -46,10 +50,8 @@ def heldout_batch(cfg, n=None, seed=None):
 
 
 def _record_every(cfg):
-    sim = cfg["simulation"]
-    period = sim["dt"] if sim["continuous"] else sim["control_period"]
-    k = 0.01 / period
-    return 0.01 if abs(k - round(k)) < 1e-9 and round(k) >= 1 else period
+    """The simulator's default recording interval for the config's time settings."""
+    return cfgmod.time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None).record_every
 
 
 def evaluation_objective(cfg):
@@ -63,10 +65,9 @@ def baseline_controllers(cfg, tuned_gains=None) -> dict:
     options), the LQR designed on the nominal 1 kg plant, and the tuned gains
     with the config's controller options."""
     dist = cfgmod.scenario_distribution(cfg)
-    nominal = cranejax.CraneParams(m_c=1.0)
     out = {
-        "paper gains": cranejax.AdaptiveController(),
-        "LQR (1 kg nominal)": cranejax.LQRController.design(nominal, np.asarray(dist.nominal_target())),
+        "paper gains": cranejax.build_controller("proposed"),
+        "LQR (1 kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), nominal_m_c=1.0),
     }
     if tuned_gains is not None:
         out["tuned"] = cfgmod.controller(cfg, tuned_gains)
@@ -79,8 +80,8 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
     s = metrics.summary(traj, residual_after=RESIDUAL_AFTER)
     failed = np.asarray(traj.failed)
     finite = np.all(np.isfinite(np.asarray(traj.q)), axis=(1, 2)) & np.isfinite(np.asarray(traj.m_hat)).all(axis=1)
-    peak = np.asarray(s["peak_swing"]) / DEG
-    res = np.asarray(s["residual_swing"]) / DEG
+    peak = np.asarray(s["peak_swing"]) * DEG_PER_RAD
+    res = np.asarray(s["residual_swing"]) * DEG_PER_RAD
     st = np.asarray(s["settling_time"])
     sst = np.asarray(s["swing_settling_time"])
     fe = np.abs(np.asarray(s["final_error"]))
@@ -92,6 +93,10 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
         ok = np.isfinite(x)
         return float(np.median(x[ok])) if ok.any() else None
 
+    def over_ok(stat, x):  # x over the scenarios that did not fail (NaN for failed ones); None if none
+        x = x[~np.isnan(x)]
+        return float(stat(x)) if x.size else None
+
     return {
         "n": int(costs.shape[0]),
         "objective": float(np.mean(costs)),
@@ -100,15 +105,15 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
         "failed": int(failed.sum()),
         "non_finite": int((~finite).sum()),
         "peak_swing_deg": {"median": float(np.median(peak)), "max": float(np.max(peak))},
-        "residual_swing_10s_deg": {"median": float(np.median(res)), "p95": float(np.percentile(res, 95)),
-                                   "max": float(np.max(res)),
+        "residual_swing_10s_deg": {"median": over_ok(np.median, res), "p95": over_ok(lambda v: np.percentile(v, 95), res),
+                                   "max": over_ok(np.max, res),
                                    "share_below_0.5deg": float(np.mean((res < RESIDUAL_BAND_DEG) & ~failed))},
-        "settling_time_s": {ax: {"median_settled": med_settled(st[:, i]), "never": int(np.sum(~np.isfinite(st[:, i])))}
+        "settling_time_s": {ax: {"median_settled": med_settled(st[:, i]), "never": int(np.sum(np.isinf(st[:, i])))}
                             for i, ax in enumerate(("theta_s", "x", "l"))},
-        "swing_settling_time_s": {"median_settled": med_settled(sst), "never": int(np.sum(~np.isfinite(sst)))},
-        "final_error": {ax: {"mean_abs": float(np.mean(fe[:, i])), "max_abs": float(np.max(fe[:, i]))}
+        "swing_settling_time_s": {"median_settled": med_settled(sst), "never": int(np.sum(np.isinf(sst)))},
+        "final_error": {ax: {"mean_abs": over_ok(np.mean, fe[:, i]), "max_abs": over_ok(np.max, fe[:, i])}
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
-        "final_m_hat_error_kg": {"mean_abs": float(np.mean(m_err)), "max_abs": float(np.max(m_err))},
+        "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
     }
 
@@ -134,6 +139,11 @@ def _fmt(x, nd=3):
     return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
 
 
+def _fixed(x, nd, scale=1.0):
+    """``x * scale`` with ``nd`` decimals; — when not available (None)."""
+    return "—" if x is None else f"{x * scale:.{nd}f}"
+
+
 def markdown_table(results: dict) -> str:
     """A markdown table (one column per controller) of ``evaluate_controllers``' output."""
     labels = list(results)
@@ -143,7 +153,7 @@ def markdown_table(results: dict) -> str:
         ("failed / non-finite scenarios", lambda r: f"{r['failed']} / {r['non_finite']} of {r['n']}"),
         ("peak swing, median / max (deg)", lambda r: f"{r['peak_swing_deg']['median']:.2f} / {r['peak_swing_deg']['max']:.2f}"),
         ("residual swing after 10 s, median / p95 / max (deg)",
-         lambda r: "{:.3f} / {:.3f} / {:.3f}".format(*(r["residual_swing_10s_deg"][k] for k in ("median", "p95", "max")))),
+         lambda r: " / ".join(_fixed(r["residual_swing_10s_deg"][k], 3) for k in ("median", "p95", "max"))),
         ("share with residual swing < 0.5°", lambda r: f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"),
     ]
     for ax, name in (("theta_s", "θs"), ("x", "x"), ("l", "l")):
@@ -151,24 +161,30 @@ def markdown_table(results: dict) -> str:
                      lambda r, ax=ax: f"{_fmt(r['settling_time_s'][ax]['median_settled'], 2)} [{r['settling_time_s'][ax]['never']}]"))
     rows.append(("swing settling time (0.5°), median (s) [never]",
                  lambda r: f"{_fmt(r['swing_settling_time_s']['median_settled'], 2)} [{r['swing_settling_time_s']['never']}]"))
-    for ax, name, scale, unit in (("theta_s_rad", "θs", 1 / DEG, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
+    for ax, name, scale, unit in (("theta_s_rad", "θs", DEG_PER_RAD, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
         rows.append((f"final error abs(e_{name}), mean / max ({unit})",
-                     lambda r, ax=ax, scale=scale: f"{r['final_error'][ax]['mean_abs'] * scale:.2f} / {r['final_error'][ax]['max_abs'] * scale:.2f}"))
+                     lambda r, ax=ax, scale=scale: " / ".join(_fixed(r["final_error"][ax][k], 2, scale)
+                                                              for k in ("mean_abs", "max_abs"))))
     rows.append(("final abs(m̂_c − m_c), mean / max (kg)",
-                 lambda r: f"{r['final_m_hat_error_kg']['mean_abs']:.3f} / {r['final_m_hat_error_kg']['max_abs']:.3f}"))
+                 lambda r: " / ".join(_fixed(r["final_m_hat_error_kg"][k], 3) for k in ("mean_abs", "max_abs"))))
     lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for name, f in rows:
         lines.append(f"| {name} | " + " | ".join(f(results[l]) for l in labels) + " |")
     return "\n".join(lines) + "\n"
 
 
+def write_evaluation(results: dict, out_dir) -> None:
+    """``evaluate_controllers``' output as ``out_dir``/evaluation.json (strict
+    JSON: null where not available) and evaluation.md (—)."""
+    jsonio.write(os.path.join(out_dir, "evaluation.json"), results)
+    with open(os.path.join(out_dir, "evaluation.md"), "w") as fh:
+        fh.write(markdown_table(results))
+
+
 def evaluate_run(cfg, gains_path, out_dir) -> dict:
     """Held-out check of a finished run: writes evaluation.json/.md to ``out_dir``."""
     tuned = cranejax.Gains.load(gains_path)
     res = evaluate_controllers(cfg, baseline_controllers(cfg, tuned))
-    with open(os.path.join(out_dir, "evaluation.json"), "w") as fh:
-        json.dump(res, fh, indent=2)
-    with open(os.path.join(out_dir, "evaluation.md"), "w") as fh:
-        fh.write(markdown_table(res))
+    write_evaluation(res, out_dir)
     return {k: {"objective": v["objective"], "failed": v["failed"],
                 "share_residual_below_0.5deg": v["residual_swing_10s_deg"]["share_below_0.5deg"]} for k, v in res.items()}

@@ -17,25 +17,22 @@ run's best gains over [evaluation] duration, and writes
 from __future__ import annotations
 
 import argparse
-import json
-import math
 import os
 import sys
 
 import numpy as np
 
 import cranejax
+from cranejax.common import jsonio
+from cranejax.common.units import DEG_PER_RAD
 
 from . import config as cfgmod
 from .evaluate import RESIDUAL_AFTER, baseline_controllers, evaluate_controllers, heldout_batch, markdown_table
 from .optimize import read_history
 
-DEG = 180 / math.pi
-
 
 def _load_run(path):
-    with open(os.path.join(path, "config.json")) as fh:
-        cfg = json.load(fh)
+    cfg = jsonio.load(os.path.join(path, "config.json"))
     return cfg, cranejax.Gains.load(os.path.join(path, "best_gains.json"))
 
 
@@ -66,8 +63,7 @@ def main(argv=None) -> int:
     info = {"n": int(np.shape(scen.q0)[0]), "seed": cfg0["evaluation"]["seed"], "duration_s": cfg0["evaluation"]["duration"],
             "distribution": cfgmod.scenario_distribution(cfg0).to_dict(),
             "runs": {k: {"dir": v[0], "controller": v[1]["controller"], "gains": v[2].to_dict()} for k, v in runs.items()}}
-    with open(os.path.join(a.out, "heldout.json"), "w") as fh:
-        json.dump({"setup": info, "results": res}, fh, indent=2, default=str)
+    jsonio.write(os.path.join(a.out, "heldout.json"), {"setup": info, "results": res}, default=str)
     with open(os.path.join(a.out, "heldout.md"), "w") as fh:
         fh.write(markdown_table(res))
     print(markdown_table(res))
@@ -78,7 +74,7 @@ def main(argv=None) -> int:
     hard = np.argsort(-(sw0 / sw0.max() - m / m.max()))[0]
     t = np.asarray(next(iter(trajs.values())).t)
     fig, axes = plt.subplots(3, 2, figsize=(12, 9), sharex=True)
-    names = [("θs (deg)", 0, DEG), ("x (m)", 1, 1), ("l (m)", 2, 1), ("θ1 (deg)", 3, DEG), ("θ2 (deg)", 4, DEG)]
+    names = [("θs (deg)", 0, DEG_PER_RAD), ("x (m)", 1, 1), ("l (m)", 2, 1), ("θ1 (deg)", 3, DEG_PER_RAD), ("θ2 (deg)", 4, DEG_PER_RAD)]
     for label, tr in trajs.items():
         q = np.asarray(tr.q)[hard]
         for k, (nm, i, sc) in enumerate(names):
@@ -95,22 +91,22 @@ def main(argv=None) -> int:
     axes[2, 0].set_xlabel("t (s)")
     axes[2, 1].set_xlabel("t (s)")
     axes.flat[5].legend(fontsize=7)
-    fig.suptitle(f"held-out scenario {hard}: m_c = {m[hard]:.2f} kg, θ1(0) = {np.asarray(scen.q0)[hard, 3] * DEG:.1f}°, "
-                 f"θ2(0) = {np.asarray(scen.q0)[hard, 4] * DEG:.1f}° (5 ms sampled control; failed runs freeze)")
+    fig.suptitle(f"held-out scenario {hard}: m_c = {m[hard]:.2f} kg, θ1(0) = {np.asarray(scen.q0)[hard, 3] * DEG_PER_RAD:.1f}°, "
+                 f"θ2(0) = {np.asarray(scen.q0)[hard, 4] * DEG_PER_RAD:.1f}° (5 ms sampled control; failed runs freeze)")
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "heldout_timeseries.png"), dpi=110)
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
     for label, tr in trajs.items():
-        s = cranejax.metrics.residual_swing(tr, RESIDUAL_AFTER)
-        r = np.sort(np.asarray(s) * DEG)
-        ax.step(np.maximum(r, 1e-4), np.arange(1, r.size + 1) / r.size, where="post", label=label)
+        s = np.asarray(cranejax.metrics.summary(tr, RESIDUAL_AFTER)["residual_swing"]) * DEG_PER_RAD
+        r = np.sort(s[~np.isnan(s)])  # a failed run has none (NaN): it counts as above every x
+        ax.step(np.maximum(r, 1e-4), np.arange(1, r.size + 1) / s.size, where="post", label=label)
     ax.axvline(0.5, color="k", ls=":", lw=1)
     ax.axhline(0.95, color="k", ls=":", lw=1)
     ax.set_xscale("log")
     _finish(fig, ax, os.path.join(a.out, "heldout_residual_cdf.png"),
-            "residual swing after 10 s, max(|θ1|, |θ2|) (deg; failed runs: frozen value)",
+            "residual swing after 10 s, max(|θ1|, |θ2|) (deg; failed runs count as above any value)",
             "share of held-out scenarios ≤ x")
 
     fig, ax = plt.subplots(figsize=(6.5, 4.2))
@@ -118,8 +114,8 @@ def main(argv=None) -> int:
         tr = trajs[label]
         q = np.asarray(tr.q)
         after = t >= RESIDUAL_AFTER
-        r1 = np.abs(q[:, after, 3]).max(axis=1) * DEG
-        r2 = np.abs(q[:, after, 4]).max(axis=1) * DEG
+        r1 = np.abs(q[:, after, 3]).max(axis=1) * DEG_PER_RAD
+        r2 = np.abs(q[:, after, 4]).max(axis=1) * DEG_PER_RAD
         ax.scatter(m, r1, s=10, marker="o", label=f"{label}: θ1 (radial)")
         ax.scatter(m, r2, s=10, marker="x", label=f"{label}: θ2 (tangential)")
     ax.axhline(0.5, color="k", ls=":", lw=1)

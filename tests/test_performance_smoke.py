@@ -3,7 +3,7 @@
 No timings here: the speed is measured by ``benchmarks/core_speed.py``.  These
 tests pin down that every performance device is exact — the cable-force form
 of the closed-form dynamics, the hand-written adjoints, the rotated stage
-sines/cosines, the structured friction solve, the fusion barriers, the static
+sines/cosines, the fusion barriers, the static
 feature switches and the sharding over devices — and that the benchmark runs.
 """
 
@@ -22,7 +22,7 @@ import pytest
 import cranejax as cj
 from cranejax.sim import fusion as _fusion
 from cranejax.plant.dynamics import _rows, _trig, accelerations, accelerations_vjp
-from cranejax.sim.integrate import _rotate, _smooth_step, friction_step, rk4
+from cranejax.sim.integrate import _rotate, _smooth_step, rk4
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 F64 = jnp.float64
@@ -80,21 +80,6 @@ def test_rotated_trig_is_exact_to_rounding():
     got = _rotate(_trig((None, None, None, th[0], th[1])), d[0], d[1])
     want = _trig((None, None, None, th[0] + d[0], th[1] + d[1]))
     assert max(float(jnp.abs(a - b).max()) for a, b in zip(got, want)) < 2e-15
-
-
-def test_structured_friction_solve_equals_dense_solve():
-    p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(friction=cj.PAPER_FRICTION))
-    rng = np.random.default_rng(6)
-    for _ in range(20):
-        q = jnp.asarray(rng.uniform([-1, -0.5, 0.05, -1.2, -1.2], [1, 1.5, 1, 1.2, 1.2]))
-        dq = jnp.asarray(rng.normal(size=5) * 0.3)
-        for h in (1e-4, 5e-4, 1e-2):
-            fr = p.friction
-            va = dq[:3]
-            f = jnp.concatenate([fr.force(va), jnp.zeros(2)])
-            d = jnp.concatenate([fr.slope(va), jnp.zeros(2)])
-            dense = dq + jnp.linalg.solve(cj.mass_matrix(p, q) + h * jnp.diag(d), -h * f)
-            np.testing.assert_allclose(friction_step(p, q, dq, h), dense, rtol=1e-12, atol=1e-13)
 
 
 def _mixed_batch(n=40):

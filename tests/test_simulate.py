@@ -151,10 +151,12 @@ def test_continuous_mode_matches_independent_closed_loop(gains, mass, start, tar
 
 
 def test_friction_integration_matches_stiff_reference():
-    """Open-loop plant with the paper's stiff friction: our split-implicit RK4
-    against scipy's Radau at tight tolerance over 1 s.  The scheme is stable at
-    any step and first-order accurate in dt (errors measured here: 5.5e-3 at
-    1 ms, 1.3e-3 at 0.25 ms), so accuracy is bought with a smaller ``dt``."""
+    """Open-loop plant with the paper's stiff friction: the IMEX plant step
+    (friction implicit) against scipy's Radau at tight tolerance over 1 s.
+    Errors measured here: 2.7e-6 at 1 ms, 3.4e-7 at 0.25 ms (the input is held
+    at its midpoint value over each step, itself a second-order error; the
+    Strang split this replaced had 5.5e-3 and 1.3e-3).  The closed-loop
+    convergence test is in ``test_friction.py``."""
     p = cj.CraneParams(friction=cj.PAPER_FRICTION)
     pj = jax.tree.map(lambda x: jnp.asarray(x, F64), p)
     from cranejax.sim.integrate import plant_step
@@ -183,8 +185,8 @@ def test_friction_integration_matches_stiff_reference():
 
     err_1ms, err_quarter = run(1e-3), run(2.5e-4)
     print(f"friction vs Radau after 1 s: max state error {err_1ms:.2e} at dt = 1 ms, {err_quarter:.2e} at 0.25 ms")
-    assert err_1ms < 1e-2
-    assert err_quarter < 0.35 * err_1ms  # converges (first order)
+    assert err_1ms < 1e-5
+    assert err_quarter < 0.25 * err_1ms  # converges (second order or better)
 
 
 def test_kick_changes_swing_rate_at_kick_time():

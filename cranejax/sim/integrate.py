@@ -1,29 +1,8 @@
-"""Fixed-step integrators: classical RK4 on pytrees and the friction update.
+"""Fixed-step integrators: classical RK4 on pytrees and the plant step.
 
-The paper's friction model is very stiff (tanh slopes up to 8000 s/m give
-eigenvalues near −3·10⁴ s⁻¹ on the trolley and beyond −7·10⁴ s⁻¹ on the hoist),
-so it is not integrated by RK4.  Each plant step is a Strang splitting:
-
-    half step of friction (linearly implicit Euler) → RK4 of the smooth
-    dynamics → half step of friction
-
-The linearly implicit Euler friction half step solves, for the velocity jump Δv,
-
-    (M(q) + h·D(v)) Δv = −h·f(v),   D = diag(f'(v_a), 0, 0)
-
-which is unconditionally stable (it damps any stiff mode instead of
-amplifying it) and exact for the linear part of f.  Accuracy against a stiff
-reference solver (scipy's Radau) is checked in the tests.
-
-The matrix M + h·D has the structure that ``_dynamics`` exploits: the cargo
-block (l, θ1, θ2) stays diagonal, m_c·diag(1, l²c2², l²) + h·diag(f'_l, 0, 0),
-and its Schur complement on (θs, x) is, by the same orthogonality argument,
-
-    S = diag(J + m_t x² + h f'_s, m_t + h f'_x) + γ w wᵀ,
-    w_a = J_a·J_l (a = θs, x),  γ = m_c h f'_l / (m_c + h f'_l),
-
-so the friction step is a closed-form 2×2 solve plus a diagonal one instead
-of a dense 5×5 ``linalg.solve`` (which vectorises poorly over a batch).
+Without friction a plant step is classical RK4 (fast path below).  With the
+paper's friction, which is stiff, it is the IMEX scheme of ``friction.py``
+(friction implicit, the rest explicit; issue 10).
 
 Performance (issue 4; ``benchmarks/core_speed.py`` measures it).
 
@@ -45,7 +24,7 @@ Performance (issue 4; ``benchmarks/core_speed.py`` measures it).
   already computed and the stage cores, and whose backward rule is the
   discrete adjoint of RK4 with the hand-written ``accelerations_vjp``.  Both
   equal ``jax.vjp`` of the plain code to rounding (tests).  The friction path
-  is differentiated by JAX as written.
+  (``friction.py``) is differentiated by JAX as written.
 - Loops: the plant steps of one control period run as a ``lax.scan``
   (measured faster than unrolling them, and much quicker to compile).
 """
@@ -57,10 +36,9 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from . import friction as _friction
 from . import fusion as _fusion
 from ..plant.dynamics import (
-    _cargo_jacobian,
-    _dot3,
     _rows,
     _trig,
     acceleration_core,
@@ -111,49 +89,6 @@ def _rotate(trig, d1, d2):
     sa, va = _sin_vers(d1)
     sb, vb = _sin_vers(d2)
     return s1 + (c1 * sa - s1 * va), c1 - (c1 * va + s1 * sa), s2 + (c2 * sb - s2 * vb), c2 - (c2 * vb + s2 * sb)
-
-
-def friction_step_rows(params, q, dq, h, barrier=_identity):
-    """Velocity rows after a linearly implicit Euler step of length ``h`` (s)
-    of friction alone, M(q) dv/dt = −(f(v_a), 0, 0), by the structured solve of
-    the module docstring.  ``q``, ``dq``: 5-tuples of rows."""
-    fr = params.friction
-    f = [fr.f1[i] * jnp.tanh(fr.f2[i] * dq[i]) + fr.f3[i] * jnp.abs(dq[i]) * dq[i] for i in range(3)]
-    d = []
-    for i in range(3):
-        t = jnp.tanh(fr.f2[i] * dq[i])
-        d.append(fr.f1[i] * fr.f2[i] * (1.0 - t * t) + 2.0 * fr.f3[i] * jnp.abs(dq[i]))
-    f, d = barrier((f, d))
-    trig = _trig(q)
-    cols, _ = _cargo_jacobian(q, trig)
-    m_c, x, l, c2 = params.m_c, q[1], q[2], trig[3]
-    # right-hand side r = −h (f_s, f_x, f_l, 0, 0); cargo block diag(m_c + h d_l, m_c l² c2², m_c l²)
-    r_a = (-h * f[0], -h * f[1])
-    r_l = -h * f[2]
-    D_l = m_c + h * d[2]
-    w = (_dot3(cols[0], cols[2]), _dot3(cols[1], cols[2]))  # B_al = m_c w_a
-    gamma = m_c * h * d[2] / D_l
-    # (S) x_a = r_a − B D⁻¹ r_b = r_a − m_c w r_l / D_l
-    b0 = r_a[0] - m_c * w[0] * r_l / D_l
-    b1 = r_a[1] - m_c * w[1] * r_l / D_l
-    s00 = params.J + params.m_t * x * x + h * d[0] + gamma * w[0] * w[0]
-    s11 = params.m_t + h * d[1] + gamma * w[1] * w[1]
-    s01 = gamma * w[0] * w[1]
-    det = s00 * s11 - s01 * s01
-    xs = (s11 * b0 - s01 * b1) / det
-    xx = (s00 * b1 - s01 * b0) / det
-    # x_b = D⁻¹ (r_b − Bᵀ x_a),  Bᵀ x_a = m_c J_bᵀ (J_θs x_s + J_x x_x)
-    va = [cols[0][k] * xs + cols[1][k] * xx for k in range(3)]
-    xl = (r_l - m_c * _dot3(cols[2], va)) / D_l
-    x1 = -_dot3(cols[3], va) / (l * l * c2 * c2)
-    x2 = -_dot3(cols[4], va) / (l * l)
-    return tuple(v + dv for v, dv in zip(dq, (xs, xx, xl, x1, x2)))
-
-
-def friction_step(params, q, dq, h):
-    """Velocity after a linearly implicit Euler step of length ``h`` (s) of
-    friction alone: M(q) dv/dt = −(f(v_a), 0, 0).  Shapes (5,) (or (..., 5))."""
-    return jnp.stack(friction_step_rows(params, _rows(q, 5), _rows(dq, 5), h), axis=-1)
 
 
 def _rk4_stages(params, q, dq, u, h, barrier):
@@ -306,7 +241,7 @@ _smooth_step.defvjp(_smooth_step_fwd, _smooth_step_bwd)
 
 def plant_step_rows(params, q, dq, u, h, token=None):
     """One plant step on rows (``q``, ``dq``: 5-tuples, ``u``: 3-tuple held):
-    RK4 of the smooth dynamics, Strang-split implicit friction if
+    RK4 without friction, the IMEX step of ``friction.py`` if
     ``params.friction`` is set.  ``token`` (``_fusion.runtime_token``) turns
     the fusion barriers on; None leaves them off.  The frictionless step has a
     hand-written adjoint (``_smooth_step``); with friction JAX differentiates
@@ -314,15 +249,13 @@ def plant_step_rows(params, q, dq, u, h, token=None):
     barrier = _fusion.make(token, token is not None)
     if params.friction is None:
         return _smooth_step(params, tuple(q), tuple(dq), tuple(u), token, h)
-    dq = barrier(friction_step_rows(params, q, dq, h / 2, barrier))
-    q, dq = _rk4_smooth(params, q, dq, u, h, barrier)
-    return q, friction_step_rows(params, q, dq, h / 2, barrier)
+    return _friction.plant_step_rows(params, q, dq, u, h, barrier)
 
 
 def plant_step(params, q, dq, u, h):
     """One plant step of length ``h`` (s) with the actuator input ``u`` (3,)
-    held: RK4 for the smooth dynamics, Strang-split implicit friction if
-    ``params.friction`` is set.  Returns (q, dq), shapes (5,) (or (..., 5))."""
+    held: RK4 without friction, the IMEX step of ``friction.py`` (friction
+    implicit) if ``params.friction`` is set.  Returns (q, dq), shapes (5,) (or (..., 5))."""
     q, dq = plant_step_rows(params, _rows(q, 5), _rows(dq, 5), _rows(u, 3), h)
     return jnp.stack(q, axis=-1), jnp.stack(dq, axis=-1)
 

@@ -55,7 +55,8 @@ from . import fusion as _fusion
 from . import sharding as _sharding
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
-from .integrate import friction_step, plant_steps_rows, rk4
+from .friction import closed_loop_step
+from .integrate import plant_steps_rows, rk4
 from ..common.pytree import pytree_dataclass
 from .scenario import HALF_PI, Scenario
 
@@ -232,10 +233,7 @@ def _tick_one(ctrl, sc: Scenario, state, k, reason, fail_t, token, cfg: SimConfi
         kicked = (t >= sc.kick_time) & (t_prev < sc.kick_time)
         dq = dq + jnp.where(kicked, sc.kick_dq, jnp.zeros_like(dq))
     if cfg.continuous:
-        h = cfg.dt
-        q_, dq_, cs_ = q, dq, cs
-        if sc.plant.friction is not None:
-            dq_ = friction_step(sc.plant, q_, dq_, h / 2)
+        fr = sc.plant.friction
 
         def f(y):
             qs, dqs, css = y
@@ -243,10 +241,10 @@ def _tick_one(ctrl, sc: Scenario, state, k, reason, fail_t, token, cfg: SimConfi
             u = _applied(ctrl, sc, css, meas, feats)
             return dqs, forward_dynamics(sc.plant, qs, dqs, u), ctrl.rates(css, meas, target)
 
-        q_, dq_, cs_ = rk4(f, (q_, dq_, cs_), h)
-        if sc.plant.friction is not None:
-            dq_ = friction_step(sc.plant, q_, dq_, h / 2)
-        new = (q_, dq_, cs_)
+        if fr is None:
+            new = rk4(f, (q, dq, cs), cfg.dt)
+        else:
+            new = closed_loop_step(f, sc.plant, (q, dq, cs), cfg.dt)
     else:
         meas = _measure(sc, q, dq, k, reads_v, feats.quantise)
         u = _applied(ctrl, sc, cs, meas, feats)

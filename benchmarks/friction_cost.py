@@ -1,0 +1,87 @@
+"""Cost of friction: a friction rollout against a frictionless one, same process.
+
+Both rollouts are ``cranejax.simulate`` of the same batch (Exp. 1 scenario with
+the hand-damped gains of ``docs/damped_gains.json``, so that the frictionless
+loop stays finite), differing only in ``CraneParams.friction`` (None or
+``PAPER_FRICTION``).  The two are compiled first, then timed interleaved
+(frictionless, friction, frictionless, …) so that the shared machine's noise
+hits both alike; the JSON holds every timing, the medians, the spread
+(min/max) and the ratio of medians, for sampled (5 ms hold) and continuous
+control.  Target (issue 10): ratio ≤ 3 at B = 1024.
+
+    python -m benchmarks.friction_cost --batch 1024 --duration 1 --repeats 7 --out DIR/friction_cost.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if ROOT not in sys.path:
+    sys.path.insert(0, ROOT)
+
+from benchmarks import write_json  # noqa: E402  (after the path set-up above)
+
+
+def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous")):
+    """Timings (s) of friction and frictionless rollouts per mode; see module docstring."""
+    import jax
+    import cranejax as cj
+
+    gains = cj.Gains.load(os.path.join(ROOT, "docs", "damped_gains.json"))
+    ctrl = cj.AdaptiveController(gains=gains)
+    out = {"batch": batch, "duration_s": duration, "repeats": repeats, "backend": jax.default_backend(),
+           "devices": jax.device_count(), "modes": {}}
+    for mode in modes:
+        runs = {}
+        for name, fr in (("frictionless", None), ("friction", cj.PAPER_FRICTION)):
+            batch_sc = cj.stack_scenarios([cj.scenario(plant=cj.CraneParams(friction=fr))] * batch)
+            run = lambda sc=batch_sc: jax.block_until_ready(
+                cj.simulate(ctrl, sc, duration=duration, continuous=mode == "continuous", record_every=0.1).q)
+            t0 = time.perf_counter()
+            run()
+            runs[name] = (run, time.perf_counter() - t0)
+        times = {name: [] for name in runs}
+        for _ in range(repeats):
+            for name, (run, _) in runs.items():
+                t0 = time.perf_counter()
+                run()
+                times[name].append(time.perf_counter() - t0)
+        med = {k: statistics.median(v) for k, v in times.items()}
+        steps = batch * round(duration / 1e-3)
+        out["modes"][mode] = {
+            "first_call_s": {k: v[1] for k, v in runs.items()},
+            "times_s": times,
+            "median_s": med,
+            "min_s": {k: min(v) for k, v in times.items()},
+            "max_s": {k: max(v) for k, v in times.items()},
+            "steps_per_s_median": {k: steps / v for k, v in med.items()},
+            "ratio_of_medians": med["friction"] / med["frictionless"],
+            "ratio_range": [min(times["friction"]) / max(times["frictionless"]),
+                            max(times["friction"]) / min(times["frictionless"])],
+        }
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--duration", type=float, default=1.0)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--modes", nargs="+", default=["sampled", "continuous"], choices=["sampled", "continuous"])
+    ap.add_argument("--out", default="friction_cost.json")
+    a = ap.parse_args(argv)
+    res = measure(a.batch, a.duration, a.repeats, tuple(a.modes))
+    write_json(a.out, res)
+    for mode, r in res["modes"].items():
+        print(f"{mode}: friction / frictionless = {r['ratio_of_medians']:.2f} (medians "
+              f"{r['median_s']['friction']:.3f} s / {r['median_s']['frictionless']:.3f} s, "
+              f"range {r['ratio_range'][0]:.2f}–{r['ratio_range'][1]:.2f})")
+
+
+if __name__ == "__main__":
+    main()

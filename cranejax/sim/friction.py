@@ -1,0 +1,226 @@
+"""Friction integration: the IMEX Runge–Kutta scheme ARS(3,4,3), friction implicit.
+
+The paper's friction, per actuated axis f(v) = f₁ tanh(f₂ v) + f₃|v|v, is
+stiff: near v = 0 its slope f₁f₂ (2.9·10⁵ N·s/m on the trolley, 7.6·10⁴ on
+the hoist) gives eigenvalues near −3·10⁴ s⁻¹ and −7·10⁴ s⁻¹.  While an axis
+sticks or creeps its velocity sits on the slow manifold f(v) ≈ net force,
+v ≈ atanh(F/f₁)/f₂; when the net force passes f₁ it breaks away within
+microseconds.  Two things follow for a fixed step h = 1 ms.
+
+- A splitting of friction from the smooth dynamics (what this replaced) puts
+  the creep velocity off the manifold at first order; the position error then
+  grows with time (3.5 cm after 5 s in closed loop at 1 ms).
+- A linearly implicit (Rosenbrock) method linearises tanh at the step's start:
+  at a breakaway that slope is f₁f₂ although friction saturates at f₁ after a
+  few microseconds, so each breakaway loses an O(h) impulse (measured: 1e-4 m
+  at 1 ms, first order down to 1e-4 ms).  Friction must be solved for, not
+  linearised.
+
+So the state y = (q, q̇, controller state) is split as y' = F_E(y) + F_I(y):
+F_E the smooth dynamics without friction (and the controller, in continuous
+mode), explicit; F_I = (0, −M(q)⁻¹ P f(Pᵀq̇), 0) the friction, implicit, P the
+5×3 injection of the actuated axes (θs, x, l).  The scheme is ARS(3,4,3) of
+Ascher, Ruuth & Spiteri (Appl. Numer. Math. 25, 1997, §2.7): third order, its
+implicit part the L-stable, stiffly accurate 3-stage SDIRK (γ = 0.4359), whose
+first column is zero, so friction is never evaluated at the step's start
+(only at implicit stage velocities, i.e. after a breakaway or on the slow
+manifold).  Stage i (i = 2, 3, 4; stage 1 is y_n):
+
+    Z_i = y_n + h Σ_{j<i} ã_ij F_E(Y_j) + h Σ_{1<j<i} a_ij Φ_j,
+    Y_i = Z_i + hγ Φ_i,   Φ_i = F_I(Y_i),
+    y_{n+1} = y_n + h Σ_j b_j (F_E(Y_j) + Φ_j),
+
+so a step costs 4 evaluations of F_E, as RK4, and 3 friction solves.  F_I
+changes only velocities, so in stage i the positions and controller state are
+explicit and the solve is for the three actuated velocities a = Pᵀq̇:
+
+    a = b − c N f(a),   c = hγ,  b = Pᵀ Z_i,
+    N = Pᵀ M⁻¹ P = [[1/S, 0, −x s2/S], [0, 1/m_t, −A/m_t],
+                    [−x s2/S, −A/m_t, 1/m_c + (x s2)²/S + A²/m_t]]
+
+(S = J + m_t x², A = sinθ1 cosθ2: the actuated block of M⁻¹ from the block
+elimination of ``cranejax.plant.dynamics``).  Newton's method on it, with
+the Jacobian I + c N D(a), D = diag f'(a), starts from the per-axis Coulomb
+guess a₀ = sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0
+when the axis sticks), which lies on the concave side of the residual, so
+the iterations approach the root without overshooting into the opposite
+saturated branch; ``NEWTON_ITERATIONS`` of them are done (fixed: batched, no
+branches).  The unactuated velocities follow from M⁻¹P (c f(a))
+(``_input_response``).  Every operation is elementwise on batch rows and
+differentiable by JAX as written.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, accelerations_from_core
+
+#: Newton iterations of each friction solve (measured in the tests: the
+#: residual after them is at rounding in float64 in the closed-loop runs).
+NEWTON_ITERATIONS = 4
+
+
+def _tableau():
+    """ARS(3,4,3): explicit Ã, implicit A (first column zero), weights b, γ.
+    γ is the root of 6γ³ − 18γ² + 9γ − 1 in (1/3, 1/2) (L-stable SDIRK3);
+    ã32 and ã42 = ã43 are the published values, ã42 solved again here so that
+    the third-order coupling condition b·Ã·c = 1/6 holds to rounding."""
+    g = 0.43586652150845899941601945119356
+    b1, b2 = -1.5 * g * g + 4 * g - 0.25, 1.5 * g * g - 5 * g + 1.25
+    imp = np.array([[0, 0, 0, 0], [0, g, 0, 0], [0, (1 - g) / 2, g, 0], [0, b1, b2, g]])
+    c = imp.sum(axis=1)
+    a32 = 0.3966543747
+    w = (1 / 6 - b2 * a32 * c[1]) / (g * (c[1] + c[2]))
+    exp = np.array([[0, 0, 0, 0], [g, 0, 0, 0], [c[2] - a32, a32, 0, 0], [1 - 2 * w, w, w, 0]])
+    return exp.tolist(), imp.tolist(), imp[3].tolist(), g
+
+
+EXPLICIT, IMPLICIT, WEIGHTS, GAMMA = _tableau()
+
+
+def force_and_slope(fr, v):
+    """Friction f(v) and its slope f'(v) = f₁f₂ sech²(f₂v) + 2f₃|v| on the
+    three actuated velocity rows ``v`` (N or N·m; N·s/m or N·m·s/rad)."""
+    t = [jnp.tanh(fr.f2[i] * v[i]) for i in range(3)]
+    f = tuple(fr.f1[i] * t[i] + fr.f3[i] * jnp.abs(v[i]) * v[i] for i in range(3))
+    d = tuple(fr.f1[i] * fr.f2[i] * (1.0 - t[i] * t[i]) + 2.0 * fr.f3[i] * jnp.abs(v[i]) for i in range(3))
+    return f, d
+
+
+def actuated_inverse_mass(params, q, trig):
+    """N = Pᵀ M(q)⁻¹ P, the 3×3 actuated block of M⁻¹ (symmetric; rows)."""
+    x = q[1]
+    s1, _, s2, c2 = trig
+    A, xs = s1 * c2, x * s2
+    S = params.J + params.m_t * x * x
+    return ((1.0 / S, 0.0, -xs / S),
+            (0.0, 1.0 / params.m_t, -A / params.m_t),
+            (-xs / S, -A / params.m_t, 1.0 / params.m_c + xs * xs / S + A * A / params.m_t))
+
+
+def _solve3(k, r):
+    """k⁻¹ r for a 3×3 ``k`` (nested tuples of rows) by its adjugate."""
+    adj = [[k[(j + 1) % 3][(i + 1) % 3] * k[(j + 2) % 3][(i + 2) % 3]
+            - k[(j + 1) % 3][(i + 2) % 3] * k[(j + 2) % 3][(i + 1) % 3] for j in range(3)] for i in range(3)]
+    det = k[0][0] * adj[0][0] + k[0][1] * adj[1][0] + k[0][2] * adj[2][0]
+    return tuple((adj[i][0] * r[0] + adj[i][1] * r[1] + adj[i][2] * r[2]) / det for i in range(3))
+
+
+def _input_response(params, q, trig, z):
+    """M(q)⁻¹ P z: the accelerations (5 rows) produced by actuated forces
+    ``z`` (3 rows: N·m, N, N) with no velocity and no gravity."""
+    x, l = q[1], q[2]
+    s1, c1, s2, c2 = trig
+    A, B = s1 * c2, c1 * c2
+    dds = (z[0] - z[2] * x * s2) / (params.J + params.m_t * x * x)
+    ddx = (z[1] - z[2] * A) / params.m_t
+    f = z[2] / params.m_c
+    r = (f * A + l * s2 * dds - ddx, f * s2 - (x + l * A) * dds, -f * B)
+    return (dds, ddx) + _cargo_rows(q, trig, r)
+
+
+def solve_friction(params, q, trig, z, c, guess, barrier=lambda t: t, iterations=NEWTON_ITERATIONS):
+    """The velocities v (5 rows) with v = z − c M(q)⁻¹ P f(Pᵀv): one implicit
+    friction stage of length c (s) from the explicit velocities ``z``, by
+    Newton's method on the actuated three (module docstring), started per axis
+    from whichever of ``guess`` (the previous stage's actuated velocities, 3
+    rows) and the Coulomb guess has the smaller one-axis residual.  Also
+    returns Φ = (v − z)/c, the friction's accelerations (5 rows).
+    ``barrier`` materialises each iterate (XLA:CPU would otherwise recompute
+    the chain of iterates inside every consumer)."""
+    fr = params.friction
+    n = actuated_inverse_mass(params, q, trig)
+    b = z[:3]
+    a = []
+    for i in range(3):
+        kappa = c * n[i][i]
+        # the sliding root of a + κ(f₁ + f₃ a) a = |b| (0 when the axis sticks)
+        y = jnp.maximum(jnp.abs(b[i]) - kappa * fr.f1[i], 0.0)
+        coulomb = jnp.sign(b[i]) * 2.0 * y / (1.0 + jnp.sqrt(1.0 + 4.0 * kappa * fr.f3[i] * y))
+        g = guess[i]
+        res = jnp.abs(g - b[i] + kappa * (fr.f1[i] * jnp.tanh(fr.f2[i] * g) + fr.f3[i] * jnp.abs(g) * g))
+        a.append(jnp.where(res <= 0.5 * kappa * fr.f1[i], g, coulomb))
+    n, a = barrier((n, a))
+
+    def residual(a):
+        f, d = force_and_slope(fr, a)
+        return [a[i] - b[i] + c * (n[i][0] * f[0] + n[i][1] * f[1] + n[i][2] * f[2]) for i in range(3)], d
+
+    for _ in range(iterations - 1):  # Newton with the diagonal of the Jacobian (Jacobi–Newton)
+        r, d = residual(a)
+        a = barrier([a[i] - r[i] / (1.0 + c * n[i][i] * d[i]) for i in range(3)])
+    # a last full Newton step, with the 3×3 Jacobian I + cND
+    r, d = residual(a)
+    k = [[(1.0 if i == j else 0.0) + c * n[i][j] * d[j] for j in range(3)] for i in range(3)]
+    delta = _solve3(k, r)
+    a = barrier([a[i] - delta[i] for i in range(3)])
+    f, _ = force_and_slope(fr, a)
+    resp = _input_response(params, q, trig, tuple(c * fi for fi in f))
+    v = tuple(a) + tuple(z[i] - resp[i] for i in (3, 4))
+    return v, tuple((vi - zi) / c for vi, zi in zip(v, z))
+
+
+def _axpy_tree(y, terms):
+    """y + Σ (coefficient, pytree) on pytrees, zero coefficients skipped."""
+    terms = [(c, t) for c, t in terms if c != 0.0]
+    if not terms:
+        return y
+    return jax.tree.map(lambda yi, *ts: yi + sum(c * t for (c, _), t in zip(terms, ts)), y, *[t for _, t in terms])
+
+
+def imex_step(explicit, implicit, y, h):
+    """One ARS(3,4,3) step of length ``h`` of y' = F_E(y) + F_I(y) on a tuple
+    ``y`` = (q, q̇, ...) of pytrees whose F_I changes only y[1].
+
+    ``explicit(Y)`` returns F_E(Y) (shaped like ``y``); ``implicit(Z, c, Y')``
+    returns (Y, Φ): the stage Y = Z + c·(0, Φ, 0…) with Φ = F_I(Y)[1], Y' the
+    previous stage (a starting guess)."""
+    E, Phi, yi = [explicit(y)], [], y
+    for i in range(1, 4):
+        z = _axpy_tree(y, [(h * EXPLICIT[i][j], E[j]) for j in range(i)])
+        z = z[:1] + (_axpy_tree(z[1], [(h * IMPLICIT[i][j + 1], Phi[j]) for j in range(i - 1)]),) + z[2:]
+        yi, phi = implicit(z, h * GAMMA, yi)
+        Phi.append(phi)
+        E.append(explicit(yi))
+    out = _axpy_tree(y, [(h * WEIGHTS[j], E[j]) for j in range(4)])
+    return out[:1] + (_axpy_tree(out[1], [(h * WEIGHTS[j + 1], Phi[j]) for j in range(3)]),) + out[2:]
+
+
+def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
+    """One ARS(3,4,3) step of length ``h`` (s) of the plant with friction,
+    M(q) q̈ + h(q, q̇) = U − P f(Pᵀq̇), the actuator input ``u`` (3 rows)
+    held.  ``q``, ``dq``: 5-tuples of rows.  The stage sines/cosines are the
+    step's exact ones rotated by the stage offsets (``integrate._rotate``);
+    ``barrier`` materialises each stage's trig and acceleration core."""
+    from .integrate import _rotate
+
+    trig0 = barrier(_trig(q))
+    trig = lambda qs: barrier(_rotate(trig0, qs[3] - q[3], qs[4] - q[4]))
+
+    def explicit(y):
+        qs, vs = y
+        ts = trig(qs)
+        core = barrier(acceleration_core(params, qs, vs, u, ts))
+        return tuple(vs), accelerations_from_core(qs, ts, core)
+
+    def implicit(z, c, prev):
+        v, phi = barrier(solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], barrier))
+        return (z[0], v), phi
+
+    return imex_step(explicit, implicit, (tuple(q), tuple(dq)), h)
+
+
+def closed_loop_step(rates, params, y, h):
+    """One ARS(3,4,3) step of the continuous closed loop y = (q (5,), q̇ (5,),
+    controller state); ``rates(y)`` is its right-hand side without friction."""
+    rows = lambda v: tuple(v[..., i] for i in range(v.shape[-1]))
+
+    def implicit(z, c, prev):
+        qr = rows(z[0])
+        v, phi = solve_friction(params, qr, _trig(qr), rows(z[1]), c, rows(prev[1])[:3])
+        return (z[0], jnp.stack(v, axis=-1)) + tuple(z[2:]), jnp.stack(phi, axis=-1)
+
+    return imex_step(rates, implicit, tuple(y), h)

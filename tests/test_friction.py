@@ -1,0 +1,171 @@
+"""Friction integration (issue 10): the IMEX scheme of ``cranejax.sim.friction``
+converges in closed loop against a stiff reference, its friction solve solves
+the implicit equation, gradients through friction runs match finite
+differences, and a robustness row with friction equals its `cranejax simulate`
+reproduction."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+from scipy.integrate import solve_ivp
+
+import cranejax as cj
+from cranejax import robustness as rb
+from cranejax.cli import main as cli_main
+from cranejax.sim import friction as fr_mod
+
+F64 = jnp.float64
+DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})
+TARGET = (math.pi / 4, 0.5, 0.5)
+
+
+def radau_closed_loop(ctrl, plant, start, target, times):
+    """The continuous closed loop (plant with friction + controller states) as
+    one ODE, built from the public API and integrated by scipy's Radau at
+    rtol 1e-10, atol 1e-12 with its exact Jacobian (``jax.jacfwd``); positions
+    (len(times), 5) at ``times``."""
+    ctrl = jax.tree.map(lambda x: jnp.asarray(x, F64), ctrl)
+    plant = jax.tree.map(lambda x: jnp.asarray(x, F64), plant)
+    q0, target = jnp.asarray(start, F64), jnp.asarray(target, F64)
+    flat0, unravel = ravel_pytree((q0, jnp.zeros(5, F64), ctrl.init(q0, target)))
+
+    def rhs(z):
+        q, dq, cs = unravel(z)
+        meas = cj.Measurement(q=q, dq=None)
+        u = ctrl.force(cs, meas, target) - plant.friction.force(dq[:3])
+        return ravel_pytree((dq, cj.forward_dynamics(plant, q, dq, u), ctrl.rates(cs, meas, target)))[0]
+
+    f, jac = jax.jit(rhs), jax.jit(jax.jacfwd(rhs))
+    sol = solve_ivp(lambda t, z: np.asarray(f(z)), (0.0, times[-1]), np.asarray(flat0), method="Radau",
+                    t_eval=times, rtol=1e-10, atol=1e-12, jac=lambda t, z: np.asarray(jac(z)))
+    assert sol.success, sol.message
+    return sol.y.T[:, :5]
+
+
+@pytest.mark.parametrize("gains, mass", [(DAMPED, 0.8), (cj.PAPER_GAINS, 1.0)], ids=["damped-0.8kg", "paper-1kg"])
+def test_closed_loop_friction_converges_to_stiff_reference(gains, mass):
+    """Continuous closed loop with the paper's friction over 5 s (estimator and
+    filter running; both cases creep and stick on the trolley and hoist),
+    against Radau: max error over the whole seconds at dt = 1, 0.5, 0.25 ms.
+    Measured: damped 0.8 kg 2.9e-5, 7.7e-6, 2.6e-6 (order 1.7 / 3.2 between
+    halvings, 2.4 overall); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.9 overall).
+    The split scheme this replaced had 3.5e-2 at 1 ms."""
+    ctrl = cj.AdaptiveController(gains=gains)
+    plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
+    start = (0.0, 0.0, 0.3, 0.0, 0.0)
+    seconds = np.arange(6.0)
+    ref = radau_closed_loop(ctrl, plant, start, TARGET, seconds)
+    sc = cj.scenario(plant=plant, start=start, target=TARGET)
+    errs = []
+    for dt in (1e-3, 5e-4, 2.5e-4):
+        tr = cj.simulate(ctrl, sc, duration=5.0, dt=dt, continuous=True, dtype=F64, record_every=1.0)
+        np.testing.assert_array_equal(tr.t, seconds)
+        errs.append(float(np.abs(np.asarray(tr.q) - ref).max()))
+    order = math.log2(errs[0] / errs[2]) / 2
+    print(f"max error at whole seconds: {errs[0]:.2e} (1 ms), {errs[1]:.2e} (0.5 ms), {errs[2]:.2e} (0.25 ms); "
+          f"observed order {order:.2f}")
+    assert errs[0] <= 1e-4
+    assert order >= 1.8
+
+
+def test_friction_solve_solves_the_implicit_equation():
+    """``solve_friction`` returns v with v = z − c M(q)⁻¹ P f(Pᵀv) (dense solve
+    of the residual) at random states, sticking and sliding velocities and the
+    step lengths the integrator uses; Φ = (v − z)/c; N is M⁻¹'s actuated block."""
+    rng = np.random.default_rng(0)
+    p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION))
+    f1, f2, f3 = (np.asarray(getattr(p.friction, k)) for k in ("f1", "f2", "f3"))
+    worst = 0.0
+    for case in range(40):
+        q = rng.uniform([-1, -0.5, 0.1, -0.6, -0.6], [1, 1, 1, 0.6, 0.6])
+        z = rng.normal(size=5) * (1e-3 if case % 2 else 0.3)
+        c = fr_mod.GAMMA * rng.choice([1e-3, 5e-3])
+        qr = tuple(jnp.asarray(x) for x in q)
+        trig = tuple(jnp.asarray(x) for x in (np.sin(q[3]), np.cos(q[3]), np.sin(q[4]), np.cos(q[4])))
+        v, phi = fr_mod.solve_friction(p, qr, trig, tuple(jnp.asarray(x) for x in z), c,
+                                       tuple(jnp.asarray(x) for x in z[:3]), iterations=30)
+        v, phi = np.array([float(x) for x in v]), np.array([float(x) for x in phi])
+        minv = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(q))))
+        fv = f1 * np.tanh(f2 * v[:3]) + f3 * np.abs(v[:3]) * v[:3]
+        worst = max(worst, np.abs(v - (z - c * minv[:, :3] @ fv)).max() / c)
+        np.testing.assert_allclose(phi, (v - z) / c, rtol=1e-12, atol=1e-9)
+        n = np.array([[float(x) for x in row] for row in fr_mod.actuated_inverse_mass(p, qr, trig)])
+        np.testing.assert_allclose(n, minv[:3, :3], rtol=1e-12, atol=1e-14)
+    assert worst < 1e-8  # acceleration residual, m/s²
+
+
+def test_gradient_through_friction_matches_finite_differences():
+    """d(cost)/d(gains) through a sampled friction rollout (float64, 0.6 s,
+    trolley and hoist creeping) is finite and equals central differences.
+    The step is 1e-6 of the gain: stick–slip makes the cost wiggle on the
+    scale of 1e-3 of a gain (central differences at 1e-2, 1e-3, 1e-4 of kp₃
+    gave −7.9e-5, −5.5e-5, −6.79e-5; from 1e-5 down they agree to 1e-5)."""
+    sc = cj.scenario(plant=cj.CraneParams(friction=cj.PAPER_FRICTION))
+    space = jnp.asarray([86.0, 220.0])  # kp of trolley and hoist
+
+    def cost(k):
+        gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
+        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.6, dtype=F64, record_every=0.05)
+        return jnp.mean((tr.q[:, 1] - 0.5) ** 2 + (tr.q[:, 2] - 0.5) ** 2 + tr.q[:, 3] ** 2)
+
+    g = jax.jit(jax.grad(cost))(space)
+    assert np.all(np.isfinite(np.asarray(g)))
+    f = jax.jit(cost)
+    for i in range(2):
+        e = jnp.zeros(2).at[i].set(1e-6 * space[i])
+        fd = (f(space + e) - f(space - e)) / (2 * e[i])
+        rel = abs(float(g[i]) - float(fd)) / abs(float(fd))
+        print(f"d cost / d kp[{i + 1}]: autodiff {float(g[i]):.9e}, central difference {float(fd):.9e}, rel {rel:.1e}")
+        assert rel < 1e-5
+
+
+@pytest.fixture(scope="module")
+def friction_study(tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("fric") / "study")
+    cfg = rb.load_config({
+        "study": {"name": "fric", "seed": 1, "samples_per_cell": 1},
+        "simulation": {"duration": 3.0, "dtype": "float64"},
+        "run": {"batch_size": 4},
+        "controllers": {"paper": {"type": "proposed"}},
+        "factors": {"m_c": {"grid": [0.6, 1.0, 1.7]}, "start_theta1_deg": 3.0, "friction": True,
+                    "control_period": {"grid": [0.005, 0.0]}},
+        "metrics": {"residual_after": 1.0},
+    })
+    rb.run_study(cfg, out, progress=False, figures=False)
+    return cfg, out
+
+
+def test_friction_study_row_equals_its_simulate_reproduction(friction_study, tmp_path):
+    """A robustness row with friction (float64, batched and padded, sampled and
+    continuous) and the `cranejax simulate --friction --x64` command that
+    `--show` prints agree to 1e-9 in every metric."""
+    import csv
+
+    from cranejax.robustness.cli import simulate_command
+
+    cfg, out = friction_study
+    sset = rb.ScenarioSet.load(os.path.join(out, "scenarios.npz"))
+    with open(os.path.join(out, "metrics.csv")) as fh:
+        rows = list(csv.DictReader(fh))
+    worst = 0.0
+    for row in rows:
+        i = int(row["scenario"])
+        argv, why = simulate_command(cfg, sset, i, "paper")
+        assert not why and "--friction" in argv and "--x64" in argv
+        assert cli_main(argv[1:] + ["--no-plots", "--out", str(tmp_path / str(i))]) == 0
+        with open(tmp_path / str(i) / "metrics.json") as fh:
+            m = json.load(fh)
+        pairs = [(m["final_error"]["x_m"], row["final_error_x_m"]), (m["final_error"]["l_m"], row["final_error_l_m"]),
+                 (m["final_m_hat_kg"], row["final_m_hat_kg"]), (m["peak_swing_deg"], row["peak_swing_deg"])]
+        for a, b in pairs:
+            worst = max(worst, abs(float(a) - float(b)))
+    print(f"largest |simulate − robustness row| over {len(rows)} friction rows: {worst:.1e}")
+    assert worst <= 1e-9

@@ -13,7 +13,7 @@ microseconds.  Two things follow for a fixed step h = 1 ms.
 - A linearly implicit (Rosenbrock) method linearises tanh at the step's start:
   at a breakaway that slope is f₁f₂ although friction saturates at f₁ after a
   few microseconds, so each breakaway loses an O(h) impulse (measured: 1e-4 m
-  at 1 ms, first order down to 1e-4 ms).  Friction must be solved for, not
+  at 1 ms, first order down to dt = 0.1 ms).  Friction must be solved for, not
   linearised.
 
 So the state y = (q, q̇, controller state) is split as y' = F_E(y) + F_I(y):
@@ -39,15 +39,18 @@ explicit and the solve is for the three actuated velocities a = Pᵀq̇:
                     [−x s2/S, −A/m_t, 1/m_c + (x s2)²/S + A²/m_t]]
 
 (S = J + m_t x², A = sinθ1 cosθ2: the actuated block of M⁻¹ from the block
-elimination of ``cranejax.plant.dynamics``).  Newton's method on it, with
-the Jacobian I + c N D(a), D = diag f'(a), starts from the per-axis Coulomb
-guess a₀ = sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0
-when the axis sticks), which lies on the concave side of the residual, so
-the iterations approach the root without overshooting into the opposite
-saturated branch; ``NEWTON_ITERATIONS`` of them are done (fixed: batched, no
-branches).  The unactuated velocities follow from M⁻¹P (c f(a))
-(``_input_response``).  Every operation is elementwise on batch rows and
-differentiable by JAX as written.
+elimination of ``cranejax.plant.dynamics``).  ``NEWTON_ITERATIONS`` Newton
+iterations solve it (fixed: batched, no branches), the first ones with the
+diagonal of the Jacobian I + c N D(a), D = diag f'(a), the last with the full
+3×3.  Each axis starts from the previous stage's velocity (on the slow
+manifold that is all but the root) unless its residual is larger than half
+the Coulomb level c N_ii f₁ (a breakaway or a stop), then from the Coulomb
+guess sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0 when the
+axis sticks), on the concave side of the residual, from which the iterations
+approach the root without overshooting into the opposite saturated branch.
+The unactuated velocities follow from M⁻¹P (c f(a)) (``_input_response``).
+Every operation is elementwise on batch rows and differentiable by JAX as
+written (gradients match finite differences, tests).
 """
 
 from __future__ import annotations
@@ -58,8 +61,9 @@ import numpy as np
 
 from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, accelerations_from_core
 
-#: Newton iterations of each friction solve (measured in the tests: the
-#: residual after them is at rounding in float64 in the closed-loop runs).
+#: Newton iterations of each friction solve (the last one with the full 3×3
+#: Jacobian).  Measured on the closed-loop test case: 3 leave some stages
+#: unconverged at dt = 1 ms (errors move by 2e-5), 4 and more agree at 0.5 ms.
 NEWTON_ITERATIONS = 4
 
 
@@ -126,8 +130,8 @@ def solve_friction(params, q, trig, z, c, guess, barrier=lambda t: t, iterations
     """The velocities v (5 rows) with v = z − c M(q)⁻¹ P f(Pᵀv): one implicit
     friction stage of length c (s) from the explicit velocities ``z``, by
     Newton's method on the actuated three (module docstring), started per axis
-    from whichever of ``guess`` (the previous stage's actuated velocities, 3
-    rows) and the Coulomb guess has the smaller one-axis residual.  Also
+    from ``guess`` (the previous stage's actuated velocities, 3 rows) or the
+    Coulomb guess.  Also
     returns Φ = (v − z)/c, the friction's accelerations (5 rows).
     ``barrier`` materialises each iterate (XLA:CPU would otherwise recompute
     the chain of iterates inside every consumer)."""

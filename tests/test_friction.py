@@ -90,7 +90,7 @@ def test_friction_solve_solves_the_implicit_equation():
         c = fr_mod.GAMMA * rng.choice([1e-3, 5e-3])
         qr = tuple(jnp.asarray(x) for x in q)
         trig = tuple(jnp.asarray(x) for x in (np.sin(q[3]), np.cos(q[3]), np.sin(q[4]), np.cos(q[4])))
-        v, phi = fr_mod.solve_friction(p, qr, trig, tuple(jnp.asarray(x) for x in z), c,
+        v, phi, _ = fr_mod.solve_friction(p, qr, trig, tuple(jnp.asarray(x) for x in z), c,
                                        tuple(jnp.asarray(x) for x in z[:3]), iterations=30)
         v, phi = np.array([float(x) for x in v]), np.array([float(x) for x in phi])
         minv = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(q))))

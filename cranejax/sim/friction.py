@@ -126,13 +126,13 @@ def _input_response(params, q, trig, z):
     return (dds, ddx) + _cargo_rows(q, trig, r)
 
 
-def solve_friction(params, q, trig, z, c, guess, barrier=lambda t: t, iterations=NEWTON_ITERATIONS):
+def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambda t: t, iterations=NEWTON_ITERATIONS):
     """The velocities v (5 rows) with v = z − c M(q)⁻¹ P f(Pᵀv): one implicit
     friction stage of length c (s) from the explicit velocities ``z``, by
     Newton's method on the actuated three (module docstring), started per axis
     from ``guess`` (the previous stage's actuated velocities, 3 rows) or the
-    Coulomb guess.  Also
-    returns Φ = (v − z)/c, the friction's accelerations (5 rows).
+    Coulomb guess; ``guess_force``: f(guess) if the caller has it (3 rows).
+    Returns v, Φ = (v − z)/c (the friction's accelerations, 5 rows) and f(Pᵀv).
     ``barrier`` materialises each iterate (XLA:CPU would otherwise recompute
     the chain of iterates inside every consumer)."""
     fr = params.friction
@@ -145,7 +145,8 @@ def solve_friction(params, q, trig, z, c, guess, barrier=lambda t: t, iterations
         y = jnp.maximum(jnp.abs(b[i]) - kappa * fr.f1[i], 0.0)
         coulomb = jnp.sign(b[i]) * 2.0 * y / (1.0 + jnp.sqrt(1.0 + 4.0 * kappa * fr.f3[i] * y))
         g = guess[i]
-        res = jnp.abs(g - b[i] + kappa * (fr.f1[i] * jnp.tanh(fr.f2[i] * g) + fr.f3[i] * jnp.abs(g) * g))
+        fg = force_and_slope(fr, guess)[0][i] if guess_force is None else guess_force[i]
+        res = jnp.abs(g - b[i] + kappa * fg)
         a.append(jnp.where(res <= 0.5 * kappa * fr.f1[i], g, coulomb))
     n, a = barrier((n, a))
 
@@ -164,7 +165,7 @@ def solve_friction(params, q, trig, z, c, guess, barrier=lambda t: t, iterations
     f, _ = force_and_slope(fr, a)
     resp = _input_response(params, q, trig, tuple(c * fi for fi in f))
     v = tuple(a) + tuple(z[i] - resp[i] for i in (3, 4))
-    return v, tuple((vi - zi) / c for vi, zi in zip(v, z))
+    return v, tuple((vi - zi) / c for vi, zi in zip(v, z)), f
 
 
 def _axpy_tree(y, terms):
@@ -210,8 +211,10 @@ def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
         core = barrier(acceleration_core(params, qs, vs, u, ts))
         return tuple(vs), accelerations_from_core(qs, ts, core)
 
+    last = [None]  # f at the previous stage's velocities
+
     def implicit(z, c, prev):
-        v, phi = barrier(solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], barrier))
+        v, phi, last[0] = barrier(solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], last[0], barrier))
         return (z[0], v), phi
 
     return imex_step(explicit, implicit, (tuple(q), tuple(dq)), h)
@@ -222,9 +225,11 @@ def closed_loop_step(rates, params, y, h):
     controller state); ``rates(y)`` is its right-hand side without friction."""
     rows = lambda v: tuple(v[..., i] for i in range(v.shape[-1]))
 
+    last = [None]  # f at the previous stage's velocities
+
     def implicit(z, c, prev):
         qr = rows(z[0])
-        v, phi = solve_friction(params, qr, _trig(qr), rows(z[1]), c, rows(prev[1])[:3])
+        v, phi, last[0] = solve_friction(params, qr, _trig(qr), rows(z[1]), c, rows(prev[1])[:3], last[0])
         return (z[0], jnp.stack(v, axis=-1)) + tuple(z[2:]), jnp.stack(phi, axis=-1)
 
     return imex_step(rates, implicit, tuple(y), h)

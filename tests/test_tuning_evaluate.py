@@ -18,14 +18,14 @@ from test_tuning_cli import TINY  # the tiny problem of the CLI tests
 EVAL = TINY + """
 [evaluation]
 n = 6
-duration = 1.5
+duration = 3.0
 settle_time = 0.5
 """
 
 
 @pytest.fixture(scope="module")
 def paper_run():
-    """The paper's gains on 6 held-out scenarios, 1.5 s: one of them fails."""
+    """The paper's gains on 6 held-out scenarios, 3 s: some of them fail, not all."""
     cfg = cfgmod.validate(tomllib.loads(EVAL))
     scen = evaluate.heldout_batch(cfg)
     ctrl = cranejax.AdaptiveController()

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
+import shlex
 
 from cranejax.common import jsonio
+from cranejax.common.io import check_out_dir
 
 HELP = """Tune the gains of the adaptive output-feedback law by gradients through batched closed-loop
 simulations (cranejax.simulate), as configured in a TOML file: scenario distribution (true mass
@@ -45,7 +46,14 @@ def add_parser(sub) -> None:
                    help="continue the run in --out from its last checkpoint (the config, if given, must match; "
                         "only run.iterations and run.progress may change)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint=resume_hint)
+
+
+def resume_hint(args) -> str | None:
+    """The command that continues an interrupted run (None before its folder holds one)."""
+    if os.path.isfile(os.path.join(args.out, "config.json")):
+        return f"cranejax tune --out {shlex.quote(args.out)} --resume"
+    return None
 
 
 def _usage(msg):
@@ -62,27 +70,33 @@ def load_run_config(args):
         stored = os.path.join(args.out, "config.json")
         if not (args.resume and os.path.isfile(stored)):
             raise _usage("--config is required (or --resume with an --out that holds a run)")
-        return jsonio.load(stored), None
+        try:
+            return jsonio.load(stored), None
+        except (OSError, ValueError) as exc:
+            raise _usage(f"--resume: {stored} cannot be read ({exc}); give --config") from None
     try:
         return cfgmod.load(args.config)
     except cfgmod.ConfigError as exc:
         raise _usage(str(exc)) from None
 
 
-def run(args) -> int:
+def run(args, on_iteration=None) -> int:
+    """``cranejax tune`` for parsed ``args``; ``on_iteration``: passed to ``Tuner``."""
+    check_out_dir(args.out)
     cfg, text = load_run_config(args)
     from .optimize import RunDirError, Tuner
 
     try:
         tuner = Tuner(cfg, args.out, config_text=text, resume=args.resume,
-                      progress=False if args.no_progress else None)
+                      progress=False if args.no_progress else None, on_iteration=on_iteration)
     except (RunDirError, ValueError) as exc:
         raise _usage(str(exc)) from None
-    try:
-        result = tuner.run()
-    except KeyboardInterrupt:
-        print(f"\ncranejax tune: interrupted; continue with: cranejax tune --out {args.out} --resume", file=sys.stderr)
-        return 130
+    except (KeyError, TypeError) as exc:
+        if text is not None:  # from a checked --config: a bug
+            raise
+        raise _usage(f"--resume: {os.path.join(args.out, 'config.json')} is not a run config of this version "
+                     f"({type(exc).__name__}: {exc}); give --config") from None
+    result = tuner.run()  # Ctrl-C: cranejax.cli.main prints resume_hint(args), exit 130
     best = result["best_cost"]
     print(f"best cost {best:.6g} at iteration {result['best_iteration']} (final {result['final_cost']}); "
           f"{result['skipped']} skipped step(s)" if best is not None else "no finite cost was reached")

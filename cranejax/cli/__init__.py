@@ -7,8 +7,27 @@ which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
 
-Bad arguments (a ``UsageError``, or a ``ConfigError`` from the validators)
-give a one-line error naming the argument and exit code 2.
+Errors (the one guard, :func:`main`): a bad argument or input gives one
+line on stderr, ``cranejax COMMAND: error: ...`` naming the flag or key, and
+exit code 2.  What counts as the user's error and not a bug:
+
+- ``UsageError`` (raised by the commands after parsing);
+- a ``ValueError`` subclass defined by ``cranejax`` or by the package of the
+  running command (``ConfigError``, ``StudyError``, ``PathError``; tune's
+  ``RunDirError``): the project's "your input is wrong", with a message that
+  names the flag or key;
+- ``UnicodeDecodeError``: the commands decode only the user's files, so this
+  is a config or data file that is not UTF-8 text;
+- ``OSError`` (a file that cannot be read or written, a full disk, a closed
+  pipe) and running out of memory (``MemoryError`` or XLA's
+  ``RESOURCE_EXHAUSTED``).
+
+Ctrl-C (``KeyboardInterrupt``) prints one line, with the command that
+continues the run when the command registered a ``resume_hint(args)`` and
+there is something to resume, and exits with 130 (128 + SIGINT, the shell's
+convention).  Anything else (a plain ``ValueError``, ``json.JSONDecodeError`` of a file
+the project wrote, ``TypeError``, ``KeyError`` ...) is a bug and keeps its
+traceback: code reading a user's file must say which file and flag.
 """
 
 from __future__ import annotations
@@ -18,7 +37,6 @@ import importlib
 import sys
 from importlib.metadata import entry_points
 
-from ..common.config import ConfigError
 
 BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
 
@@ -55,14 +73,48 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def user_error(exc: BaseException, packages=("cranejax",)) -> str | None:
+    """The one-line message for an exception that is the user's error (see
+    the module docstring; ``packages``: whose ``ValueError`` subclasses count),
+    or None for a bug (re-raised with its traceback)."""
+    ours = isinstance(exc, ValueError) and type(exc).__module__.split(".")[0] in packages
+    if isinstance(exc, UsageError) or ours:
+        msg = str(exc)
+    elif isinstance(exc, UnicodeDecodeError):
+        msg = f"a file is not UTF-8 text ({exc})"
+    elif isinstance(exc, OSError):
+        msg = f"{exc.filename}: {exc.strerror}" if exc.filename is not None and exc.strerror else str(exc)
+    elif isinstance(exc, MemoryError) or (isinstance(exc, RuntimeError) and "RESOURCE_EXHAUSTED" in str(exc)):
+        what = str(exc) if isinstance(exc, MemoryError) and str(exc) else "the device allocator gave up"
+        msg = f"out of memory ({what}); make the run smaller (fewer scenarios, a smaller batch, a shorter duration)"
+    else:
+        return None
+    return " ".join(part.strip() for part in msg.splitlines() if part.strip()) or type(exc).__name__  # one line
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    """Run ``cranejax ARGV...``; returns the exit code (0, 2 for the user's
+    errors, 130 for Ctrl-C).  argparse errors and ``--help`` raise
+    ``SystemExit`` (code 2 and 0)."""
+    args = None
     try:
+        args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)
-    except (UsageError, ConfigError) as exc:
-        print(f"cranejax {args.command}: error: {exc}", file=sys.stderr)
+    except KeyboardInterrupt:  # also while starting up (args still None)
+        hint = getattr(args, "resume_hint", None)
+        hint = hint(args) if hint else None
+        print(f"\n{_prog(args)}: interrupted" + (f"; continue with: {hint}" if hint else ""), file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - sorted by user_error; bugs are re-raised
+        msg = user_error(exc, ("cranejax",) + ((args.func.__module__.split(".")[0],) if args else ()))
+        if msg is None:
+            raise
+        print(f"{_prog(args)}: error: {msg}", file=sys.stderr)
         return 2
+
+
+def _prog(args) -> str:
+    return f"cranejax {args.command}" if args is not None else "cranejax"
 
 
 if __name__ == "__main__":  # run the package's copy so UsageError is one class

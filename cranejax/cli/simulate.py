@@ -11,6 +11,7 @@ import os
 import numpy as np
 
 from ..common import jsonio
+from ..common.io import check_out_dir, make_out_dir
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 
 
@@ -105,6 +106,18 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--kick values must be finite, got {args.kick}")
     if not math.isfinite(args.mcp0):
         raise _usage(f"--mcp0 must be finite, got {args.mcp0}")
+
+
+def _check_magnitudes(args):
+    """Every number given must survive the cast to the run's dtype: float32
+    overflows past 3.4e38 to inf (silently, in JAX), so without --x64 larger
+    values are refused here, naming the flag."""
+    big = float(np.finfo(np.float64 if args.x64 else np.float32).max)
+    for name, v in vars(args).items():
+        vals = v if isinstance(v, list) else [v]
+        if vals and all(isinstance(x, float) for x in vals) and not all(abs(x) <= big for x in vals):
+            raise _usage(f"--{name.replace('_', '-')} values must be finite with magnitude <= {big:.3g}"
+                         f"{'' if args.x64 else ' (float32; --x64 allows 1.8e308)'}, got {v}")
 
 
 #: The flag that sets each ``TimeSettings`` field, for its error messages.
@@ -236,6 +249,8 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
 
 def run(args) -> int:
     _check_args(args)
+    _check_magnitudes(args)
+    check_out_dir(args.out)
     import jax
 
     if args.x64:
@@ -249,7 +264,6 @@ def run(args) -> int:
     time = time_settings(args, get_experiment(args.experiment).duration)
     exp, runs = _build(args)
     settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
-    os.makedirs(args.out, exist_ok=True)
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():
         try:
@@ -257,6 +271,7 @@ def run(args) -> int:
         except ValueError as exc:
             raise _usage(str(exc)) from None
         trajs[name] = traj
+        make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
         m, flags = metrics[name], metrics[name]["flags"]

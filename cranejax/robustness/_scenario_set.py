@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
+import zipfile
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..common.io import atomic_write_bytes
 from ..sim.timing import whole_multiple
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
 from ..common import jsonio
@@ -36,20 +37,6 @@ def resolution_vector(base: dict) -> np.ndarray:
                      base["swing_deg"] * RAD_PER_DEG, base["swing_deg"] * RAD_PER_DEG])
 
 
-def atomic_write_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary file, fsync, rename)."""
-    d = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=d, prefix=".tmp-", suffix=os.path.basename(path))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @dataclass(frozen=True)
@@ -238,12 +225,20 @@ class ScenarioSet:
 
     @classmethod
     def load(cls, path) -> "ScenarioSet":
-        """Read a set written by ``save`` (.npz without pickles, or .json)."""
+        """Read a set written by ``save`` (.npz without pickles, or .json).
+        Raises OSError (cannot read) or ValueError (not a scenario set)."""
         path = os.fspath(path)
+        try:
+            return cls._read(path)
+        except (KeyError, TypeError, AttributeError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f"{path}: not a cranejax scenario set ({type(exc).__name__}: {exc})") from None
+
+    @classmethod
+    def _read(cls, path) -> "ScenarioSet":
         if path.endswith(".json"):
             body = jsonio.load(path)
-            if body.get("format") != FORMAT:
-                raise ValueError(f"{path}: not a cranejax scenario set (format {body.get('format')!r})")
+            if not isinstance(body, dict) or body.get("format") != FORMAT:
+                raise ValueError(f"{path}: not a cranejax scenario set (no format {FORMAT!r})")
             cols = {n: np.asarray(vals) for n, vals in body["columns"].items()}
             return cls(cols, np.asarray(body["cell"]), np.asarray(body["noise_seed"]), body["sensor_base"],
                        body.get("meta", {}))

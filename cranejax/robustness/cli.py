@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
+
+from ..common.io import check_new_file, check_out_dir
 
 HELP = """Run a robustness study: many scenarios (cargo mass, start, target, knocks, sensor
 quantisation and noise, actuator saturation, control period, friction, m_t/J mismatch) for one
@@ -67,7 +70,18 @@ def add_parser(sub) -> None:
                    "metrics.csv) and the equivalent single 'cranejax simulate' command per controller, and exit")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.set_defaults(func=run)
+    p.set_defaults(func=run, resume_hint=resume_hint)
+
+
+def resume_hint(args) -> str | None:
+    """The command that continues an interrupted study (None before its
+    folder holds one; ``run`` sets ``args.out`` to the folder it uses)."""
+    if not (args.out and os.path.isfile(os.path.join(args.out, "plan.json"))):
+        return None
+    argv = ["cranejax", "robustness", "--config", args.config, "--out", args.out]
+    if args.scenarios is not None:
+        argv += ["--scenarios", args.scenarios]
+    return " ".join(shlex.quote(a) for a in argv + ["--resume"])
 
 
 def _usage(msg):
@@ -175,17 +189,28 @@ def run(args) -> int:
     if args.list_factors:
         print(list_factors())
         return 0
-    if not args.config:
+    if args.config is None:
         raise _usage("--config FILE.toml is required (or --list-factors)")
     if args.batch_size is not None and args.batch_size < 1:
         raise _usage(f"--batch-size must be >= 1, got {args.batch_size}")
+    if args.out is not None:
+        check_out_dir(args.out)
+    if args.export_scenarios is not None:
+        check_new_file(args.export_scenarios, "--export-scenarios")
+    if args.scenarios is not None:  # read it once here so that its errors name the flag
+        from ._scenario_set import ScenarioSet
+
+        try:
+            ScenarioSet.load(args.scenarios)
+        except (OSError, ValueError) as exc:
+            raise _usage(f"--scenarios {args.scenarios}: {getattr(exc, 'strerror', None) or exc}") from None
     from ..common.config import ConfigError, load_toml
     from ._config import parse_config
 
     try:
         data, text = load_toml(args.config)
         cfg = parse_config(data, os.path.dirname(os.path.abspath(args.config)))
-        if args.scenarios:
+        if args.scenarios is not None:
             if cfg.factors:
                 raise ConfigError("--scenarios: the config also declares [factors]; use one or the other")
             cfg.scenario_file = os.path.abspath(args.scenarios)
@@ -205,9 +230,9 @@ def run(args) -> int:
                 raise _usage(f"--show {args.show}: the study has scenarios 0..{len(sset) - 1}")
             print(show_scenario(cfg, sset, args.show))
             return 0
-        if args.dry_run or args.export_scenarios:
+        if args.dry_run or args.export_scenarios is not None:
             sset = make_scenario_set(cfg)
-            if args.export_scenarios:
+            if args.export_scenarios is not None:
                 try:
                     sset.save(args.export_scenarios)
                 except ValueError as exc:
@@ -224,7 +249,12 @@ def run(args) -> int:
                 mine = [j for j in jobs if j["group"] == gi and j["controller"] == first]
                 print(f"  group {key.label()}: {len(rows)} scenarios in {len(mine)} batch(es) of {mine[0]['size']}")
             return 0
-        out = args.out or os.path.join("out", "robustness", cfg.name)
+        if args.out is None:
+            if cfg.name in ("", ".", "..") or any(c in cfg.name for c in (os.sep, os.altsep or os.sep, "\0")):
+                raise _usage(f"study.name {cfg.name!r} cannot name the default folder out/robustness/<name>; "
+                             "give --out or a name without path separators")
+            args.out = os.path.join("out", "robustness", cfg.name)
+        out = args.out
         summary = run_study(cfg, out, resume=args.resume, batch_size=args.batch_size, progress=not args.quiet,
                             figures=not args.no_figures, config_text=text)
     except (ConfigError, StudyError) as exc:

@@ -27,7 +27,8 @@ tuples of one array per coordinate):
 
     rows, trig                    (..., n) array -> n rows; (sin θ1, cos θ1, sin θ2, cos θ2)
     accelerations, accelerations_vjp
-    rk4, rotate, friction_step, plant_step, plant_step_rows, plant_steps_rows
+    rk4, rotate, plant_step, plant_step_rows, plant_steps_rows
+    friction                      the IMEX friction step (``cranejax.sim.friction``)
     smooth_step                   the frictionless RK4 step with its hand-written adjoint
     swapped_adjoint(bwd)          context manager: trace that step with another backward rule
     sum_to                        reduce a cotangent to its primal's shape
@@ -39,12 +40,11 @@ Modules whose constants tests set with ``monkeypatch``: ``fusion``
 from __future__ import annotations
 
 from .plant.dynamics import _rows as rows, _trig as trig, accelerations, accelerations_vjp
-from .sim import fusion, sharding
+from .sim import friction, fusion, sharding
 from .sim.integrate import (
     _rotate as rotate,
     _smooth_step as smooth_step,
     _sum_to as sum_to,
-    friction_step,
     plant_step,
     plant_step_rows,
     plant_steps_rows,
@@ -82,7 +82,7 @@ __all__ = [
     "guard_gradients", "apply_kick", "control", "plant_steps", "continuous_step", "check_failure_and_freeze",
     "measurement", "failure_code", "batch_minor", "over_batch", "SimConfig", "make_config", "Features",
     "features_of", "cast", "rollout_jit",
-    "rows", "trig", "accelerations", "accelerations_vjp", "rk4", "rotate", "friction_step",
+    "rows", "trig", "accelerations", "accelerations_vjp", "rk4", "rotate", "friction",
     "plant_step", "plant_step_rows", "plant_steps_rows", "smooth_step", "swapped_adjoint", "sum_to",
     "fusion", "sharding",
 ]

@@ -62,7 +62,8 @@ from . import fusion as _fusion
 from . import sharding as _sharding
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
-from .integrate import friction_step, plant_steps_rows, rk4
+from .friction import closed_loop_step
+from .integrate import plant_steps_rows, rk4
 from ..common.pytree import pytree_dataclass, static_field
 from .scenario import HALF_PI, Scenario
 from .timing import TimeSettings
@@ -330,13 +331,10 @@ def plant_steps(loop: Loop, s: SimState) -> SimState:
 
 
 def continuous_step(loop: Loop, s: SimState) -> SimState:
-    """Continuous control: plant and controller as one ODE, one RK4 step of
-    ``cfg.dt`` with the control recomputed at every stage (friction, if any,
-    Strang-split around it)."""
+    """Continuous control: plant and controller as one ODE, one step of
+    ``cfg.dt`` with the control recomputed at every stage: RK4 without
+    friction, the IMEX step of ``friction.py`` (friction implicit) with it."""
     sc, ctrl, h = loop.scenario, loop.controller, loop.cfg.dt
-    q_, dq_, cs_ = s.q, s.dq, s.ctrl
-    if sc.plant.friction is not None:
-        dq_ = friction_step(sc.plant, q_, dq_, h / 2)
 
     def f(y):
         qs, dqs, css = y
@@ -344,9 +342,10 @@ def continuous_step(loop: Loop, s: SimState) -> SimState:
         u = _applied(loop, css, meas)
         return dqs, forward_dynamics(sc.plant, qs, dqs, u), ctrl.rates(css, meas, sc.target)
 
-    q_, dq_, cs_ = rk4(f, (q_, dq_, cs_), h)
-    if sc.plant.friction is not None:
-        dq_ = friction_step(sc.plant, q_, dq_, h / 2)
+    if sc.plant.friction is None:
+        q_, dq_, cs_ = rk4(f, (s.q, s.dq, s.ctrl), h)
+    else:
+        q_, dq_, cs_ = closed_loop_step(f, sc.plant, (s.q, s.dq, s.ctrl), h)
     return s.replace(q=q_, dq=dq_, ctrl=cs_)
 
 

@@ -54,30 +54,21 @@ if ROOT not in sys.path:
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 
 DT = 1e-3
-FULL = dict(
-    batches=(1, 64, 1024, 4096, 16384),
-    durations={1: 10.0, 64: 2.0, 1024: 1.0, 4096: 0.5, 16384: 0.25},
-    repeats=5,
-    grad_batches=(512, 1024),  # a baseline at the last only
-    grad_duration=0.5,
-    grad_repeats=5,
-    devices_batch=4096,
-    devices_duration=0.5,
-    compile_duration=30.0,
-    flops_batch=4096,
-)
-QUICK = dict(
-    batches=(1, 64),
-    durations={1: 0.1, 64: 0.05},
-    repeats=2,
-    grad_batches=(32,),
-    grad_duration=0.05,
-    grad_repeats=2,
-    devices_batch=128,
-    devices_duration=0.05,
-    compile_duration=0.5,
-    flops_batch=64,
-)
+#: Settings of a full and a --quick run: name -> (full, quick).  grad_batches: a baseline at the last only.
+SETTINGS = {
+    "batches": ((1, 64, 1024, 4096, 16384), (1, 64)),
+    "durations": ({1: 10.0, 64: 2.0, 1024: 1.0, 4096: 0.5, 16384: 0.25}, {1: 0.1, 64: 0.05}),
+    "repeats": (5, 2),
+    "grad_batches": ((512, 1024), (32,)),
+    "grad_duration": (0.5, 0.05),
+    "grad_repeats": (5, 2),
+    "devices_batch": (4096, 128),
+    "devices_duration": (0.5, 0.05),
+    "compile_duration": (30.0, 0.5),
+    "flops_batch": (4096, 64),
+}
+FULL = {k: v[0] for k, v in SETTINGS.items()}
+QUICK = {k: v[1] for k, v in SETTINGS.items()}
 
 
 # ---------------------------------------------------------------- helpers

@@ -169,23 +169,29 @@ def _qpos_slice(m):
     return slice(1, 1 + m.nq)
 
 
+def _rollout_setup(batch: int, nstep: int, nthread: int):
+    """What a ``mujoco.rollout`` of Exp. 1's start over ``nstep`` steps needs:
+    (model, q0, target, initial states, state and sensor buffers, runner, per-thread
+    data, per-scenario models, the qpos slice)."""
+    m = load_model()
+    q0, _, target = exp1_batch(batch, np.float64)
+    init = _initial_states(m, q0)
+    state = np.empty((batch, nstep, init.shape[1]))
+    sens = np.empty((batch, nstep, 0))
+    runner = mj_rollout.Rollout(nthread=nthread)
+    datas = [mujoco.MjData(m) for _ in range(max(1, nthread))]
+    return m, q0, target, init, state, sens, runner, datas, [m] * batch, _qpos_slice(m)
+
+
 def make_openloop_rollout(batch: int, duration_s: float, nthread: int = 2):
     """(fn, args): ``mujoco.rollout`` of Exp. 1's start under the *open-loop* test inputs.
 
     Not a closed loop: the controls (B, N, 3) are given in advance, so this is MuJoCo's
     best case (all stepping in C, ``nthread`` threads).  fn returns final q (B, 5).
     """
-    m = load_model()
     n = n_periods(duration_s) * SUBSTEPS
-    q0, _, _ = exp1_batch(batch, np.float64)
-    init = _initial_states(m, q0)
+    m, q0, _, init, state, sens, runner, datas, models, qs = _rollout_setup(batch, n, nthread)
     ctrl = np.ascontiguousarray(np.broadcast_to(check_inputs(n)[None, :, :3], (batch, n, 3)))
-    state = np.empty((batch, n, init.shape[1]))
-    sens = np.empty((batch, n, 0))
-    runner = mj_rollout.Rollout(nthread=nthread)
-    datas = [mujoco.MjData(m) for _ in range(max(1, nthread))]
-    models = [m] * batch
-    qs = _qpos_slice(m)
 
     def fn():
         runner.rollout(models, datas, init, ctrl, nstep=n, state=state, sensordata=sens,
@@ -223,17 +229,9 @@ def make_stepping_rollout(batch: int, duration_s: float):
 def make_threaded_rollout(batch: int, duration_s: float, nthread: int = 2):
     """(fn, args): closed loop over the whole batch, one ``mujoco.rollout`` call of 5 steps
     per control period (``nthread`` threads) and the controller vectorised in NumPy."""
-    m = load_model()
-    q0, _, target = exp1_batch(batch, np.float64)
     n = n_periods(duration_s)
-    init = _initial_states(m, q0)
-    state = np.empty((batch, SUBSTEPS, init.shape[1]))
-    sens = np.empty((batch, SUBSTEPS, 0))
+    m, q0, target, init, state, sens, runner, datas, models, qs = _rollout_setup(batch, SUBSTEPS, nthread)
     ctrl = np.empty((batch, SUBSTEPS, 3))
-    runner = mj_rollout.Rollout(nthread=nthread)
-    datas = [mujoco.MjData(m) for _ in range(max(1, nthread))]
-    models = [m] * batch
-    qs = _qpos_slice(m)
 
     def fn():
         cur = init.copy()

@@ -16,6 +16,7 @@ the same ``--out`` resumes the tuning run instead of starting over.
 
 from __future__ import annotations
 
+import math
 import argparse
 import os
 import sys
@@ -74,7 +75,7 @@ def _load(path):
 def _row(label, m):
     fe = m["final_error"]
     status = f"fails at {m['flags']['fail_time_s']:.2f} s" if m["flags"]["failed"] else "ok"
-    f = lambda v: "—" if v is None else f"{v:.3g}"  # None: not available (a failed run)
+    f = lambda v: "—" if v is None else "∞" if math.isinf(v) else f"{v:.3g}"  # —: not available (failed run)
     return (f"| {label} | {status} | {f(fe['theta_s_deg'])} | {f(fe['x_m'])} | {f(fe['l_m'])} | "
             f"{f(m['peak_swing_deg'])} | {f(m['residual_swing_after_5s_deg'])} | {f(m['final_m_hat_kg'])} |")
 

@@ -42,7 +42,9 @@ explicit and the solve is for the three actuated velocities a = Pᵀq̇:
 elimination of ``cranejax.plant.dynamics``).  ``NEWTON_ITERATIONS`` Newton
 iterations solve it (fixed: batched, no branches), the first ones with the
 diagonal of the Jacobian I + c N D(a), D = diag f'(a), the last with the full
-3×3.  Each axis starts from the previous stage's velocity (on the slow
+3×3; the force at the last iterate is f + D·(its step), the Newton step's own
+linearisation (no fourth tanh; the neglected ½f''δ² is below the scheme's
+error: closed-loop errors move by < 1 %, tests).  Each axis starts from the previous stage's velocity (on the slow
 manifold that is all but the root) unless its residual is larger than half
 the Coulomb level c N_ii f₁ (a breakaway or a stop), then from the Coulomb
 guess sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0 when the
@@ -63,7 +65,9 @@ from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, acceleration
 
 #: Newton iterations of each friction solve (the last one with the full 3×3
 #: Jacobian).  Measured on the closed-loop test case: 3 leave some stages
-#: unconverged at dt = 1 ms (errors move by 2e-5), 4 and more agree at 0.5 ms.
+#: unconverged at dt = 1 ms (errors move by 2e-5, and the observed order of
+#: the damped case drops to 1.66, or 1.74 with a first Jacobi step from the
+#: previous stage's slope), 4 and more agree at 0.5 ms.
 NEWTON_ITERATIONS = 4
 
 
@@ -132,7 +136,9 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
     Newton's method on the actuated three (module docstring), started per axis
     from ``guess`` (the previous stage's actuated velocities, 3 rows) or the
     Coulomb guess; ``guess_force``: f(guess) if the caller has it (3 rows).
-    Returns v, Φ = (v − z)/c (the friction's accelerations, 5 rows) and f(Pᵀv).
+    Returns v, Φ = (v − z)/c (the friction's accelerations, 5 rows) and f(Pᵀv)
+    (linearised from the last iterate as the Newton step is, so that the
+    actuated rows of v = z − c M⁻¹P f hold exactly for the returned f).
     ``barrier`` materialises each iterate (XLA:CPU would otherwise recompute
     the chain of iterates inside every consumer)."""
     fr = params.friction
@@ -148,21 +154,26 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
         fg = force_and_slope(fr, guess)[0][i] if guess_force is None else guess_force[i]
         res = jnp.abs(g - b[i] + kappa * fg)
         a.append(jnp.where(res <= 0.5 * kappa * fr.f1[i], g, coulomb))
-    n, a = barrier((n, a))
+    # materialise N's five distinct entries once (N is symmetric, N₀₁ = 0)
+    (n00, n02, n11, n12, n22), a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), a))
+    n = ((n00, 0.0, n02), (0.0, n11, n12), (n02, n12, n22))
 
     def residual(a):
         f, d = force_and_slope(fr, a)
-        return [a[i] - b[i] + c * (n[i][0] * f[0] + n[i][1] * f[1] + n[i][2] * f[2]) for i in range(3)], d
+        return [a[i] - b[i] + c * (n[i][0] * f[0] + n[i][1] * f[1] + n[i][2] * f[2]) for i in range(3)], f, d
 
     for _ in range(iterations - 1):  # Newton with the diagonal of the Jacobian (Jacobi–Newton)
-        r, d = residual(a)
+        r, _, d = residual(a)
         a = barrier([a[i] - r[i] / (1.0 + c * n[i][i] * d[i]) for i in range(3)])
     # a last full Newton step, with the 3×3 Jacobian I + cND
-    r, d = residual(a)
+    r, f, d = barrier(residual(a))
     k = [[(1.0 if i == j else 0.0) + c * n[i][j] * d[j] for j in range(3)] for i in range(3)]
     delta = _solve3(k, r)
-    a = barrier([a[i] - delta[i] for i in range(3)])
-    f, _ = force_and_slope(fr, a)
+    a = [a[i] - delta[i] for i in range(3)]
+    # f at the new iterate linearised like the Newton step itself, f + D(−δ):
+    # then a = b − cN f holds for the returned f (to rounding), and the
+    # neglected ½f''δ² is below the step's convergence error
+    f = tuple(f[i] - d[i] * delta[i] for i in range(3))
     resp = _input_response(params, q, trig, tuple(c * fi for fi in f))
     v = tuple(a) + tuple(z[i] - resp[i] for i in (3, 4))
     return v, tuple((vi - zi) / c for vi, zi in zip(v, z)), f
@@ -203,7 +214,12 @@ def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
     from .integrate import _rotate
 
     trig0 = barrier(_trig(q))
-    trig = lambda qs: barrier(_rotate(trig0, qs[3] - q[3], qs[4] - q[4]))
+    memo = [q, trig0]  # the last positions' trig: a stage's solve and F_E share it
+
+    def trig(qs):
+        if qs is not memo[0]:
+            memo[:] = qs, barrier(_rotate(trig0, qs[3] - q[3], qs[4] - q[4]))
+        return memo[1]
 
     def explicit(y):
         qs, vs = y
@@ -214,8 +230,11 @@ def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
     last = [None]  # f at the previous stage's velocities
 
     def implicit(z, c, prev):
-        v, phi, last[0] = barrier(solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], last[0], barrier))
-        return (z[0], v), phi
+        v, _, f = solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], last[0], barrier)
+        # one barrier for the stage's velocities and forces; Φ = (v − z)/c is
+        # cheap enough to recompute in each consumer
+        v, last[0] = barrier((v, f))
+        return (z[0], v), tuple((vi - zi) / c for vi, zi in zip(v, z[1]))
 
     return imex_step(explicit, implicit, (tuple(q), tuple(dq)), h)
 

@@ -50,6 +50,7 @@ def radau_closed_loop(ctrl, plant, start, target, times):
     return sol.y.T[:, :5]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gains, mass", [(DAMPED, 0.8), (cj.PAPER_GAINS, 1.0)], ids=["damped-0.8kg", "paper-1kg"])
 def test_closed_loop_friction_converges_to_stiff_reference(gains, mass):
     """Continuous closed loop with the paper's friction over 5 s (estimator and
@@ -102,6 +103,7 @@ def test_friction_solve_solves_the_implicit_equation():
     assert worst < 1e-8  # acceleration residual, m/s²
 
 
+@pytest.mark.slow
 def test_gradient_through_friction_matches_finite_differences():
     """d(cost)/d(gains) through a sampled friction rollout (float64, 0.6 s,
     trolley and hoist creeping) is finite and equals central differences.
@@ -143,6 +145,7 @@ def friction_study(tmp_path_factory):
     return cfg, out
 
 
+@pytest.mark.slow
 def test_friction_study_row_equals_its_simulate_reproduction(friction_study, tmp_path):
     """A robustness row with friction (float64, batched and padded, sampled and
     continuous) and the `cranejax simulate --friction --x64` command that

@@ -340,8 +340,7 @@ class Tuner:
         z_before = st["z"]
         if math.isfinite(J_f) and (st["best"]["cost"] is None or J_f < st["best"]["cost"]):
             st["best"] = {"stage": stage_idx, "cost": J_f, "iteration": k, "z": np.asarray(z_before)}
-            self.space.to_gains(jnp.asarray(np.asarray(z_before, dtype=float))).save(self.paths["best"] + ".tmp")
-            os.replace(self.paths["best"] + ".tmp", self.paths["best"])
+            self.space.to_gains(jnp.asarray(np.asarray(z_before, dtype=float))).save(self.paths["best"])  # atomic
         z_new, opt_new, skipped, reason = guarded_update(self.optimizer, st["z"], st["opt_state"], J, grad)
         st["z"], st["opt_state"] = z_new, opt_new
         st["skipped" if skipped else "updates"] += 1

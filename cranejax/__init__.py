@@ -6,8 +6,10 @@ Public API (see README.md)::
 
     CraneParams, Friction, PAPER_FRICTION          plant parameters
     mass_matrix, bias_forces, forward_dynamics     closed-form equations of motion
-    Controller, Measurement                        the controller interface (a Protocol)
+    Controller, Measurement, rk4_advance           the controller interface (a Protocol)
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
+    SwingFeedbackController, EnhancedCouplingController, ScheduledController
+                                                   swing-aware laws (measured θ1, θ2)
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
     build_controller, LAWS                         a controller from options
     Scenario, scenario, stack_scenarios            what to simulate
@@ -31,8 +33,10 @@ from .plant.lagrangian import (
     lagrangian_forward_dynamics,
 )
 from .control.gains import Gains, PAPER_GAINS
-from .control.base import Controller, Measurement
+from .control.base import Controller, Measurement, rk4_advance
 from .control.adaptive import AdaptiveController, AdaptiveState
+from .control.swing import SwingFeedbackController, EnhancedCouplingController
+from .control.scheduled import ScheduledController
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .control.build import LAWS, build_controller
 from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
@@ -47,7 +51,8 @@ __all__ = [
     "mass_matrix", "bias_forces", "forward_dynamics",
     "kinetic_energy", "potential_energy", "total_energy", "cargo_position",
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
-    "Gains", "PAPER_GAINS", "Controller", "Measurement", "AdaptiveController", "AdaptiveState",
+    "Gains", "PAPER_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
+    "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",

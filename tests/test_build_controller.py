@@ -74,7 +74,7 @@ def test_lqr_options():
 
 # ---------------------------------------------------------------------- errors
 @pytest.mark.parametrize("law,options,message", [
-    ("pid", {}, "law: unknown controller law 'pid'; choose one of ['lqr', 'proposed']"),
+    ("pid", {}, "law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'lqr', 'proposed', 'scheduled', 'swing_feedback']"),
     ("lqr", {"gains": "paper"}, "gains: not an option of the 'lqr' law; allowed: design_target, params, nominal_m_c"),
     ("proposed", {"design_target": (0, 0, 0.5)}, "design_target: not an option of the 'proposed' law; allowed: gains,"),
     ("proposed", {"gains": 3}, "gains: expected a Gains, \"paper\", a mapping of gain fields or a gains JSON path, got 3"),
@@ -90,7 +90,7 @@ def test_bad_options(law, options, message):
 
 def test_unknown_law_is_a_config_error():
     with pytest.raises(ConfigError):
-        cj.build_controller("swing_feedback")
+        cj.build_controller("fuzzy_logic")
 
 
 def test_a_new_law_is_one_registry_entry(monkeypatch):

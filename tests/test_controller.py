@@ -147,6 +147,9 @@ def test_controllers_satisfy_the_protocol():
         def rates(self, state, meas, target):
             return jnp.zeros_like(state)
 
+        def advance(self, state, meas, target, period):
+            return cj.rk4_advance(self, state, meas, target, period)
+
         def force(self, state, meas, target):
             return -self.kp * (meas.q[:3] - target) + jnp.array([0.0, 0.0, -9.8])
 
@@ -164,6 +167,7 @@ def test_controllers_satisfy_the_protocol():
         def init(self, q0, target): ...
         def force(self, state, meas, target): ...
         def rates(self, state, meas, target): ...
+        def advance(self, state, meas, target, period): ...
         def mass_estimate(self, state, meas, target): ...
 
     assert isinstance(PD(), cj.Controller)

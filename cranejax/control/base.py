@@ -7,6 +7,7 @@ attribute, the ``Controller`` protocol::
     init(q0, target)                   -> state        # controller state pytree
     force(state, meas, target)         -> u, (3,)      # (τs N·m, Fx N, Fl N)
     rates(state, meas, target)         -> d state/dt   # same pytree as state
+    advance(state, meas, target, h)    -> state(t + h) # meas held over a period h
     mass_estimate(state, meas, target) -> m̂_c, kg      # for recording
     reads_velocity: bool                               # class attribute
 
@@ -15,8 +16,13 @@ attribute, the ``Controller`` protocol::
 builds ``Measurement(q, dq)`` with ``dq=None`` for controllers that do not
 read velocities, so an output-feedback law never receives a velocity at all.
 Under sampled control ``force`` is held over each period Ts while the state
-advances by one RK4 step of ``rates`` (``cranejax.sim.rollout.control``).
-``AdaptiveController`` (eqs. 5–15) and ``LQRController`` implement it.
+advances by ``advance`` (``cranejax.sim.rollout.control``); in continuous mode
+``rates`` is integrated with the plant.  A law whose state equations are linear
+with the sample held gives its exact discretisation (``AdaptiveController``
+and the swing-aware laws do); any other may use ``rk4_advance`` (one RK4 step
+of ``rates``, as ``LQRController`` does).  ``AdaptiveController`` (eqs. 5–15),
+the swing-aware laws of ``cranejax.control.swing`` and ``LQRController``
+implement it.
 """
 
 from __future__ import annotations
@@ -24,6 +30,7 @@ from __future__ import annotations
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from ..common.pytree import pytree_dataclass
+from ..sim.integrate import rk4
 
 
 @pytree_dataclass
@@ -61,6 +68,16 @@ class Controller(Protocol):
         """d state / dt, a pytree shaped like ``state``."""
         ...
 
+    def advance(self, state: Any, meas: Measurement, target: Any, period: Any) -> Any:
+        """The state ``period`` s later with ``meas`` held (sampled control)."""
+        ...
+
     def mass_estimate(self, state: Any, meas: Measurement, target: Any) -> Any:
         """The controller's cargo-mass estimate m̂_c, kg (scalar)."""
         ...
+
+
+def rk4_advance(controller, state, meas: Measurement, target, period):
+    """``advance`` by one RK4 step of ``controller.rates`` over ``period`` s
+    with ``meas`` held: exact to 4th order, for laws without a closed form."""
+    return rk4(lambda c: controller.rates(c, meas, target), state, period)

@@ -21,7 +21,7 @@ A new law is one ``register_law`` call (or ``LAWS`` entry); every front end
 builds through ``build_controller`` and so gets it.
 
 Bad options raise ``ConfigError`` (a ``ValueError``) starting with the option
-name, e.g. ``law: unknown controller law 'pid'; choose one of ['lqr', 'proposed']``.
+name, e.g. ``law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'lqr', ...]``.
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ from ..plant.params import PAPER_FRICTION, CraneParams, Friction
 from .adaptive import AdaptiveController
 from .gains import PAPER_GAINS, Gains
 from .lqr import LQRController
+from .scheduled import ScheduledController
+from .swing import EnhancedCouplingController, SwingFeedbackController
 
 #: Cargo mass the LQR's design and gravity compensation assume by default, kg.
 NOMINAL_MASS = 1.0
@@ -98,9 +100,23 @@ def resolve_friction_feedforward(value) -> Friction | None:
     raise ConfigError(f"friction_feedforward: expected true, false or a Friction, got {value!r}")
 
 
-def _proposed(gains=None, friction_feedforward=False, **options) -> AdaptiveController:
-    return AdaptiveController(gains=resolve_gains(gains),
-                              friction_feedforward=resolve_friction_feedforward(friction_feedforward), **options)
+def _adaptive(cls):
+    """The builder of an adaptive-family law ``cls`` (the paper's or a swing-aware one)."""
+
+    def build(gains=None, friction_feedforward=False, **options):
+        try:
+            return cls(gains=resolve_gains(gains),
+                       friction_feedforward=resolve_friction_feedforward(friction_feedforward), **options)
+        except (ValueError, TypeError) as exc:
+            if isinstance(exc, ConfigError):
+                raise
+            raise ConfigError(str(exc)) from None
+
+    return build
+
+
+def _fields(cls):
+    return [f.name for f in dataclasses.fields(cls)]
 
 
 def _lqr(design_target=None, params: CraneParams | None = None, nominal_m_c=None) -> LQRController:
@@ -115,7 +131,13 @@ def _lqr(design_target=None, params: CraneParams | None = None, nominal_m_c=None
     return LQRController.design(params, target)
 
 
-register_law("proposed", _proposed, [f.name for f in dataclasses.fields(AdaptiveController)],
+register_law("proposed", _adaptive(AdaptiveController), _fields(AdaptiveController),
              "the paper's adaptive output-feedback law (eqs. 5–15)")
+register_law("swing_feedback", _adaptive(SwingFeedbackController), _fields(SwingFeedbackController),
+             "the paper's law plus swing-angle feedback on slew and trolley (k_swing)")
+register_law("enhanced_coupling", _adaptive(EnhancedCouplingController), _fields(EnhancedCouplingController),
+             "the paper's law on composite signals θs + λ·θ2, x + λ·θ1 (lam)")
+register_law("scheduled", _adaptive(ScheduledController), _fields(ScheduledController),
+             "swing feedback with gains scheduled on cable length and mass estimate (schedule)")
 register_law("lqr", _lqr, ("design_target", "params", "nominal_m_c"),
              "the LQR baseline of Section IV, designed on a nominal plant")

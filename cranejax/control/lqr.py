@@ -115,6 +115,9 @@ class LQRController:
     def rates(self, state, meas, target) -> LQRState:
         return LQRState(dummy=jnp.zeros_like(state.dummy))
 
+    def advance(self, state, meas, target, period) -> LQRState:
+        return state
+
     def mass_estimate(self, state, meas, target):
         return jnp.asarray(self.m_nominal, dtype=meas.q.dtype)
 

@@ -4,9 +4,9 @@ Sampled mode (default, the paper's setting).  Every control period Ts
 (default 5 ms) the controller reads the (quantised, optionally noisy)
 measurement, computes u, and u is held while the plant takes Ts/dt RK4 steps
 of dt (default 1 ms).  The controller's own states (filter, estimator
-integral) advance over the period by one RK4 step of length Ts with the
-sampled measurement held, i.e. the filter is discretised exactly as a
-zero-order-hold system to 4th order.
+integral) advance over the period with the sampled measurement held, exactly (``Controller.advance``: the adaptive
+laws' filter is linear with the sample held, so a matrix exponential per axis
+gives its zero-order-hold discretisation at any Ts·|λ|).
 
 Continuous mode.  The plant and the controller states form one ODE,
 integrated by RK4 at dt with the control recomputed at every stage.
@@ -312,12 +312,12 @@ def apply_kick(loop: Loop, s: SimState) -> SimState:
 
 def control(loop: Loop, s: SimState) -> SimState:
     """Sampled control: measure, compute the input to hold (saturated), and
-    advance the controller's state over the period by one RK4 step of Ts with
-    that measurement held."""
+    advance the controller's state over the period with that measurement held
+    (``Controller.advance``: exact for the adaptive laws)."""
     meas = measure(loop, s)
     target = loop.scenario.target
     u = _applied(loop, s.ctrl, meas)
-    cs = rk4(lambda c: loop.controller.rates(c, meas, target), s.ctrl, loop.cfg.period)
+    cs = loop.controller.advance(s.ctrl, meas, target, loop.cfg.period)
     return s.replace(u=u, ctrl=cs)
 
 

@@ -13,7 +13,13 @@ the full horizon (default 30 s) and reports, per controller:
   the swing (0.5° band): median over the scenarios that settle, and the count
   that did not fail and never settle;
 - final errors |e_i(T)| (mean and worst), final m̂_c error |m̂_c(T) − m_c|;
-- the number of non-finite / failed scenarios.
+- the number of non-finite / failed scenarios;
+- peak |τs|, |Fx|, |Fl| over the whole run of every scenario that did not fail.
+
+``python -m tuning.evaluate`` (``main``) is the held-out results tool: the
+baselines and any controller files, one table (``results_table``, markdown +
+JSON) and the figures of ``tuning.report`` (swing envelope, a light and a
+heavy cargo's time series).
 
 A failed scenario has no residual swing, settling time, final error or final
 m̂_c (``cranejax.metrics.summary`` gives NaN): those statistics are over the
@@ -115,7 +121,22 @@ def summarize(traj, scenarios, objective, controller=None) -> dict:
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
         "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
+        "peak_input": dict(zip(INPUTS, peak_inputs(traj))),
     }
+
+
+#: Keys of ``summarize``'s "peak_input" (τs N·m, Fx N, Fl N).
+INPUTS = ("tau_s_Nm", "F_x_N", "F_l_N")
+
+
+def peak_inputs(traj):
+    """max |u| per actuator (τs N·m, Fx N, Fl N) over time and the scenarios that
+    did not fail, shape (3,) as a list of floats (None each if every one failed)."""
+    u = np.abs(np.asarray(traj.u))
+    ok = ~np.asarray(traj.failed)
+    if not ok.any():
+        return [None] * 3
+    return [float(v) for v in u[ok].max(axis=(0, 1))]
 
 
 def evaluate_controllers(cfg, controllers: dict, scenarios=None, return_trajectories=False):
@@ -188,3 +209,98 @@ def evaluate_run(cfg, gains_path, out_dir) -> dict:
     write_evaluation(res, out_dir)
     return {k: {"objective": v["objective"], "failed": v["failed"],
                 "share_residual_below_0.5deg": v["residual_swing_10s_deg"]["share_below_0.5deg"]} for k, v in res.items()}
+
+
+#: The held-out results table: (header, function of one ``summarize`` result).
+RESULT_COLUMNS = (
+    ("failed", lambda r: f"{r['failed']} of {r['n']}"),
+    ("residual swing < 0.5° after 10 s", lambda r: f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"),
+    ("worst final abs(e_θs) (deg)", lambda r: _fixed(r["final_error"]["theta_s_rad"]["max_abs"], 3, DEG_PER_RAD)),
+    ("worst final abs(e_x) (mm)", lambda r: _fixed(r["final_error"]["x_m"]["max_abs"], 2, 1000)),
+    ("worst final abs(e_l) (mm)", lambda r: _fixed(r["final_error"]["l_m"]["max_abs"], 2, 1000)),
+    ("worst final abs(m̂c − m_c) (kg)", lambda r: _fixed(r["final_m_hat_error_kg"]["max_abs"], 3)),
+    ("peak abs(τs) (N·m)", lambda r: _fixed(r["peak_input"]["tau_s_Nm"], 1)),
+    ("peak abs(Fx) (N)", lambda r: _fixed(r["peak_input"]["F_x_N"], 1)),
+    ("peak abs(Fl) (N)", lambda r: _fixed(r["peak_input"]["F_l_N"], 1)),
+)
+
+
+def results_table(results: dict) -> str:
+    """The held-out results as one markdown table, a row per controller and the
+    columns of ``RESULT_COLUMNS`` (final errors, m̂c and peak inputs over the
+    scenarios that did not fail; — where every one failed)."""
+    lines = ["| controller | " + " | ".join(h for h, _ in RESULT_COLUMNS) + " |",
+             "|---|" + "---|" * len(RESULT_COLUMNS)]
+    for label, r in results.items():
+        lines.append(f"| {label} | " + " | ".join(f(r) for _, f in RESULT_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def load_controller_file(path):
+    """The controller of a controller file (``cranejax.load_controller``: a
+    self-describing file, or an old gains JSON = the paper's law)."""
+    load = getattr(cranejax, "load_controller", None)
+    if load is None:  # before cranejax.control.files: old gains files only
+        return cranejax.build_controller("proposed", gains=cranejax.Gains.load(path))
+    return load(path)
+
+
+def main(argv=None) -> int:
+    """``python -m tuning.evaluate``: the held-out results tool (see ``--help``)."""
+    import argparse
+
+    from cranejax.common.config import ConfigError
+
+    p = argparse.ArgumentParser(
+        prog="python -m tuning.evaluate",
+        description="Held-out results: simulate the paper's gains, the LQR and each controller file on held-out "
+                    "moves of a tuning config's distribution ([scenarios], [simulation], [evaluation]; the seed is "
+                    "never the training seed) and write results.json, results.md, swing_envelope.png and "
+                    "light_heavy_timeseries.png to --out.")
+    p.add_argument("--config", required=True, help="a cranejax tune config (TOML): the distribution and time settings")
+    p.add_argument("--controller", action="append", default=[], metavar="LABEL=FILE",
+                   help="a controller file (self-describing, or an old gains JSON = the paper's law); repeatable")
+    p.add_argument("--n", type=int, default=256, help="held-out moves (default 256)")
+    p.add_argument("--seed", type=int, default=None, help="held-out seed (default: the config's evaluation.seed)")
+    p.add_argument("--duration", type=float, default=None, help="s (default: the config's evaluation.duration)")
+    p.add_argument("--no-baselines", action="store_true", help="leave out the paper's gains and the LQR")
+    p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
+    a = p.parse_args(argv)
+    try:
+        cfg, _ = cfgmod.load(a.config)
+        if a.n < 1:
+            raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
+        if a.duration is not None:
+            cfg["evaluation"]["duration"] = a.duration
+        ctrls = {} if a.no_baselines else baseline_controllers(cfg)
+        for item in a.controller:
+            label, sep, path = item.partition("=")
+            if not sep or not label or not path:
+                raise ConfigError(f"--controller: expected LABEL=FILE, got {item!r}")
+            ctrls[label] = load_controller_file(path)
+        if not ctrls:
+            raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
+        scen = heldout_batch(cfg, a.n, a.seed)
+    except (ValueError, OSError) as exc:  # ConfigError is a ValueError
+        p.error(str(exc))
+    res, trajs = evaluate_controllers(cfg, ctrls, scenarios=scen, return_trajectories=True)
+    os.makedirs(a.out, exist_ok=True)
+    setup = {"config": a.config, "n": a.n, "seed": cfg["evaluation"]["seed"] if a.seed is None else a.seed,
+             "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
+             "distribution": cfgmod.scenario_distribution(cfg).to_dict(), "controllers": a.controller}
+    jsonio.write(os.path.join(a.out, "results.json"), {"setup": setup, "results": res})
+    table = results_table(res)
+    with open(os.path.join(a.out, "results.md"), "w") as fh:
+        fh.write(table)
+    print(table)
+    from .report import light_heavy_figure, swing_envelope_figure
+
+    swing_envelope_figure(trajs, os.path.join(a.out, "swing_envelope.png"))
+    light_heavy_figure(trajs, scen, os.path.join(a.out, "light_heavy_timeseries.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(main())

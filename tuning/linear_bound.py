@@ -47,26 +47,37 @@ def subsystem(m_c, l, target=(math.pi / 4, 0.5, 0.5), axis="slew/theta2"):
     return K, b
 
 
-def closed_loop(K, b, kp, kv1, kv2, phi, mv):
-    """6×6 matrix of the loop (q_a, q_s, q̇_a, q̇_s, q_v, ξ) about the target."""
+def closed_loop(K, b, kp, kv1, kv2, phi, mv, k_swing=0.0, lam=0.0):
+    """6×6 matrix of the loop (q_a, q_s, q̇_a, q̇_s, q_v, ξ) about the target.
+
+    The axis law, with the swing coordinate q_s (θ2 for the slew, θ1 for the
+    trolley) entering as in ``cranejax.control.swing``::
+
+        χ = q_a + lam·q_s                   (enhanced coupling; lam = 0: the paper's)
+        u = −k_p χ + k_v1 (q_v − χ) + k_swing·q_s      (swing feedback: k_swing)
+        m_v q̈_v + φ q̇_v + (k_v1 + k_v2) q_v = k_v1 χ   (filter input χ, eq. 6)
+    """
     A = np.zeros((6, 6))
     A[0, 2] = A[1, 3] = 1.0
-    # q̈ = K q + b u,  u = −(kp + kv1) q_a + kv1 q_v
+    # q̈ = K q + b u,  u = −(kp + kv1)(q_a + lam q_s) + kv1 q_v + k_swing q_s
     A[2:4, 0:2] = K
     A[2:4, 0] += b * (-(kp + kv1))
+    A[2:4, 1] += b * (-(kp + kv1) * lam + k_swing)
     A[2:4, 4] += b * kv1
     A[4, 4] = -phi / mv
     A[4, 5] = 1.0 / mv
     A[5, 4] = -(kv1 + kv2)
     A[5, 0] = kv1
+    A[5, 1] = kv1 * lam
     return A
 
 
-def decay_rate(gains5, cases, axis):
-    """min over cases of −max Re λ (s⁻¹) for gains5 = (kp, kv1, kv2, φ, m_v)."""
+def decay_rate(gains5, cases, axis=None, **term):
+    """min over cases of −max Re λ (s⁻¹) for gains5 = (kp, kv1, kv2, φ, m_v)
+    and the swing term (``k_swing=`` or ``lam=``, see ``closed_loop``)."""
     worst = math.inf
     for K, b in cases:
-        ev = np.linalg.eigvals(closed_loop(K, b, *gains5))
+        ev = np.linalg.eigvals(closed_loop(K, b, *gains5, **term))
         worst = min(worst, -float(np.max(ev.real)))
     return worst
 
@@ -75,21 +86,55 @@ def cases_for(masses, lengths, axis):
     return [subsystem(m, l, axis=axis) for m in masses for l in lengths]
 
 
-def robust_rate(masses, lengths, axis, starts=40, seed=0):
-    """(best worst-case σ, its gains) by multi-start Nelder–Mead in log-gains."""
+#: The swing term of each law in ``closed_loop`` (None: the paper's structure).
+TERMS = {"proposed": None, "swing_feedback": "k_swing", "enhanced_coupling": "lam"}
+#: Spread of the random starts of a free swing term (N·m/rad or N/rad; rad/rad or m/rad).
+TERM_SCALE = {"k_swing": 5.0, "lam": 0.5}
+_NM = {"maxiter": 6000, "xatol": 1e-7, "fatol": 1e-9}
+#: A practical box for the five axis gains (kp, kv1, kv2, φ, m_v) — kp, kv1 as the
+#: tuning configs' upper bounds — for ``robust_rate(..., bounded=True)``: without
+#: it the swing laws' optimum runs off to degenerate gains (m_v → 0, k_v1 → 3·10⁴).
+GAIN_BOX = np.log([[1.0, 1.0, 1e-2, 1e-1, 1e-2], [2000.0, 5000.0, 1e3, 1e3, 1e2]])
+
+
+def robust_rate(masses, lengths, axis, starts=40, seed=0, law="proposed", term=None, x0=None, bounded=False):
+    """(best worst-case σ, its gains5, its swing term) by multi-start
+    Nelder–Mead in log-gains (and the signed swing term of ``law``).
+
+    law: a key of ``TERMS``; term: the swing term held fixed at this value
+    (None: searched too; ignored for "proposed"); x0: optional extra start
+    (log-gains, or log-gains + term), e.g. the optimum of a neighbouring term;
+    bounded: keep the gains in ``GAIN_BOX`` (log-gains clipped)."""
     from scipy.optimize import minimize
 
     cases = cases_for(masses, lengths, axis)
+    name = TERMS[law]
+    free_term = name is not None and term is None
+
+    def unpack(p):
+        g5 = np.exp(np.clip(p[:5], *GAIN_BOX) if bounded else p[:5])
+        if name is None:
+            return g5, {}
+        return g5, {name: p[5] if free_term else term}
+
     rng = np.random.default_rng(seed)
-    f = lambda p: -decay_rate(np.exp(p), cases, axis)
+
+    def f(p):
+        g5, kw = unpack(p)
+        return -decay_rate(g5, cases, **kw)
+
     best = None
+    tries = [] if x0 is None else [np.asarray(x0, float)[: 6 if free_term else 5]]
     for _ in range(starts):
-        x0 = np.log([100.0, 50.0, 5.0, 10.0, 1.0]) + rng.normal(0.0, 1.5, 5)
-        r = minimize(f, x0, method="Nelder-Mead", options={"maxiter": 6000, "xatol": 1e-7, "fatol": 1e-9})
-        r = minimize(f, r.x, method="Nelder-Mead", options={"maxiter": 6000, "xatol": 1e-7, "fatol": 1e-9})
+        x = np.log([100.0, 50.0, 5.0, 10.0, 1.0]) + rng.normal(0.0, 1.5, 5)
+        tries.append(np.append(x, rng.normal(0.0, TERM_SCALE[name])) if free_term else x)
+    for x in tries:
+        r = minimize(f, x, method="Nelder-Mead", options=_NM)
+        r = minimize(f, r.x, method="Nelder-Mead", options=_NM)
         if best is None or r.fun < best.fun:
             best = r
-    return -float(best.fun), np.exp(best.x)
+    g5, t = unpack(best.x)
+    return -float(best.fun), g5, (None if name is None else float(t[name]))
 
 
 def axis_gains(gains, i):
@@ -111,10 +156,10 @@ def main(argv=None) -> int:
         label, _, path = item.partition("=")
         sets[label] = cranejax.Gains.load(path)
     for axis, (i, _) in AXES.items():
-        rate, g5 = robust_rate(a.masses, a.lengths, axis, a.starts)
+        rate, g5, _ = robust_rate(a.masses, a.lengths, axis, a.starts)
         per_mass = {}
         for m in a.masses:
-            r1, g1 = robust_rate([m], a.lengths, axis, max(8, a.starts // 4), seed=1)
+            r1, g1, _ = robust_rate([m], a.lengths, axis, max(8, a.starts // 4), seed=1)
             per_mass[str(m)] = {"rate": r1, "gains": dict(zip(("kp", "kv1", "kv2", "phi", "mv"), map(float, g1)))}
         rated = {lab: {str(m): decay_rate(axis_gains(g, i), cases_for([m], [0.5], axis), axis) for m in a.masses}
                  for lab, g in sets.items()}

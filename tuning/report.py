@@ -135,6 +135,60 @@ def main(argv=None) -> int:
     return 0
 
 
+def swing_envelope_figure(trajs: dict, path) -> None:
+    """The swing envelope per controller: max over the batch (solid) and median
+    (dashed) of max(|θ1|, |θ2|) against time, log scale; failed runs count
+    with their frozen state."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    for k, (label, tr) in enumerate(trajs.items()):
+        sw = np.abs(np.asarray(tr.q)[:, :, 3:]).max(axis=2) * DEG_PER_RAD
+        t = np.asarray(tr.t)
+        line, = ax.semilogy(t, np.maximum(sw.max(axis=0), 1e-3), label=f"{label}: max")
+        ax.semilogy(t, np.maximum(np.median(sw, axis=0), 1e-3), ls="--", color=line.get_color(), lw=1)
+    ax.axhline(0.5, color="k", ls=":", lw=1)
+    ax.axvline(RESIDUAL_AFTER, color="k", ls=":", lw=1)
+    ax.set_ylim(1e-3, 100)
+    _finish(fig, ax, path, "t (s)", "swing max(|θ1|, |θ2|) over the held-out batch (deg; dashed: median)",
+            legend_size=7)
+
+
+def light_heavy_figure(trajs: dict, scenarios, path) -> None:
+    """Time series of the lightest and the heaviest cargo of the batch, every
+    controller: θ1, θ2 (deg), e_θs (deg), e_x, e_l (mm), m̂c (kg)."""
+    import matplotlib.pyplot as plt
+
+    m = np.asarray(scenarios.plant.m_c)
+    picks = (int(np.argmin(m)), int(np.argmax(m)))
+    rows = [("θ1 (deg)", lambda tr, i: np.asarray(tr.q)[i, :, 3] * DEG_PER_RAD),
+            ("θ2 (deg)", lambda tr, i: np.asarray(tr.q)[i, :, 4] * DEG_PER_RAD),
+            ("e_θs (deg)", lambda tr, i: (np.asarray(tr.q)[i, :, 0] - np.asarray(tr.target)[i, 0]) * DEG_PER_RAD),
+            ("e_x (mm)", lambda tr, i: (np.asarray(tr.q)[i, :, 1] - np.asarray(tr.target)[i, 1]) * 1000),
+            ("e_l (mm)", lambda tr, i: (np.asarray(tr.q)[i, :, 2] - np.asarray(tr.target)[i, 2]) * 1000),
+            ("m̂c (kg)", lambda tr, i: np.asarray(tr.m_hat)[i])]
+    fig, axes = plt.subplots(len(rows), 2, figsize=(12, 13), sharex=True)
+    for c, i in enumerate(picks):
+        for label, tr in trajs.items():
+            t = np.asarray(tr.t)
+            for r, (_, f) in enumerate(rows):
+                axes[r, c].plot(t, f(tr, i), lw=1, label=label)
+        axes[-1, c].axhline(m[i], color="k", ls=":", lw=1, label="true m_c")
+        q0 = np.asarray(scenarios.q0)[i] * DEG_PER_RAD
+        axes[0, c].set_title(f"{'light' if c == 0 else 'heavy'}: m_c = {m[i]:.2f} kg, θ1(0) = {q0[3]:.1f}°, "
+                             f"θ2(0) = {q0[4]:.1f}°", fontsize=9)
+        axes[-1, c].set_xlabel("t (s)")
+        for r, (name, _) in enumerate(rows):
+            axes[r, c].set_ylabel(name)
+            axes[r, c].grid(alpha=0.3)
+        for r in (2, 3, 4):
+            axes[r, c].set_yscale("symlog", linthresh={2: 0.1, 3: 1.0, 4: 1.0}[r])
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def _finish(fig, ax, path, xlabel, ylabel, legend_size=8):
     """Label, grid and legend one-axes figure ``fig`` and write it to ``path``."""
     import matplotlib.pyplot as plt

@@ -63,3 +63,38 @@ def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     md = (tmp_path / "evaluation.md").read_text()
     row = next(line for line in md.splitlines() if line.startswith("| final error abs(e_x)"))
     assert row.endswith("| — / — |")
+    row = evaluate.results_table({"paper": r}).splitlines()[-1]
+    assert row.startswith(f"| paper | {len(i)} of {len(i)} | 0.0 % |") and row.endswith("| — | — | — | — | — | — | — |")
+
+
+def test_results_table_row(paper_run):
+    """One row per controller: failures, share below 0.5°, worst final errors (deg, mm), worst
+    m̂c error and the peak inputs, all over the scenarios that did not fail."""
+    _, scen, _, r, tr = paper_run
+    ok = ~np.asarray(tr.failed)
+    peak = np.abs(np.asarray(tr.u))[ok].max(axis=(0, 1))
+    assert [r["peak_input"][k] for k in evaluate.INPUTS] == pytest.approx(peak, rel=1e-6)
+    fe = np.abs(np.asarray(metrics.final_error(tr)))[ok]
+    m_err = np.abs(np.asarray(tr.m_hat)[ok, -1] - np.asarray(scen.plant.m_c)[ok])
+    cells = [c.strip() for c in evaluate.results_table({"paper": r}).splitlines()[-1].split("|")[1:-1]]
+    assert cells == ["paper", f"{(~ok).sum()} of {ok.size}", f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %",
+                     f"{fe[:, 0].max() * cranejax.DEG_PER_RAD:.3f}", f"{fe[:, 1].max() * 1000:.2f}",
+                     f"{fe[:, 2].max() * 1000:.2f}", f"{m_err.max():.3f}"] + [f"{p:.1f}" for p in peak]
+
+
+def test_cli_bad_input(tmp_path):
+    """The results tool's bad input: one line naming the flag, exit code 2, nothing written."""
+    import subprocess
+    import sys
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(EVAL)
+    out = tmp_path / "out"
+    for args, flag in ((["--controller", "nolabel"], "--controller"), (["--n", "0"], "--n"),
+                       (["--controller", f"x={tmp_path / 'missing.json'}"], "missing.json")):
+        p = subprocess.run([sys.executable, "-m", "tuning.evaluate", "--config", str(cfg), "--out", str(out), *args],
+                           capture_output=True, text=True, timeout=300)
+        assert p.returncode == 2, p.stderr
+        last = p.stderr.strip().splitlines()[-1]
+        assert flag in last and "Traceback" not in p.stderr
+    assert not out.exists()

@@ -150,8 +150,8 @@ def swing_envelope_figure(trajs: dict, path) -> None:
     ax.axhline(0.5, color="k", ls=":", lw=1)
     ax.axvline(RESIDUAL_AFTER, color="k", ls=":", lw=1)
     ax.set_ylim(1e-3, 100)
-    _finish(fig, ax, path, "t (s)", "swing max(|θ1|, |θ2|) over the held-out batch (deg; dashed: median)",
-            legend_size=7)
+    ax.set_title("swing over the held-out batch: max (solid) and median (dashed); failed runs frozen", fontsize=9)
+    _finish(fig, ax, path, "t (s)", "max(|θ1|, |θ2|) (deg)", legend_size=7)
 
 
 def light_heavy_figure(trajs: dict, scenarios, path) -> None:
@@ -181,6 +181,8 @@ def light_heavy_figure(trajs: dict, scenarios, path) -> None:
         for r, (name, _) in enumerate(rows):
             axes[r, c].set_ylabel(name)
             axes[r, c].grid(alpha=0.3)
+        for r in (0, 1):
+            axes[r, c].set_ylim(-20, 20)
         for r in (2, 3, 4):
             axes[r, c].set_yscale("symlog", linthresh={2: 0.1, 3: 1.0, 4: 1.0}[r])
     axes[0, 0].legend(fontsize=7)

@@ -189,12 +189,20 @@ def measurement(sc: Scenario, q, dq, k, reads_velocity, quantise=True) -> Measur
     """What the sensors report at control instant ``k`` (int32) for the true
     state ``q``, ``dq`` (5,): positions rounded to ``sc.sensor_resolution``
     (when ``quantise``), plus seeded Gaussian noise; ``dq`` only for a
-    controller that ``reads_velocity``."""
+    controller that ``reads_velocity``.
+
+    The rounding's derivative is taken as the identity (a straight-through
+    estimator): the true one is 0 almost everywhere, which would cut every
+    sensor path out of ``jax.grad`` through a quantised loop (the gradient
+    then disagrees with finite differences even in sign).  The value is
+    exactly round(q/step)·step: q + (r − q) = r in floating point, since
+    |r − q| ≤ |q| makes the difference exact (Sterbenz)."""
     qm = q
     if quantise:
         res = sc.sensor_resolution
         safe = jnp.where(res > 0, res, 1.0)
-        qm = jnp.where(res > 0, jnp.round(q / safe) * safe, q)
+        rounded = jnp.round(q / safe) * safe
+        qm = jnp.where(res > 0, q + jax.lax.stop_gradient(rounded - q), q)
     if sc.sensor_noise_std is not None:
         key = jax.random.fold_in(jax.random.PRNGKey(sc.seed), k)
         qm = qm + sc.sensor_noise_std * jax.random.normal(key, q.shape, q.dtype)

@@ -12,6 +12,8 @@ Public API (see README.md)::
                                                    swing-aware laws (measured θ1, θ2)
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
     build_controller, LAWS                         a controller from options
+    save_controller, load_controller,              self-describing controller files (law, options,
+    controller_to_dict, controller_from_dict       parameters; old gains files load as the paper's law)
     Scenario, scenario, stack_scenarios            what to simulate
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     TimeSettings                                   validated time settings
@@ -39,6 +41,7 @@ from .control.swing import SwingFeedbackController, EnhancedCouplingController
 from .control.scheduled import ScheduledController
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .control.build import LAWS, build_controller
+from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
 from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
 from .sim.timing import TimeSettings
@@ -54,6 +57,7 @@ __all__ = [
     "Gains", "PAPER_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
     "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
+    "controller_to_dict", "controller_from_dict", "save_controller", "load_controller",
     "Scenario", "scenario", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
     "RAD_PER_DEG", "DEG_PER_RAD",

@@ -86,6 +86,8 @@ def make_workspace(root) -> None:
         "list.json": b"[1, 2, 3]",
         "taken.json": b'{"mine": true}\n',
         "gains_bad.json": b'{"kp": "abc"}',
+        "ctrl.json": b'{"format": "cranejax.controller/1", "law": "swing_feedback"}',
+        "ctrl_bad.json": b'{"format": "cranejax.controller/1", "law": "swing_feedback", "params": {"k_swing": "a"}}',
         "study.toml": dump_toml(STUDY).encode(),
         "nofactors.toml": dump_toml({k: v for k, v in STUDY.items() if k != "factors"}).encode(),
         "slash.toml": dump_toml(dict(STUDY, study={"name": "a/b"})).encode(),
@@ -195,6 +197,9 @@ CASES = [
     (S + ["--gains", "gains_bad.json"], "--gains"),
     (S + ["--gains", "bin.toml"], "--gains"),
     (S + ["--controller", "lqr", "--gains", "taken.json"], "--gains"),
+    (S + ["--gains", "ctrl_bad.json"], "--gains"),  # a controller file with a bad parameter
+    (S + ["--gains", "ctrl.json", "--estimator", "paper"], "--estimator"),  # a flag the file fixes
+    (S + ["--gains", "ctrl.json", "--controller", "lqr"], "--controller"),
     # --- robustness: config
     (R, "--config"),
     (R + ["--config", ""], "--config"),

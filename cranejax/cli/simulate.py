@@ -31,11 +31,13 @@ def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="simulate one experiment; write CSV, JSON and PNG figures",
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--experiment", default="1", choices=["1", "2", "3a", "3b"], help="paper preset (default 1)")
-    p.add_argument("--controller", default="proposed", choices=["proposed", "lqr", "both"],
+    p.add_argument("--controller", choices=["proposed", "lqr", "both"],
                    help="which law to run (default proposed); 'both' overlays the two in the figures")
-    p.add_argument("--gains", metavar="FILE.json", help="gains for the proposed law (JSON with the Gains field "
-                   "names: kp, kv1, kv2, phi, mv as lists of 3 (θs, x, l); km1, km2, kl numbers); "
-                   "missing fields take the paper's values")
+    p.add_argument("--gains", metavar="FILE.json", help="a controller file (cranejax.save_controller, cranejax tune's "
+                   "best_gains.json: law, options and parameters; replayed as it is, so --controller, --estimator, "
+                   "--filter-init, --mcp0 and --friction-feedforward are refused with it) or an old gains file for "
+                   "the proposed law (the Gains field names: kp, kv1, kv2, phi, mv as lists of 3 (θs, x, l); km1, "
+                   "km2, kl numbers; missing fields take the paper's values)")
     p.add_argument("--mass", type=float, metavar="KG", help="true cargo mass m_c, kg (LQR still assumes 1 kg)")
     p.add_argument("--target", type=float, nargs=3, metavar=("THETA_S_DEG", "X_M", "L_M"),
                    help="target slew angle (deg), trolley position (m), cable length (m)")
@@ -59,13 +61,13 @@ def add_parser(sub) -> None:
                    help="encoder quantisation steps (0: exact); the paper's Table II is 0.036 1.3e-5 6e-6 0.045 0.045")
     p.add_argument("--m-t", type=float, metavar="KG", help="true trolley mass, kg (default 8)")
     p.add_argument("--J", type=float, metavar="KG_M2", help="true jib inertia, kg·m² (default 6.8)")
-    p.add_argument("--friction-feedforward", action="store_true",
+    p.add_argument("--friction-feedforward", action="store_true", default=None,
                    help="proposed law adds the friction model fed with the virtual velocities (as in the paper)")
-    p.add_argument("--estimator", default="paper", choices=["paper", "integral"],
+    p.add_argument("--estimator", choices=["paper", "integral"],
                    help="mass estimator of the proposed law: 'paper' (eq. 14) or 'integral' (m̂ = m̂cp0 + km2∫e_l dt)")
-    p.add_argument("--filter-init", default="paper", choices=["paper", "plant"],
+    p.add_argument("--filter-init", choices=["paper", "plant"],
                    help="virtual filter start: 'paper' (θsv=0, xv=0, lv=l(0)) or 'plant' (q_v = q(0))")
-    p.add_argument("--mcp0", type=float, default=0.0, metavar="KG", help="initial preliminary estimate m̂cp(0), kg")
+    p.add_argument("--mcp0", type=float, metavar="KG", help="initial preliminary estimate m̂cp(0), kg (default 0)")
     p.add_argument("--x64", action="store_true", help="float64 arithmetic (default float32)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder (default out/simulate)")
@@ -90,8 +92,6 @@ def _check_args(args, l_min=0.01, l_max=1.0):
             raise _usage(f"{name} L_M must lie in ({l_min}, {l_max}) m (the cable bounds), got {vals[2]}")
     if args.start is not None and not all(-90 < a < 90 for a in args.start[3:]):
         raise _usage(f"--start THETA1_DEG THETA2_DEG must lie in (-90, 90) deg, got {args.start[3:]}")
-    if args.gains is not None and args.controller == "lqr":
-        raise _usage("--gains applies to the proposed law; use --controller proposed or both")
     if args.gains is not None and not args.gains.strip():
         raise _usage("--gains: expected the path of a gains JSON file, got an empty string")
     for name in ("m_t", "J"):
@@ -104,7 +104,7 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--sensor-resolution values must be finite and >= 0, got {args.sensor_resolution}")
     if args.kick is not None and not all(math.isfinite(v) for v in args.kick):
         raise _usage(f"--kick values must be finite, got {args.kick}")
-    if not math.isfinite(args.mcp0):
+    if args.mcp0 is not None and not math.isfinite(args.mcp0):
         raise _usage(f"--mcp0 must be finite, got {args.mcp0}")
 
 
@@ -137,17 +137,41 @@ def time_settings(args, default_duration):
     return time
 
 
-def _load_gains(path):
-    import cranejax as cj
+#: The flags a controller file fixes (its law and options), with their defaults.
+FILE_FIXES = {"controller": "proposed", "estimator": "paper", "filter_init": "paper", "mcp0": 0.0,
+              "friction_feedforward": False}
 
-    if path is None:
-        return cj.PAPER_GAINS
-    try:
-        return cj.Gains.load(path)
-    except OSError as exc:
-        raise _usage(f"--gains: cannot read {path}: {exc.strerror}") from None
-    except ValueError as exc:
-        raise _usage(f"--gains: {exc}") from None
+
+def resolve_controller_flags(args) -> None:
+    """Read ``--gains``: a controller file sets ``args.file_controller`` (the
+    controller it describes, replayed as it is; a flag in ``FILE_FIXES``
+    given with it is refused, naming the flag and the file); an old gains
+    file sets ``args.file_gains``.  Then the unset flags take their defaults."""
+    from ..control import files
+    from ..control.gains import PAPER_GAINS, Gains
+
+    args.file_controller, args.file_gains = None, PAPER_GAINS
+    if args.gains is not None:
+        try:
+            data = files.read(args.gains)
+            if files.is_self_describing(data):
+                args.file_controller = files.controller_from_dict(data, source=args.gains)
+            else:
+                args.file_gains = Gains.from_dict(data, source=args.gains)
+        except OSError as exc:
+            raise _usage(f"--gains: cannot read {args.gains}: {exc.strerror}") from None
+        except ValueError as exc:
+            raise _usage(f"--gains: {exc}") from None
+        given = [k for k in FILE_FIXES if getattr(args, k) is not None]
+        if args.file_controller is not None and given:
+            raise _usage(f"--{given[0].replace('_', '-')}: not allowed with --gains {args.gains}, a controller file "
+                         f"that fixes the law and its options (law {files.law_of(args.file_controller)!r}); "
+                         "drop the flag, or edit the file")
+        if args.file_controller is None and args.controller == "lqr":
+            raise _usage("--gains applies to the proposed law; use --controller proposed or both")
+    for k, default in FILE_FIXES.items():
+        if getattr(args, k) is None:
+            setattr(args, k, default)
 
 
 def _build(args):
@@ -178,14 +202,20 @@ def _build(args):
         th, x, l, t1, t2 = args.start
         overrides["start"] = (th * RAD_PER_DEG, x, l, t1 * RAD_PER_DEG, t2 * RAD_PER_DEG)
     names = ["proposed", "lqr"] if args.controller == "both" else [args.controller]
+    if args.file_controller is not None:  # replayed as it is; the LQR's preset start if it is one
+        from ..control.files import law_of
+
+        names = [law_of(args.file_controller)]
     runs = {}
     for name in names:
         try:
-            sc = ex.make_scenario(exp, name, plant, **overrides)
+            sc = ex.make_scenario(exp, "lqr" if name == "lqr" else "proposed", plant, **overrides)
         except ValueError as exc:
             raise _usage(str(exc)) from None
-        if name == "proposed":
-            ctrl = cj.build_controller("proposed", gains=_load_gains(args.gains), estimator=args.estimator,
+        if args.file_controller is not None:
+            ctrl = args.file_controller
+        elif name == "proposed":
+            ctrl = cj.build_controller("proposed", gains=args.file_gains, estimator=args.estimator,
                                        filter_init=args.filter_init, mcp0=args.mcp0,
                                        friction_feedforward=args.friction_feedforward)
         else:
@@ -236,7 +266,9 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
                   "final_swing_above_1deg": None if m["failed"] else
                   bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
     }
-    if isinstance(ctrl, cj.AdaptiveController) and ctrl.estimator == "paper" and sc.plant.friction is None:
+    # the rest point of eq. (14)'s estimator; at rest the swing terms vanish, scheduled gains do not
+    if (isinstance(ctrl, cj.AdaptiveController) and not isinstance(ctrl, cj.ScheduledController)
+            and ctrl.estimator == "paper" and sc.plant.friction is None):
         try:
             rp = cj.rest_point(ctrl, sc.plant, float(np.asarray(sc.q0)[2]), np.asarray(sc.target))
             out["predicted_rest_point"] = {"l_m": rp["l"], "e_l_m": rp["e_l"], "m_hat_kg": rp["m_hat"]}
@@ -249,6 +281,7 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
 
 def run(args) -> int:
     _check_args(args)
+    resolve_controller_flags(args)
     _check_magnitudes(args)
     check_out_dir(args.out)
     import jax
@@ -284,8 +317,11 @@ def run(args) -> int:
                   f"m̂c {m['final_m_hat_kg']:.3g} kg")
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
     body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
-                                "x64": args.x64, "experiment": args.experiment, "controller": args.controller,
-                                "friction": args.friction, "estimator": args.estimator})
+                                "x64": args.x64, "experiment": args.experiment, "friction": args.friction,
+                                "controller": args.controller, "estimator": args.estimator})
+    if args.file_controller is not None:  # the file's law and options, not the flags' defaults
+        body["settings"].update(controller=names_first(runs), controller_file=args.gains,
+                                estimator=getattr(args.file_controller, "estimator", None))
     jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
         from .. import plots

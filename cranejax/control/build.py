@@ -47,19 +47,24 @@ NOMINAL_MASS = 1.0
 
 class Law(NamedTuple):
     """A registry entry: ``build(**options)`` returns the controller;
-    ``options`` are the keyword names it accepts."""
+    ``options`` are the keyword names it accepts; ``template()`` returns a
+    default instance of the law's class, whose dataclass fields, ``PARAMS``
+    and array shapes are what a controller file holds
+    (``cranejax.control.files``; None: the law cannot be saved to a file)."""
 
     build: Callable
     options: tuple
     description: str = ""
+    template: Callable | None = None
 
 
 LAWS: dict[str, Law] = {}
 
 
-def register_law(name: str, build: Callable, options, description: str = "") -> None:
-    """Add (or replace) the law ``name``: ``build(**options) -> controller``."""
-    LAWS[name] = Law(build, tuple(options), description)
+def register_law(name: str, build: Callable, options, description: str = "", template: Callable | None = None) -> None:
+    """Add (or replace) the law ``name``: ``build(**options) -> controller``;
+    ``template() -> controller`` makes it saveable (see ``Law``)."""
+    LAWS[name] = Law(build, tuple(options), description, template)
 
 
 def build_controller(law: str = "proposed", **options):
@@ -131,13 +136,16 @@ def _lqr(design_target=None, params: CraneParams | None = None, nominal_m_c=None
     return LQRController.design(params, target)
 
 
-register_law("proposed", _adaptive(AdaptiveController), _fields(AdaptiveController),
-             "the paper's adaptive output-feedback law (eqs. 5–15)")
-register_law("swing_feedback", _adaptive(SwingFeedbackController), _fields(SwingFeedbackController),
-             "the paper's law plus swing-angle feedback on slew and trolley (k_swing)")
-register_law("enhanced_coupling", _adaptive(EnhancedCouplingController), _fields(EnhancedCouplingController),
-             "the paper's law on composite signals θs + λ·θ2, x + λ·θ1 (lam)")
-register_law("scheduled", _adaptive(ScheduledController), _fields(ScheduledController),
-             "swing feedback with gains scheduled on cable length and mass estimate (schedule)")
+for _name, _cls, _what in (
+        ("proposed", AdaptiveController, "the paper's adaptive output-feedback law (eqs. 5–15)"),
+        ("swing_feedback", SwingFeedbackController,
+         "the paper's law plus swing-angle feedback on slew and trolley (k_swing)"),
+        ("enhanced_coupling", EnhancedCouplingController,
+         "the paper's law on composite signals θs + λ·θ2, x + λ·θ1 (lam)"),
+        ("scheduled", ScheduledController,
+         "swing feedback with gains scheduled on cable length and mass estimate (schedule)")):
+    register_law(_name, _adaptive(_cls), _fields(_cls), _what, template=_cls)
 register_law("lqr", _lqr, ("design_target", "params", "nominal_m_c"),
-             "the LQR baseline of Section IV, designed on a nominal plant")
+             "the LQR baseline of Section IV, designed on a nominal plant",
+             template=lambda: LQRController(k=np.zeros(10)))
+del _name, _cls, _what

@@ -103,6 +103,9 @@ class LQRController:
     g: jnp.ndarray = 9.8
 
     reads_velocity = True
+    #: The tunable leaves and their sign rule, as for the adaptive laws (what
+    #: a controller file's ``params`` holds; m_nominal and g are options).
+    PARAMS = {"k": "signed"}
 
     @classmethod
     def design(cls, params: CraneParams = CraneParams(), target=(np.pi / 4, 0.5, 0.5)) -> "LQRController":

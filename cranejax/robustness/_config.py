@@ -7,7 +7,8 @@ with the dotted key, e.g. ``factors.m_c.uniform: ...``)::
     [study]       name, seed, samples_per_cell, scenario_file
     [simulation]  duration, dt, record_every, dtype
     [run]         batch_size, max_memory_mb
-    [controllers.NAME]   type = "proposed" | "lqr", plus options
+    [controllers.NAME]   type = a law of cranejax.LAWS ("proposed", "lqr", ...), plus options;
+                  or gains = "FILE", a controller file (its law and options)
     [factors]     one entry per varied factor (see cranejax.robustness.FACTORS)
     [sensors]     base resolutions that quantization/noise multiply (Table II)
     [metrics]     residual_after
@@ -74,7 +75,11 @@ DEFAULT_CRITERIA = {
 DEFAULT_CDF = ["peak_swing_deg", "residual_swing_deg", "swing_settling_time_s", "settling_time_l_s",
                "final_error_x_m", "final_error_l_m"]
 
-CONTROLLER_TYPES = ("proposed", "lqr")
+def _controller_types():
+    """The law names a ``type`` may take (``cranejax.LAWS``)."""
+    from ..control.build import LAWS
+
+    return tuple(LAWS)
 
 #: The config key of each ``TimeSettings`` field, for its error messages (the
 #: control period is the factor ``control_period``, default 0.005 s).
@@ -131,12 +136,17 @@ def resolve_path(p: str, base_dir: str) -> str:
 
 @dataclass(frozen=True)
 class ControllerSpec:
-    """One controller of a study: ``type`` ("proposed" or "lqr") and options.
+    """One controller of a study: ``type`` (a law of ``cranejax.LAWS``) and options.
 
-    proposed: gains ("paper", a JSON file path relative to the config file,
-    or an inline table of Gains fields), friction_feedforward (false, true or
-    "auto" = on exactly where the plant has friction), filter_init ("paper" or
-    "plant"), estimator ("paper" or "integral"), mcp0 (kg).
+    proposed (and every adaptive-family law): gains ("paper", a JSON file
+    path relative to the config file, or an inline table of Gains fields),
+    friction_feedforward (false, true or "auto" = on exactly where the plant
+    has friction), filter_init ("paper" or "plant"), estimator ("paper" or
+    "integral"), mcp0 (kg); the swing-aware laws also their parameters
+    (k_swing, lam, schedule: nested lists of numbers).  With ``gains`` a
+    controller file (``cranejax.save_controller``, ``cranejax tune``'s
+    best_gains.json) the file fixes the law and every option: ``type`` is
+    the file's law (a different one is an error) and no other key is allowed.
     lqr: design_target = [θsd deg, x_d m, l_d m] (default the Exp. 1 target
     [45, 0.5, 0.5]), nominal_m_c (kg, default 1).
     """
@@ -144,6 +154,7 @@ class ControllerSpec:
     name: str
     type: str
     options: dict
+    from_file: bool = False  # options["gains"] is a controller file that fixes the law and options
 
 
 @dataclass
@@ -210,6 +221,21 @@ class StudyConfig:
         return h.hexdigest()
 
 
+def _gains_file(key, path):
+    """(controller, True) of a controller file, (Gains, False) of an old gains
+    file at ``path``; errors start with ``key``."""
+    from ..control import files
+    from ..control.gains import Gains
+
+    try:
+        data = files.read(path)
+        if files.is_self_describing(data):
+            return files.controller_from_dict(data, source=os.fspath(path)), True
+        return Gains.from_dict(data, source=os.fspath(path)), False
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{key}: {exc}") from None
+
+
 def _gains_option(base_dir):
     def check(key, g):
         from cranejax import Gains
@@ -219,13 +245,20 @@ def _gains_option(base_dir):
         elif not isinstance(g, str):
             raise ConfigError(f"{key}: must be \"paper\", a gains JSON file path or a table, got {g!r}")
         elif g != "paper":
-            try:
-                Gains.load(resolve_path(g, base_dir))
-            except (OSError, ValueError) as exc:
-                raise ConfigError(f"{key}: {exc}") from None
+            _gains_file(key, resolve_path(g, base_dir))
         return g
 
     return check
+
+
+def _param_option(law, name):
+    """The check of a law parameter given inline (k_swing, lam, schedule): the
+    shape and numbers of a controller file's ``params.NAME``."""
+    from ..control.build import LAWS
+    from ..control.files import decode_field
+
+    template = LAWS[law].template()
+    return lambda key, v: (decode_field(key, name, v, getattr(template, name)), v)[1]
 
 
 def _design_target(key, v):
@@ -235,16 +268,45 @@ def _design_target(key, v):
     return t
 
 
+def _file_controller(p, spec, base_dir):
+    """The ``ControllerSpec`` options of an entry whose ``gains`` is a
+    controller file (its law as the type), or None when it is not one."""
+    from ..control.files import law_of
+
+    g = spec.get("gains")
+    if not isinstance(g, str) or g == "paper":
+        return None
+    ctrl, described = _gains_file(f"{p}.gains", resolve_path(g, base_dir))
+    if not described:
+        return None
+    law = law_of(ctrl)
+    if "type" in spec and spec["type"] != law:
+        raise ConfigError(f"{p}.type: {spec['type']!r} conflicts with the controller file {g} (law {law!r}); "
+                          "drop the key")
+    for k in spec:
+        if k not in ("type", "gains"):
+            raise ConfigError(f"{p}.{k}: fixed by the controller file {g} (law {law!r}); drop the key")
+    return law
+
+
 def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
     p = f"controllers.{name}"
     if not isinstance(spec, dict):
-        raise ConfigError(f"{p}: must be a table with type = \"proposed\" or \"lqr\"")
-    typ = choice(*CONTROLLER_TYPES)(f"{p}.type", spec.get("type"))
+        raise ConfigError(f"{p}: must be a table with type = \"proposed\" or \"lqr\" (or another law of "
+                          "cranejax.LAWS), or gains = a controller file")
+    law = _file_controller(p, spec, base_dir)
+    if law is not None:
+        return ControllerSpec(name, law, {"gains": spec["gains"]}, from_file=True)
+    typ = choice(*_controller_types())(f"{p}.type", spec.get("type"))
     schema = {"type": (string, typ)}
-    if typ == "proposed":
+    if typ != "lqr":
+        from ..control.build import LAWS
+
         schema.update(gains=(_gains_option(base_dir), "paper"), friction_feedforward=(choice(True, False, "auto"), False),
                       filter_init=(choice("paper", "plant"), "paper"), estimator=(choice("paper", "integral"), "paper"),
                       mcp0=(number(), 0.0))
+        extra = [n for n in getattr(type(LAWS[typ].template()), "PARAMS", {}) if n != "gains"]
+        schema.update({n: (_param_option(typ, n), None) for n in extra})
     else:
         schema.update(design_target=(_design_target, [45.0, 0.5, 0.5]), nominal_m_c=(_POSITIVE, 1.0))
     checked = section(p, spec, schema)
@@ -266,9 +328,9 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     ctrls = data.get("controllers", {"proposed": {"type": "proposed"}, "lqr": {"type": "lqr"}})
     if isinstance(ctrls, list):  # shorthand: controllers = ["proposed", "lqr"] (paper gains, default options)
         for i, c in enumerate(ctrls):
-            if c not in CONTROLLER_TYPES:
-                raise ConfigError(f"controllers[{i}]: expected \"proposed\" or \"lqr\" (or [controllers.NAME] "
-                                  f"tables with options), got {c!r}")
+            if c not in _controller_types():
+                raise ConfigError(f"controllers[{i}]: expected one of {list(_controller_types())} (or "
+                                  f"[controllers.NAME] tables with options), got {c!r}")
         ctrls = {c: {"type": c} for c in ctrls}
     if not isinstance(ctrls, dict):
         raise ConfigError("controllers: must be a table [controllers.NAME] or a list of controller types")
@@ -334,18 +396,18 @@ def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
     import cranejax as cj
 
     o = dict(spec.options)
+    g = o.get("gains", "paper")
+    if isinstance(g, str) and g != "paper":
+        ctrl, described = _gains_file(f"controllers.{spec.name}.gains", cfg.resolve_path(g))
+        if described:  # the file's law and options, as they are
+            return ctrl
+        o["gains"] = ctrl
     if spec.type == "lqr":
         t = o.pop("design_target", [45.0, 0.5, 0.5])
         return cj.build_controller("lqr", design_target=(t[0] * RAD_PER_DEG, t[1], t[2]),
                                    nominal_m_c=float(o.pop("nominal_m_c", 1.0)), **o)
-    g = o.get("gains", "paper")
-    if isinstance(g, str) and g != "paper":
-        try:
-            o["gains"] = cj.Gains.load(cfg.resolve_path(g))
-        except (OSError, ValueError) as exc:
-            raise ConfigError(f"controllers.{spec.name}.gains: {exc}") from None
     if o.get("friction_feedforward") == "auto":
         o["friction_feedforward"] = friction
     if "mcp0" in o:
         o["mcp0"] = float(o["mcp0"])
-    return cj.build_controller("proposed", **o)
+    return cj.build_controller(spec.type, **o)

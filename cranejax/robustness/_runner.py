@@ -227,7 +227,7 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
                 return None
             spec = cfg.controllers[job["controller"]]
             # the LQR ignores friction (and its design takes seconds): build it once
-            ckey = (job["controller"], job["key"].friction if spec.type == "proposed" else None)
+            ckey = (job["controller"], job["key"].friction if spec.type != "lqr" else None)
             if ckey not in cache:
                 cache[ckey] = build_controller(cfg.controllers[job["controller"]], cfg, job["key"].friction)
             bar.set_postfix_str(f"{job['controller']} {job['key'].label()}")

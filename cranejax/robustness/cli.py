@@ -121,8 +121,13 @@ def simulate_command(cfg, sset, i: int, controller: str):
     for name in ("u_max_tau_s", "u_max_F_x", "u_max_F_l"):
         if r[name] != float("inf"):
             why.append(f"{name} = {r[name]!r}")
-    argv = ["cranejax", "simulate", "--experiment", "1", "--controller", spec.type,
-            "--mass", repr(r["m_c"]),
+    o = spec.options
+    # a controller file replays its law and options with --gains alone
+    described = spec.from_file
+    if spec.type not in ("proposed", "lqr") and not described:
+        why.append(f"the {spec.type!r} law given inline (save it with cranejax.save_controller for --gains)")
+    argv = ["cranejax", "simulate", "--experiment", "1",
+            *([] if described else ["--controller", spec.type]), "--mass", repr(r["m_c"]),
             "--start", *[repr(r[k]) for k in ("start_theta_s_deg", "start_x", "start_l", "start_theta1_deg",
                                                "start_theta2_deg")],
             "--target", *[repr(r[k]) for k in ("target_theta_s_deg", "target_x", "target_l")],
@@ -137,8 +142,9 @@ def simulate_command(cfg, sset, i: int, controller: str):
         argv.append("--friction")
     if cfg.dtype == "float64":
         argv.append("--x64")
-    o = spec.options
-    if spec.type == "proposed":
+    if described:
+        argv += ["--gains", cfg.resolve_path(o["gains"])]
+    elif spec.type == "proposed":
         g = o.get("gains", "paper")
         if isinstance(g, dict):
             why.append("inline gains table (save it as JSON for --gains)")

@@ -1,0 +1,232 @@
+"""Self-describing controller files: a controller as strict JSON, and back.
+
+A controller file names the law, its options and its tuned parameters, so
+``cranejax simulate --gains FILE`` and a robustness study's ``gains = FILE``
+replay exactly that controller with no further flags::
+
+    {"format": "cranejax.controller/1",
+     "law": "swing_feedback",                        # a name in cranejax.LAWS
+     "options": {"g": 9.8, "l_min": 0.01, "l_max": 1.0, "mcp0": 0.0,
+                 "friction_feedforward": false,      # or {"f1": [3], "f2": [3], "f3": [3]}
+                 "filter_init": "plant", "estimator": "integral"},
+     "params": {"gains": {"kp": [3], "kv1": [3], "kv2": [3], "phi": [3], "mv": [3],
+                          "km1": x, "km2": x, "kl": x},
+                "k_swing": [2]}}
+
+``params`` holds the law's class's ``PARAMS`` leaves (``gains`` as
+``Gains.to_dict``, ``k_swing`` (2,), ``lam`` (2,), ``schedule`` (17, 8) as
+nested lists); ``options`` every other dataclass field of the class (for the
+scheduled law also ``l_center``, ``l_scale``, ``m_center``, ``m_scale``).  The
+LQR is a law too: params ``{"k": [10]}``, options ``m_nominal`` (kg), ``g``.
+Nothing is per law: the fields, their shapes and ``PARAMS`` are read from the
+registry entry's ``template`` (``cranejax.control.build.Law``).  Floats are
+written with ``repr`` precision, so a float64 controller round-trips exactly.
+
+Reading is strict: ``format`` and ``law`` are required; a missing option or
+parameter takes the law's default (missing gain fields the paper's); unknown
+keys, wrong shapes, strings or booleans for numbers, NaN and ±inf raise
+``ConfigError`` with one line naming the file and the key, e.g.
+``best.json: params.k_swing must be a list of 2 numbers, got "a"``.
+
+An old gains file (a flat object of ``Gains`` fields, as ``Gains.save`` and
+earlier tuners wrote) still loads: the paper's law ("proposed", default
+options) with those gains, missing fields the paper's.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import numbers
+import os
+
+import numpy as np
+
+from ..common import jsonio
+from ..common.config import ConfigError
+from ..plant.params import Friction
+from .gains import Gains
+
+#: The ``format`` value of the files this module writes and reads.
+FORMAT = "cranejax.controller/1"
+TOP_KEYS = ("format", "law", "options", "params")
+#: The fields of a ``Friction`` model, each (3,) (slew, trolley, hoist).
+FRICTION_FIELDS = tuple(f.name for f in dataclasses.fields(Friction))
+
+
+def _laws():
+    from .build import LAWS  # build imports every law; files is imported by the facade after it
+
+    return LAWS
+
+
+def law_of(controller) -> str:
+    """The ``LAWS`` name whose class is exactly ``type(controller)``; raises
+    ``ConfigError`` for a controller of no registered, saveable law."""
+    for name, entry in _laws().items():
+        if entry.template is not None and type(entry.template()) is type(controller):
+            return name
+    raise ConfigError(f"controller: {type(controller).__name__} is not the class of a registered law with a "
+                      "template (cranejax.control.build.register_law); it cannot be saved")
+
+
+def _split(template):
+    """(params, options): the field names of the template's class, PARAMS first."""
+    names = [f.name for f in dataclasses.fields(template)]
+    params = [n for n in getattr(type(template), "PARAMS", {}) if n in names]
+    return params, [n for n in names if n not in params]
+
+
+def _encode(name, value):
+    if name == "friction_feedforward":
+        return False if value is None else {f: np.asarray(getattr(value, f), float).tolist() for f in FRICTION_FIELDS}
+    if isinstance(value, Gains):
+        return value.to_dict()
+    if isinstance(value, str):
+        return value
+    arr = np.asarray(value, dtype=float)
+    return arr.tolist() if arr.ndim else float(arr)
+
+
+def controller_to_dict(controller) -> dict:
+    """The file form of ``controller`` (see the module docstring), JSON-ready."""
+    law = law_of(controller)
+    params, options = _split(controller)
+    return {"format": FORMAT, "law": law,
+            "options": {n: _encode(n, getattr(controller, n)) for n in options},
+            "params": {n: _encode(n, getattr(controller, n)) for n in params}}
+
+
+# ------------------------------------------------------------------ reading
+def _show(value) -> str:
+    try:
+        return json.dumps(value, allow_nan=True)
+    except (TypeError, ValueError):
+        return repr(value)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_)) and math.isfinite(v)
+
+
+def _array(key, value, shape):
+    """A float64 array of ``shape`` from nested lists of finite numbers."""
+    if not shape:
+        if not _is_number(value):
+            raise ConfigError(f"{key} must be a finite number, got {_show(value)}")
+        return float(value)
+    what = f"a list of {shape[0]} numbers" if len(shape) == 1 else \
+        f"a list of {shape[0]} lists of {' x '.join(map(str, shape[1:]))} numbers"
+    if not isinstance(value, list) or len(value) != shape[0]:
+        raise ConfigError(f"{key} must be {what}, got {_show(value)}")
+    return np.asarray([_array(f"{key}[{i}]", v, shape[1:]) for i, v in enumerate(value)], dtype=float)
+
+
+def decode_field(key, name, value, default):
+    """The constructor argument of field ``name`` from its JSON ``value``;
+    ``default`` is the template's value (its type and shape)."""
+    if name == "friction_feedforward":
+        if value is False:
+            return None
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key} must be false or an object of Friction fields "
+                              f"{', '.join(FRICTION_FIELDS)}, got {_show(value)}")
+        _check_keys(key, value, FRICTION_FIELDS)
+        missing = [f for f in FRICTION_FIELDS if f not in value]
+        if missing:
+            raise ConfigError(f"{key}.{missing[0]}: missing (a Friction needs {', '.join(FRICTION_FIELDS)})")
+        arrays = {f: _array(f"{key}.{f}", value[f], (3,)) for f in FRICTION_FIELDS}
+        try:
+            return Friction(**arrays)
+        except ValueError as exc:
+            raise ConfigError(f"{key}: {exc}") from None
+    if isinstance(default, Gains):
+        return Gains.from_dict(value, source=key) if isinstance(value, dict) else _not_object(key, value)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{key} must be a string, got {_show(value)}")
+        return value
+    return _array(key, value, np.shape(default))
+
+
+def _not_object(key, value):
+    raise ConfigError(f"{key} must be an object of Gains fields, got {_show(value)}")
+
+
+def _check_keys(key, got: dict, allowed) -> None:
+    for k in got:
+        if k not in allowed:
+            raise ConfigError(f"{key}.{k}: unknown key; allowed: {', '.join(allowed)}")
+
+
+def is_self_describing(data) -> bool:
+    """True for a controller file's object (it has ``format``, ``law``,
+    ``options`` or ``params``); False for an old flat gains object."""
+    return isinstance(data, dict) and any(k in data for k in TOP_KEYS)
+
+
+def controller_from_dict(data, source: str | None = None):
+    """The controller a file's object describes (a self-describing one, or an
+    old flat gains object: the paper's law with those gains).  ``source``
+    (e.g. the file name) starts every error message.  Raises ``ConfigError``."""
+    at = f"{source}: " if source else ""
+    if not is_self_describing(data):
+        from .build import build_controller
+
+        return build_controller("proposed", gains=Gains.from_dict(data, source=source))
+    for k in data:
+        if k not in TOP_KEYS:
+            raise ConfigError(f"{at}{k}: unknown key; allowed: {', '.join(TOP_KEYS)}")
+    if data.get("format") != FORMAT:
+        what = "missing" if "format" not in data else f"unsupported {_show(data['format'])}"
+        raise ConfigError(f"{at}format: {what}; expected {_show(FORMAT)}")
+    laws = _laws()
+    law = data.get("law")
+    entry = laws.get(law) if isinstance(law, str) else None
+    if entry is None or entry.template is None:
+        saveable = sorted(n for n, e in laws.items() if e.template is not None)
+        raise ConfigError(f"{at}law: must be one of {saveable}, got {_show(law) if 'law' in data else 'nothing'}")
+    template = entry.template()
+    params, options = _split(template)
+    kwargs = {}
+    for section, names in (("options", options), ("params", params)):
+        given = data.get(section, {})
+        if not isinstance(given, dict):
+            raise ConfigError(f"{at}{section} must be an object, got {_show(given)}")
+        _check_keys(f"{at}{section}", given, names)
+        for n in names:
+            if n in given:
+                kwargs[n] = decode_field(f"{at}{section}.{n}", n, given[n], getattr(template, n))
+    try:
+        return type(template)(**{**{n: getattr(template, n) for n in params + options}, **kwargs})
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{at}{exc}") from None
+
+
+def read(path) -> dict:
+    """The parsed JSON object of a controller (or old gains) file.  An empty
+    path or invalid JSON raise ``ConfigError`` naming the file; a file that
+    cannot be read raises ``OSError``."""
+    name = os.fspath(path)
+    if not name:
+        raise ConfigError("controller file: expected the path of a controller or gains JSON file, got an empty string")
+    with open(path) as fh:
+        try:
+            return json.load(fh)
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{name}: not valid JSON ({exc})") from None
+
+
+def save_controller(controller, path) -> None:
+    """Write ``controller`` to ``path`` as a strict-JSON controller file
+    (atomic, ``cranejax.common.jsonio.write``)."""
+    jsonio.write(path, controller_to_dict(controller))
+
+
+def load_controller(path):
+    """The controller of the file at ``path`` (self-describing or an old gains
+    file); errors name the file as given and the key."""
+    return controller_from_dict(read(path), source=os.fspath(path))

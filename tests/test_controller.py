@@ -21,10 +21,27 @@ def _applied_force(ctrl, sc, state, q, dq):
     return ctrl.force(state, meas, sc.target)
 
 
-@pytest.mark.parametrize("estimator", ["paper", "integral"])
-def test_adaptive_law_output_has_zero_velocity_derivative(estimator):
+#: Every adaptive-family law with its swing terms / schedule nonzero, so that
+#: the new code paths (swing_force, signals, effective) are the ones tested.
+SCHEDULE = np.random.default_rng(3).normal(size=(17, 8)) * 0.05
+LAWS = {
+    "proposed": lambda **o: cj.AdaptiveController(**o),
+    "swing_feedback": lambda **o: cj.SwingFeedbackController(k_swing=(2.0, 1.0), **o),
+    "enhanced_coupling": lambda **o: cj.EnhancedCouplingController(lam=(-0.5, -0.2), **o),
+    "scheduled": lambda **o: cj.ScheduledController(k_swing=(2.0, 1.0), schedule=SCHEDULE, **o),
+}
+ADAPTIVE_LAWS = sorted(LAWS)
+COMBOS = [(law, est, ff) for law in ADAPTIVE_LAWS for est in ("paper", "integral") for ff in (False, True)]
+
+
+def _law(law, estimator, ff, **options):
+    return LAWS[law](estimator=estimator, friction_feedforward=cj.PAPER_FRICTION if ff else None, **options)
+
+
+@pytest.mark.parametrize("law,estimator,ff", COMBOS)
+def test_adaptive_law_output_has_zero_velocity_derivative(law, estimator, ff):
     sc = jax.tree.map(jnp.asarray, cj.scenario())
-    ctrl = cj.AdaptiveController(estimator=estimator, friction_feedforward=cj.PAPER_FRICTION)
+    ctrl = _law(law, estimator, ff)
     q = jnp.array([0.2, 0.1, 0.35, 0.1, -0.2])
     dq = jnp.array([0.3, -0.2, 0.1, 0.5, 0.4])
     state = ctrl.init(q, sc.target).replace(I=jnp.asarray(0.7), xi=jnp.array([0.1, 0.2, 0.3]))
@@ -32,8 +49,18 @@ def test_adaptive_law_output_has_zero_velocity_derivative(estimator):
     assert J.shape == (3, 5)
     np.testing.assert_array_equal(J, np.zeros((3, 5)))
     # ... and it does depend on positions (the test can fail)
-    Jq = jax.jacfwd(lambda p: _applied_force(ctrl, sc, state, p, dq))(q)
-    assert np.abs(np.asarray(Jq)).max() > 1.0
+    Jq = np.asarray(jax.jacfwd(lambda p: _applied_force(ctrl, sc, state, p, dq))(q))
+    assert np.abs(Jq).max() > 1.0
+    # the swing-aware laws read the swing angles on the slew and the trolley; the paper's law never does
+    swing = Jq[:2, 3:]
+    if law == "proposed":
+        np.testing.assert_array_equal(swing, 0.0)
+    else:
+        assert abs(swing[0, 1]) > 0.1 and abs(swing[1, 0]) > 0.1, swing  # θ2 → τs, θ1 → Fx
+    if law == "swing_feedback":  # exactly the added terms: dτs/dθ2 = k_swing[0], dFx/dθ1 = k_swing[1]
+        np.testing.assert_allclose(swing, [[0.0, 2.0], [1.0, 0.0]], rtol=0, atol=1e-12)
+    if law == "enhanced_coupling":  # θs + λ0·θ2 in place of θs: dτs/dθ2 = λ0·dτs/dθs, dFx/dθ1 = λ1·dFx/dx
+        np.testing.assert_allclose(swing, [[0.0, -0.5 * Jq[0, 0]], [-0.2 * Jq[1, 1], 0.0]], rtol=1e-12, atol=1e-12)
 
 
 def test_lqr_does_read_velocity():
@@ -175,3 +202,102 @@ def test_controllers_satisfy_the_protocol():
     tr = cj.simulate(PD(), cj.scenario(), duration=0.2, dtype=jnp.float64)
     assert tr.u.shape == (21, 3) and np.isfinite(np.asarray(tr.q)).all()
     np.testing.assert_allclose(tr.m_hat, 1.0)
+
+
+# ------------------------------------------------------- each law × estimator × friction feed-forward
+QUICK = {("proposed", "paper", False), ("swing_feedback", "integral", True), ("enhanced_coupling", "paper", True),
+         ("scheduled", "integral", False)}  # one per law in the quick subset, every option value covered
+
+
+@pytest.mark.parametrize("law,estimator,ff", [c if c in QUICK else pytest.param(*c, marks=pytest.mark.slow)
+                                              for c in COMBOS])
+def test_every_law_runs_with_either_estimator_and_friction_feedforward(law, estimator, ff):
+    """A light and a heavy cargo swinging at the start, 0.5 s closed loop
+    (sampled, float64): finite and not failed.  The feed-forward runs on a
+    plant with the paper's friction, which it compensates (on a frictionless
+    plant it adds the friction force the plant does not have)."""
+    from tuning.config import SANE_GAINS
+
+    ctrl = _law(law, estimator, ff, gains=cj.Gains.from_dict(SANE_GAINS), filter_init="plant")
+    plant = cj.CraneParams(friction=cj.PAPER_FRICTION if ff else None)
+    batch = cj.stack_scenarios([cj.scenario(plant=plant, m_c=m, start=(0.0, 0.0, 0.3, 0.2, -0.2),
+                                            target=(0.6, 0.5, 0.5)) for m in (0.5, 3.0)])
+    with jax.numpy_dtype_promotion("standard"):
+        tr = cj.simulate(ctrl, batch, duration=0.5, record_every=0.05, dtype=jnp.float64)
+    assert np.isfinite(np.asarray(tr.q)).all() and np.isfinite(np.asarray(tr.u)).all()
+    assert not np.asarray(tr.failed).any()
+    assert np.abs(np.asarray(tr.u)).max() > 1.0  # it did act
+
+
+# ------------------------------------------------------- the exact zero-order-hold filter update
+def _zoh_reference(k, qv, xi, s, qd, h):
+    """(q_v, ξ) after h s with the input held, per axis by scipy.linalg.expm
+    of the augmented 3×3 matrix [[A, b w], [0, 0]] of eq. (6)."""
+    from scipy.linalg import expm
+
+    out = []
+    for i in range(3):
+        K = k.kv1[i] + k.kv2[i]
+        w = k.kv1[i] * s[i] + k.kv2[i] * qd[i]
+        M = np.array([[-k.phi[i] / k.mv[i], 1.0 / k.mv[i], 0.0], [-K, 0.0, w], [0.0, 0.0, 0.0]])
+        out.append(expm(M * h) @ np.array([qv[i], xi[i], 1.0]))
+    out = np.array(out)
+    return out[:, 0], out[:, 1]
+
+
+H = 0.005
+#: (φ, m_v, k_v1, k_v2) per axis: the filter's poles λ solve m_v λ² + φ λ + k_v1 + k_v2 = 0.
+FILTERS = {
+    "paper (underdamped, slow)": [(0.1, 1.0, 12.0, 5.0), (0.1, 1.0, 1.6, 0.5), (0.1, 1.0, 2.0, 0.5)],
+    "sane (overdamped, h|λ| 1.2-2)": [(25.0, 0.1, 200.0, 5.0), (40.0, 0.1, 300.0, 5.0), (30.0, 0.1, 1000.0, 5.0)],
+    # (τ² − K/m_v)·h² = 0 and ±1.25e-5: the closed form's series branch (|d| < 1e-4)
+    "critical and near it (series branch)": [(2.0, 1.0, 0.5, 0.5), (2.0, 1.0, 0.25, 0.25), (2.0, 1.0, 1.0, 0.5)],
+    "very fast, h|λ| = 50": [(1000.0, 0.1, 90.0, 10.0), (0.1, 0.1, 9.0e6, 1.0e6), (200.0, 0.02, 1.0e5, 1.0)],
+}
+
+
+def _filter_gains(axes):
+    phi, mv, kv1, kv2 = (np.array(c, dtype=float) for c in zip(*axes))
+    return cj.PAPER_GAINS.replace(phi=phi, mv=mv, kv1=kv1, kv2=kv2)
+
+
+@pytest.mark.parametrize("case", sorted(FILTERS))
+def test_advance_is_the_exact_zero_order_hold(case):
+    """``AdaptiveController.advance`` (closed form per axis) against the matrix
+    exponential of the filter with the sample held, float64, ≤ 1e-12."""
+    k = _filter_gains(FILTERS[case])
+    poles = [np.roots([mv, phi, kv1 + kv2]) for phi, mv, kv1, kv2 in FILTERS[case]]
+    if case.startswith("very fast"):
+        assert max(H * np.abs(p).max() for p in poles) == pytest.approx(50.0, rel=1e-3)
+    ctrl = cj.AdaptiveController(gains=k)
+    q = np.array([0.3, 0.2, 0.45, 0.05, -0.02])
+    qd = np.asarray(TARGET)
+    st = cj.AdaptiveState(qv=jnp.array([0.1, -0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(-0.3),
+                          l0=jnp.asarray(0.3))
+    with jax.numpy_dtype_promotion("standard"):
+        new = ctrl.advance(st, cj.Measurement(jnp.asarray(q)), TARGET, H)
+    qv_ref, xi_ref = _zoh_reference(k, np.asarray(st.qv), np.asarray(st.xi), q[:3], qd, H)
+    np.testing.assert_allclose(np.asarray(new.qv), qv_ref, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(new.xi), xi_ref, rtol=1e-12, atol=1e-12 * np.abs(xi_ref).max())
+    assert float(new.I) == pytest.approx(-0.3 + H * (q[2] - qd[2]), rel=1e-15)
+    assert float(new.l0) == 0.3
+
+
+def test_advance_gradient_is_finite_and_continuous_at_critical_damping():
+    """At τ² = K/m_v exactly (the closed form's branch point) the gradient
+    with respect to the gains is finite and equals its limit from either side."""
+    q = jnp.array([0.3, 0.2, 0.45, 0.0, 0.0])
+    st = cj.AdaptiveState(qv=jnp.array([0.1, -0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(0.0),
+                          l0=jnp.asarray(0.3))
+
+    def out(phi):  # φ = 2 is critical on every axis (m_v = 1, K = 1)
+        k = cj.PAPER_GAINS.replace(phi=phi, mv=jnp.ones(3), kv1=jnp.full(3, 0.5), kv2=jnp.full(3, 0.5))
+        new = cj.AdaptiveController(gains=k).advance(st, cj.Measurement(q), TARGET, 0.3)
+        return jnp.sum(new.qv ** 2) + jnp.sum(new.xi)
+
+    with jax.numpy_dtype_promotion("standard"):
+        g0 = np.asarray(jax.grad(out)(jnp.full(3, 2.0)))
+        sides = [np.asarray(jax.grad(out)(jnp.full(3, 2.0 + d))) for d in (-1e-3, 1e-3)]
+    assert np.isfinite(g0).all() and np.abs(g0).max() > 1e-3
+    for g in sides:  # the series and the cosh / cos branches meet smoothly
+        np.testing.assert_allclose(g, g0, rtol=2e-3)

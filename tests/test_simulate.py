@@ -107,34 +107,85 @@ def test_gradient_finite_with_failed_scenario(failing_batch):
     assert max(float(jnp.abs(x).max()) for x in leaves) > 0
 
 
+def _independent_law(G, q, qv, xi, I, qd, l0, k_swing=(0.0, 0.0), lam=(0.0, 0.0)):
+    """(u (3,), filter input s (3,)) of the law written out from the paper's
+    equations in NumPy: eqs. (10)–(12) with the barrier of eq. (15) and the
+    estimator of eq. (14), on the signals s = (θs + λ0 θ2, x + λ1 θ1, l)
+    (λ = 0: the paper's), plus the swing feedback (k_θ2→τs θ2, k_θ1→Fx θ1)."""
+    g, lm, lM = 9.8, 0.01, 1.0
+    s = q[:3] + np.array([lam[0] * q[4], lam[1] * q[3], 0.0])
+    e = s - qd
+    el, l = e[2], q[2]
+    a, b = math.atan(l - lm), math.atan(lM - l)
+    y = -G["kl"] * (b / (1 + (l - lm) ** 2) - a / (1 + (lM - l) ** 2)) / (a * a * b * b) * el**2 + 2 * G["kl"] * el / (a * b)
+    m_hat = g * (l - l0) / G["km1"] + G["km2"] * I**2 / (1 + I**2) * el
+    u = -G["kp"] * e + G["kv1"] * (qv - s) + np.array([k_swing[0] * q[4], k_swing[1] * q[3], 0.0])
+    u[2] += -y - m_hat * g
+    return u, s
+
+
+def _independent_plant(p, q, dq, u):
+    """q̈ of the corrected printed plant (Appendix B M(q), eqs. 50–54)."""
+    U = np.concatenate([u, [0.0, 0.0]])
+    return np.linalg.solve(paper_mass_matrix(p, q), U - paper_equations(p, q, dq, np.zeros(5)))
+
+
+def _gains_arrays(gains):
+    return {k: np.asarray(v, dtype=float) for k, v in gains.to_dict().items()}
+
+
 def _independent_closed_loop(gains, m_c, q0, target, t_eval):
     """NumPy closed loop of the printed law on the corrected printed plant
     (Appendix B M(q), eqs. 50–54), integrated by scipy's DOP853 at 1e-12."""
     p = cj.CraneParams(m_c=m_c)
-    G = {k: np.asarray(v, dtype=float) for k, v in gains.to_dict().items()}
+    G = _gains_arrays(gains)
     qd = np.asarray(target, dtype=float)
-    l0, g, lm, lM = q0[2], 9.8, 0.01, 1.0
+    l0 = q0[2]
 
     def rhs(_, z):
         q, dq, qv, xi, I = z[:5], z[5:10], z[10:13], z[13:16], z[16]
-        qa = q[:3]
-        e = qa - qd
-        el, l = e[2], q[2]
-        a, b = math.atan(l - lm), math.atan(lM - l)
-        y = -G["kl"] * (b / (1 + (l - lm) ** 2) - a / (1 + (lM - l) ** 2)) / (a * a * b * b) * el**2 + 2 * G["kl"] * el / (a * b)
-        m_hat = g * (l - l0) / G["km1"] + G["km2"] * I**2 / (1 + I**2) * el
-        u = -G["kp"] * e + G["kv1"] * (qv - qa)
-        u[2] += -y - m_hat * g
-        U = np.concatenate([u, [0.0, 0.0]])
-        h = paper_equations(p, q, dq, np.zeros(5))
-        ddq = np.linalg.solve(paper_mass_matrix(p, q), U - h)
+        u, qa = _independent_law(G, q, qv, xi, I, qd, l0)
         dqv = (xi - G["phi"] * qv) / G["mv"]
         dxi = -(G["kv1"] + G["kv2"]) * qv + G["kv1"] * qa + G["kv2"] * qd
-        return np.concatenate([dq, ddq, dqv, dxi, [el]])
+        return np.concatenate([dq, _independent_plant(p, q, dq, u), dqv, dxi, [q[2] - qd[2]]])
 
     z0 = np.concatenate([q0, np.zeros(5), [0.0, 0.0, q0[2]], np.zeros(3), [0.0]])
     sol = solve_ivp(rhs, (0, t_eval[-1]), z0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t_eval)
     return sol.y[:5].T
+
+
+def _independent_sampled_loop(gains, m_c, q0, target, seconds, period, k_swing=(0.0, 0.0), lam=(0.0, 0.0)):
+    """The sampled-data closed loop, independently: at each instant k·Ts the
+    law above reads the positions; its input is held while scipy's DOP853
+    (rtol = atol = 1e-12) integrates the plant over the period and the
+    filter of eq. (6) is advanced exactly, by ``scipy.linalg.expm`` of its
+    augmented matrix per axis, with the sample held.  Positions (5,) at the
+    whole ``seconds``."""
+    from scipy.linalg import expm
+
+    p = cj.CraneParams(m_c=m_c)
+    G = _gains_arrays(gains)
+    qd = np.asarray(target, dtype=float)
+    K = G["kv1"] + G["kv2"]
+    A = [np.array([[-G["phi"][i] / G["mv"][i], 1.0 / G["mv"][i], 0.0], [-K[i], 0.0, 1.0], [0.0, 0.0, 0.0]])
+         for i in range(3)]
+    E = [expm(a * period) for a in A]  # [q_v, ξ, w] → after one period, w = k_v1 s + k_v2 q_d held
+    z = np.concatenate([q0, np.zeros(5)])
+    qv, xi, I, l0 = np.array([0.0, 0.0, q0[2]]), np.zeros(3), 0.0, q0[2]
+    per_second = round(1.0 / period)
+    out = [z[:5].copy()]
+    for k in range(round(seconds[-1] / period)):
+        q = z[:5]
+        u, s = _independent_law(G, q, qv, xi, I, qd, l0, k_swing, lam)
+        w = G["kv1"] * s + G["kv2"] * qd
+        nxt = np.array([E[i] @ np.array([qv[i], xi[i], w[i]]) for i in range(3)])
+        qv, xi, I = nxt[:, 0], nxt[:, 1], I + period * (q[2] - qd[2])
+        sol = solve_ivp(lambda _, y: np.concatenate([y[5:], _independent_plant(p, y[:5], y[5:], u)]),
+                        (0.0, period), z, method="DOP853", rtol=1e-12, atol=1e-12)
+        z = sol.y[:, -1]
+        if (k + 1) % per_second == 0:
+            out.append(z[:5].copy())
+    return np.array(out)
 
 
 @pytest.mark.parametrize("gains,mass,start,target,duration", [
@@ -150,6 +201,43 @@ def test_continuous_mode_matches_independent_closed_loop(gains, mass, start, tar
     err = np.abs(np.asarray(tr.q) - ref).max()
     print(f"max |cranejax − independent| at whole seconds: {err:.2e}")
     assert err < 1e-6
+
+
+#: Tuned-like gains (tuning.config.SANE_GAINS with lighter virtual masses) whose fast filter poles
+#: give Ts·|λ| = 2.5, 4.0, 2.8 at Ts = 5 ms: one RK4 step per period, the update this replaced,
+#: is inaccurate there (2.6e-2 in the issue) and unstable on the trolley axis (Ts·|λ| > 2.79).
+FAST_FILTER = cj.Gains(kp=[35.0, 86.0, 400.0], kv1=[200.0, 300.0, 1000.0], kv2=[5.0, 5.0, 5.0],
+                       phi=[25.0, 40.0, 30.0], mv=[0.05, 0.05, 0.05], km1=1.12, km2=0.15, kl=0.01)
+
+
+@pytest.mark.parametrize("law,extra", [
+    ("proposed", {}),
+    ("swing_feedback", {"k_swing": (2.0, 1.0)}),
+    ("enhanced_coupling", {"lam": (-0.5, -0.2)}),
+])
+def test_sampled_mode_matches_independent_sampled_data_loop(law, extra):
+    """The default sampled mode (5 ms zero-order hold, 1 ms RK4 plant, float64)
+    against ``_independent_sampled_loop`` (exact plant over each period, filter
+    by expm), at each whole second of a 5 s move with a heavy swinging cargo."""
+    period = 0.005
+    poles = [np.roots([mv, phi, k1 + k2]) for phi, mv, k1, k2 in
+             zip(FAST_FILTER.phi, FAST_FILTER.mv, FAST_FILTER.kv1, FAST_FILTER.kv2)]
+    h_lam = [period * np.abs(r).max() for r in poles]
+    assert 2.0 < min(h_lam) and max(h_lam) < 5.0, h_lam
+    start, target, mass = (0.0, 0.1, 0.3, 0.1, -0.15), (0.6, 0.45, 0.5), 2.0
+    tr = cj.simulate(cj.build_controller(law, gains=FAST_FILTER, **extra),
+                     cj.scenario(m_c=mass, start=start, target=target),
+                     duration=5.0, control_period=period, dtype=F64, record_every=1.0)
+    seconds = np.arange(6, dtype=float)
+    np.testing.assert_array_equal(tr.t, seconds)
+    ref = _independent_sampled_loop(FAST_FILTER, mass, np.asarray(start, dtype=float), target, seconds, period,
+                                    **extra)
+    err = np.abs(np.asarray(tr.q) - ref).max()
+    print(f"{law}: max |cranejax sampled − independent sampled-data loop| at whole seconds: {err:.2e}")
+    assert np.abs(ref[-1, 3:]).max() < np.abs(ref[0, 3:]).max()  # a real move that damps the swing
+    # measured 4.6e-12 to 9.1e-12; with one RK4 step of the filter per period (the update this
+    # replaced) the proposed law's run diverges on these gains (failed, 0.73 off at the end)
+    assert err < 1e-9
 
 
 def test_friction_integration_matches_stiff_reference():

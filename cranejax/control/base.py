@@ -19,8 +19,9 @@ Under sampled control ``force`` is held over each period Ts while the state
 advances by ``advance`` (``cranejax.sim.rollout.control``); in continuous mode
 ``rates`` is integrated with the plant.  A law whose state equations are linear
 with the sample held gives its exact discretisation (``AdaptiveController``
-and the swing-aware laws do); any other may use ``rk4_advance`` (one RK4 step
-of ``rates``, as ``LQRController`` does).  ``AdaptiveController`` (eqs. 5–15),
+and the swing-aware laws do, ``AdaptiveController.advance``); any other may use
+``rk4_advance`` (one RK4 step of ``rates``); the static ``LQRController``
+returns its state unchanged.  ``AdaptiveController`` (eqs. 5–15),
 the swing-aware laws of ``cranejax.control.swing`` and ``LQRController``
 implement it.
 """

@@ -90,6 +90,15 @@ def test_old_gains_file_loads_as_the_papers_law(tmp_path):
     np.testing.assert_array_equal(c.gains.kp, cj.PAPER_GAINS.kp)
 
 
+def test_build_controller_refuses_a_controller_file_as_gains(tmp_path):
+    cj.save_controller(SWING, tmp_path / "best.json")
+    with pytest.raises(ConfigError, match=r"^gains: .*best.json is a controller file \(law 'swing_feedback'"):
+        cj.build_controller("swing_feedback", gains=str(tmp_path / "best.json"))
+    SANE.save(tmp_path / "old.json")  # an old gains file is still a gains path
+    assert_same_controller(cj.build_controller("proposed", gains=str(tmp_path / "old.json")),
+                           cj.AdaptiveController(gains=SANE))
+
+
 def test_a_controller_of_no_registered_law_cannot_be_saved():
     from cranejax.common.pytree import pytree_dataclass
 

@@ -82,7 +82,8 @@ def build_controller(law: str = "proposed", **options):
 
 def resolve_gains(gains) -> Gains:
     """A ``Gains`` from: a ``Gains``; None or "paper" (``PAPER_GAINS``); a
-    mapping of Gains fields (missing ones from the paper); a gains JSON path."""
+    mapping of Gains fields (missing ones from the paper); an old gains JSON
+    path (a controller file is refused: it fixes more than the gains)."""
     if gains is None or (isinstance(gains, str) and gains == "paper"):
         return PAPER_GAINS
     if isinstance(gains, Gains):
@@ -90,7 +91,13 @@ def resolve_gains(gains) -> Gains:
     if isinstance(gains, Mapping):
         return Gains.from_dict(dict(gains))
     if isinstance(gains, (str, os.PathLike)):
-        return Gains.load(gains)
+        from . import files
+
+        data = files.read(gains)
+        if files.is_self_describing(data):  # its options too: never only its gains, silently
+            raise ConfigError(f"gains: {os.fspath(gains)} is a controller file (law {data.get('law')!r}, its options "
+                              "and parameters); load it whole with cranejax.load_controller")
+        return Gains.from_dict(data, source=os.fspath(gains))
     raise ConfigError(f"gains: expected a Gains, \"paper\", a mapping of gain fields or a gains JSON path, got {gains!r}")
 
 

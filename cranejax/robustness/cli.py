@@ -33,7 +33,8 @@ A minimal config (see docs/robustness.md for every key; `--list-factors` lists t
   duration = 20.0                   # s
 
   [controllers.proposed]            # the paper's law; gains = "paper" or a gains JSON file
-  type = "proposed"
+  type = "proposed"                 # (or any law of cranejax.LAWS; a controller file as gains
+                                    # replays its own law and options, no type needed)
   [controllers.lqr]
   type = "lqr"
 

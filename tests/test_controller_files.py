@@ -124,6 +124,8 @@ BAD = [
      'best.json: params.lam[1] must be a finite number, got "2"'),
     ('{' + F + ', "law": "scheduled", "params": {"schedule": [[0, 0]]}}',
      "best.json: params.schedule must be a list of 17 lists of 8 numbers, got [[0, 0]]"),
+    ('{' + F + ', "law": "scheduled", "params": {"schedule": ' + json.dumps([[0.125] * 8] * 16) + '}}',
+     "best.json: params.schedule must be a list of 17 lists of 8 numbers, got [[0.125, 0.125,"),
     ('{' + F + ', "law": "scheduled", "params": {"schedule": ' + json.dumps([[0] * 8] * 16 + [[0] * 7]) + '}}',
      "best.json: params.schedule[16] must be a list of 8 numbers"),
     ('{' + F + ', "law": "swing_feedback", "params": {"lam": [0, 0]}}',
@@ -166,7 +168,7 @@ def test_bad_files_give_one_line_naming_file_and_key(text, message, tmp_path, mo
         cj.load_controller("best.json")
     msg = str(err.value)
     assert msg.startswith(message), msg
-    assert "\n" not in msg
+    assert "\n" not in msg and len(msg) < 300  # a wrong 17 x 8 schedule is not echoed whole
 
 
 # ------------------------------------------------------------------ replay

@@ -99,11 +99,13 @@ def controller_to_dict(controller) -> dict:
 
 
 # ------------------------------------------------------------------ reading
-def _show(value) -> str:
+def _show(value, limit: int = 80) -> str:
+    """A value as written in JSON (NaN as NaN), cut to ``limit`` characters."""
     try:
-        return json.dumps(value, allow_nan=True)
+        text = json.dumps(value, allow_nan=True)
     except (TypeError, ValueError):
-        return repr(value)
+        text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def _is_number(v) -> bool:

@@ -212,8 +212,8 @@ FAST_FILTER = cj.Gains(kp=[35.0, 86.0, 400.0], kv1=[200.0, 300.0, 1000.0], kv2=[
 
 @pytest.mark.parametrize("law,extra", [
     ("proposed", {}),
-    ("swing_feedback", {"k_swing": (2.0, 1.0)}),
-    ("enhanced_coupling", {"lam": (-0.5, -0.2)}),
+    pytest.param("swing_feedback", {"k_swing": (2.0, 1.0)}, marks=pytest.mark.slow),
+    pytest.param("enhanced_coupling", {"lam": (-0.5, -0.2)}, marks=pytest.mark.slow),
 ])
 def test_sampled_mode_matches_independent_sampled_data_loop(law, extra):
     """The default sampled mode (5 ms zero-order hold, 1 ms RK4 plant, float64)

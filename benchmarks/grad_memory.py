@@ -45,13 +45,13 @@ def child(mode: str, B: int, duration: float, repeat: int, config: str) -> dict:
 
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     cfg, _ = cfgmod.load(config)
-    space, ctrl0 = cfgmod.gain_space(cfg), cfgmod.controller(cfg)
+    space = cfgmod.param_space(cfg)
     obj = cfgmod.build_objective(cfg, duration=duration)
     batch = cfgmod.scenario_distribution(cfg).sample(B, 0)
-    z = jnp.asarray(space.from_gains(space.base), jnp.float32)
+    z = jnp.asarray(space.start(), jnp.float32)
 
     def J(z):
-        return obj.evaluate(ctrl0.replace(gains=space.to_gains(z)), batch)[0]
+        return obj.evaluate(space.to_controller(z), batch)[0]
 
     fn = jax.jit(J) if mode == "forward" else jax.jit(jax.value_and_grad(J))
     t0 = time.perf_counter()

@@ -7,7 +7,7 @@ import pytest
 
 import cranejax
 from tuning.cma_baseline import population_objective, run_cma
-from tuning.constraints import GainSpace
+from tuning.constraints import ParamSpace
 from tuning.costs import CostSettings, Objective
 from tuning.scenarios import ScenarioDistribution
 
@@ -17,29 +17,30 @@ SANE = cranejax.Gains.from_dict(dict(kp=[35, 86, 400], kv1=[200, 300, 1000], kv2
 
 @pytest.fixture(scope="module")
 def setup():
-    space = GainSpace(base=SANE, free=["kp", "phi"])
+    ctrl = cranejax.AdaptiveController(gains=SANE)
+    space = ParamSpace(base=ctrl, free=["kp", "phi"])
     obj = Objective(duration=0.5, record_every=0.05, settings=CostSettings(settle_time=0.3))
     batch = ScenarioDistribution().sample(3, 11)
-    return space, cranejax.AdaptiveController(gains=SANE), obj, batch
+    return space, ctrl, obj, batch
 
 
 @pytest.mark.slow
 def test_population_is_one_batched_call_equal_to_single_evaluations(setup):
     space, ctrl, obj, batch = setup
-    f = population_objective(space, ctrl, obj, batch)
-    z0 = space.from_gains(SANE)
+    f = population_objective(space, obj, batch)
+    z0 = space.start()
     zs = np.stack([z0, z0 + 0.1, z0 - 0.2, z0 + np.linspace(-0.3, 0.3, space.size)])
     vals = np.asarray(f(jnp.asarray(zs, jnp.float32)))
     assert vals.shape == (4,)
-    single = [float(obj.evaluate(ctrl.replace(gains=space.to_gains(jnp.asarray(z, jnp.float32))), batch)[0]) for z in zs]
+    single = [float(obj.evaluate(space.to_controller(jnp.asarray(z, jnp.float32)), batch)[0]) for z in zs]
     np.testing.assert_allclose(vals, single, rtol=2e-4)
 
 
 @pytest.mark.slow
 def test_cma_reduces_the_cost(setup):
     space, ctrl, obj, batch = setup
-    res = run_cma(space, ctrl, obj, batch, sigma0=0.3, popsize=6, seed=0, max_generations=4)
-    z0 = space.from_gains(SANE)
+    res = run_cma(space, obj, batch, sigma0=0.3, popsize=6, seed=0, max_generations=4)
+    z0 = space.start()
     start = float(obj.evaluate(ctrl, batch)[0])
     assert res["popsize"] == 6 and len(res["history"]) == 4
     assert res["history"][-1]["rollouts"] == 4 * 6 * 3

@@ -126,19 +126,3 @@ def test_objective_validation():
     with pytest.raises(ValueError, match="cvar_alpha"):
         C.Objective(aggregate="cvar", cvar_alpha=0.0)
     assert math.isclose(C.Objective().weights["swing_residual"], C.DEFAULT_WEIGHTS["swing_residual"])
-
-
-def test_filter_speed_and_margin_match_the_filter_roots():
-    g = cranejax.Gains.from_dict(dict(kp=[35, 86, 220], kv1=[200, 2.0, 1000], kv2=[5, 0.5, 5], phi=[45, 0.1, 30],
-                                      mv=[0.08, 1.0, 0.1], km1=0.4, km2=0.15, kl=0.01))
-    speed = np.asarray(C.filter_speed(g, jnp.float64))
-    for i in range(3):
-        roots = np.roots([float(g.mv[i]), float(g.phi[i]), float(g.kv1[i] + g.kv2[i])])
-        assert speed[i] == pytest.approx(np.max(np.abs(roots)), rel=1e-10)
-    s = C.CostSettings(filter_radius=2.0)
-    h = 5e-3
-    want = sum(max(0.0, h * v - 2.0) ** 2 for v in speed)
-    assert float(C.filter_margin(g, h, s, jnp.float64)) == pytest.approx(want, rel=1e-10)
-    assert want > 0  # axis 0: h·φ/m_v ≈ 2.8, past the RK4 limit
-    grad = jax.grad(lambda phi: C.filter_margin(g.replace(phi=phi), h, s, jnp.float64))(g.phi)
-    assert np.all(np.isfinite(np.asarray(grad))) and float(grad[0]) > 0

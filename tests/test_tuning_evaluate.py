@@ -54,7 +54,7 @@ def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     tr_failed = tr.replace(**{k: jax.tree.map(lambda x: x[i], getattr(tr, k)) for k in
                               ("q", "dq", "u", "m_hat", "controller_state", "target", "failed", "fail_time",
                                "fail_reason")})
-    r = evaluate.summarize(tr_failed, only, evaluate.evaluation_objective(cfg), ctrl)
+    r = evaluate.summarize(tr_failed, only, evaluate.evaluation_objective(cfg))
     assert r["final_error"]["x_m"] == {"mean_abs": None, "max_abs": None}
     assert r["final_m_hat_error_kg"]["mean_abs"] is None and r["residual_swing_10s_deg"]["median"] is None
     assert r["peak_swing_deg"]["max"] > 0

@@ -3,7 +3,7 @@
 Uses the simulator only through its public API (``cranejax.simulate``,
 ``cranejax.Gains``, ``cranejax.metrics`` …).  Pieces, bottom up::
 
-    GainSpace                 constraints: unconstrained z ↔ valid Gains (exp/softplus, bounds, frozen)
+    ParamSpace                constraints: unconstrained z ↔ a valid controller (its PARAMS: positive/signed, bounds, frozen)
     costs.*, Objective        documented differentiable cost terms, mean/CVaR/worst aggregation
     ScenarioDistribution      the scenario family, in the robustness factor vocabulary (m_c, start_*_deg, ...)
     Tuner                     optax loop: clipping, schedules, non-finite guard, history, resume
@@ -17,7 +17,7 @@ The command line is ``cranejax tune --config FILE.toml --out DIR [--resume]``
 (``tuning.cli``); see configs/tune_exp1.toml and docs/tuning.md.
 """
 
-from .constraints import GainSpace, entry_names, expand
+from .constraints import ParamSpace, entry_names, expand
 from .costs import (
     AGGREGATES,
     DEFAULT_WEIGHTS,
@@ -26,7 +26,6 @@ from .costs import (
     Objective,
     aggregate,
     cost_terms,
-    filter_speed,
 )
 from .scenarios import ScenarioDistribution
 from .optimize import Tuner, guarded_update, make_optimizer, read_history
@@ -34,8 +33,8 @@ from .cma_baseline import population_objective, run_cma
 from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
 
 __all__ = [
-    "GainSpace", "entry_names", "expand",
-    "AGGREGATES", "DEFAULT_WEIGHTS", "TERMS", "CostSettings", "Objective", "aggregate", "cost_terms", "filter_speed",
+    "ParamSpace", "entry_names", "expand",
+    "AGGREGATES", "DEFAULT_WEIGHTS", "TERMS", "CostSettings", "Objective", "aggregate", "cost_terms",
     "ScenarioDistribution", "Tuner", "guarded_update", "make_optimizer", "read_history",
     "population_objective", "run_cma", "baseline_controllers", "evaluate_controllers", "markdown_table",
 ]

@@ -1,7 +1,8 @@
 """Derivative-free baseline: CMA-ES (the ``cma`` package) on the same objective.
 
 The search runs in the same unconstrained space z as the gradient tuner
-(``GainSpace``), from the same start.  Each generation's whole population is
+(``ParamSpace``, any law's parameters), from the same start, on the same
+objective (``tuning.problem.loss``).  Each generation's whole population is
 evaluated as **one** batched computation: ``jax.vmap`` over the population of
 the objective (which itself vmaps over the scenario batch), so P candidates ×
 B scenarios are P·B rollouts in one compiled XLA call.  Non-finite costs are
@@ -16,28 +17,27 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .problem import loss
+
 BAD_COST = 1e12
 
 
-def population_objective(space, controller, objective, scenarios):
+def population_objective(space, objective, scenarios):
     """Jitted zs (P, n) -> J (P,): the objective of every candidate, one call."""
-
-    def one(z):
-        J, _ = objective.evaluate(controller.replace(gains=space.to_gains(z)), scenarios)
-        return J
-
-    return jax.jit(jax.vmap(one))
+    f = loss(space, objective)
+    return jax.jit(jax.vmap(lambda z: f(z, scenarios)[0]))
 
 
-def run_cma(space, controller, objective, scenarios, *, z0=None, sigma0=0.3, popsize=None, seed=0,
+def run_cma(space, objective, scenarios, *, z0=None, sigma0=0.3, popsize=None, seed=0,
             max_seconds=None, max_generations=None, callback=None):
     """Minimise the objective by CMA-ES.
 
     Args:
-      space, controller, objective, scenarios: as for the gradient tuner
-        (``controller`` supplies the non-gain options; its gains are replaced).
-      z0: start (default ``space.from_gains(space.base)``); sigma0: initial step in z
-        (with the "exp" transform 0.3 ≈ ±30 % per gain).
+      space, objective, scenarios: as for the gradient tuner (``space.base``
+        supplies the law and its options).
+      z0: start (default ``space.start()``); sigma0: initial step in z
+        (with the "exp" transform 0.3 ≈ ±30 % per gain; a signed parameter
+        moves by 0.3·max(|start|, scale_floor)).
       popsize: λ (default CMA's 4 + ⌊3 ln n⌋).
       seed: CMA's random seed (+1: cma treats 0 as "random").
       max_seconds: wall-time budget (compilation excluded, reported separately).
@@ -49,13 +49,13 @@ def run_cma(space, controller, objective, scenarios, *, z0=None, sigma0=0.3, pop
     """
     import cma
 
-    z0 = space.from_gains(space.base) if z0 is None else np.asarray(z0, dtype=float)
+    z0 = space.start() if z0 is None else np.asarray(z0, dtype=float)
     opts = {"seed": int(seed) + 1, "verbose": -9}
     if popsize:
         opts["popsize"] = int(popsize)
     es = cma.CMAEvolutionStrategy(np.asarray(z0, dtype=float), float(sigma0), opts)
     P = es.popsize
-    f = population_objective(space, controller, objective, scenarios)
+    f = population_objective(space, objective, scenarios)
     dtype = objective.jnp_dtype
     t0 = time.perf_counter()
     jax.block_until_ready(f(jnp.asarray(np.tile(z0, (P, 1)), dtype)))  # compile

@@ -15,13 +15,21 @@ Sections::
                 noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
                 kick_rate, ...) are refused with the name of their replacement.
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
-  [controller]  estimator, filter_init, mcp0, init_gains ("sane" (default,
-                ``SANE_GAINS``), "paper" or a gains JSON path, relative to the
-                config file); [controller.gains] inline overrides of them
-  [gains]       free, frozen, transform, floor; [gains.lower], [gains.upper]
+  [controller]  law (a tunable ``cranejax.LAWS`` name: "proposed" (default; alias
+                "paper"), "swing_feedback", "enhanced_coupling", "scheduled"),
+                estimator, filter_init, mcp0, init_gains ("sane" (default,
+                ``SANE_GAINS``), "paper", or a gains or controller JSON file,
+                relative to the config file: its gains and those of its other
+                parameters that the law has); [controller.gains] inline
+                overrides of the gains; [controller.params] initial values of
+                the law's other parameters (k_swing, lam, schedule; default 0)
+  [gains]       the tuned parameters (every ``PARAMS`` leaf of the law, names
+                as in ``tuning.constraints``): free, frozen, transform, floor,
+                scale_floor; [gains.lower], [gains.upper]
   [cost]        aggregate, cvar_alpha, failure_penalty, failed, settle_time,
-                position_axis_weights, u_limit, cable_margin, filter_radius;
-                [cost.weights]
+                position_axis_weights, u_limit, cable_margin; [cost.weights]
+                (``cost.filter_radius`` and the ``filter_margin`` weight are
+                refused: the filter update is exact now)
   [optimizer]   name, learning_rate, schedule, warmup, decay_rate, final_fraction,
                 clip_norm, b1, b2, weight_decay, momentum
   [curriculum]  stages = [{from = 0, duration = 6.0, settle_time = 4.0}, ...]
@@ -34,11 +42,13 @@ import copy
 import math
 import os
 
+import numpy as np
+
 from cranejax.common.config import (REQUIRED, ConfigError, boolean, check_keys, choice, either, load_toml, named,
                                     number, section, sections, string, vector)
 from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES
 
-from .constraints import TRANSFORMS, expand, free_entries
+from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
 from .costs import AGGREGATES, FAILED_MODES, TERMS
 from .scenarios import SCENARIO_FACTORS, TUNING_DEFAULTS, ScenarioDistribution
 
@@ -53,24 +63,66 @@ _UNIT = number(0.0, 1.0)
 _COUNT = number(0, integer=True)
 
 
-def _gain_names(key, v):
-    names = vector(None, string)(key, v) if v != [] else []
-    for x in names:
-        named(f"{key}: ", expand, x)
-    return names
+def _names(key, v):
+    """A list of parameter names (checked against the law in ``_cross_checks``)."""
+    return vector(None, string)(key, v) if v != [] else []
+
+
+def _dotted(v, prefix=""):
+    """{name: value} of a table, nested tables joined by dots (TOML reads an
+    unquoted ``kp.l = 1`` as {"kp": {"l": 1}})."""
+    out = {}
+    for k, x in v.items():
+        if isinstance(x, dict):
+            out.update(_dotted(x, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = x
+    return out
+
+
+def _table(key, v):
+    if not isinstance(v, dict):
+        raise ConfigError(f"{key}: must be a table of name = value")
+    return _dotted(v)
 
 
 def _gain_table(key, v):
     """A table gain = value (or a list of one value per entry), values > 0, inf allowed."""
-    if not isinstance(v, dict):
-        raise ConfigError(f"{key}: must be a table of gain = value")
     value = number(0.0, lo_open=True, allow_inf=True)
     out = {}
-    for name, x in v.items():
+    for name, x in _table(key, v).items():
         n = len(named(f"{key}.{name}: ", expand, name))
         one_or_list = either(value, vector(n, value), what=f"a number or a list of {n} numbers")
         out[name] = one_or_list(f"{key}.{name}", x)
     return out
+
+
+def _entry_values(key, table, controller, value=number(allow_inf=True)) -> dict:
+    """{entry: float} of a {name: number or list} table for ``controller``'s
+    parameters; a list holds one number per selected entry (a 2-D selection
+    such as ``schedule`` may be nested, row by row)."""
+    out = {}
+    for name, x in table.items():
+        entries = named(f"{key}.{name}: ", expand, name, controller)
+        n = len(entries)
+        if isinstance(x, list) and x and all(isinstance(r, list) for r in x):
+            x = [y for r in x for y in r]
+        one_or_list = either(value, vector(n, value), what=f"a number or a list of {n} numbers")
+        got = one_or_list(f"{key}.{name}", x)
+        out.update(zip(entries, got if isinstance(got, list) else [got] * n))
+    return out
+
+
+def _law(key, v):
+    """A tunable law of ``cranejax.LAWS`` (one that takes gains); "paper" = "proposed"."""
+    from cranejax import LAWS
+
+    tunable = sorted(n for n, law in LAWS.items() if "gains" in law.options)
+    v = "proposed" if v == "paper" else v
+    if v not in tunable:
+        why = f" (the {v!r} law has no tunable gains)" if v in LAWS else ""
+        raise ConfigError(f"{key}: must be one of {tunable} (or \"paper\" for \"proposed\"){why}, got {v!r}")
+    return v
 
 
 #: The default start ("sane"): the paper's gains fail on the frictionless plant
@@ -131,19 +183,22 @@ SCHEMA = {
         "dtype": (choice(*DTYPES), "float32"),
     },
     "controller": {
+        "law": (_law, "proposed"),
         "estimator": (choice("paper", "integral"), "paper"),
         "filter_init": (choice("paper", "plant"), "paper"),
         "mcp0": (number(), 0.0),
         "init_gains": (_init_gains, "sane"),
         "gains": (_gain_table, {}),
+        "params": (_table, {}),
     },
     "gains": {
-        "free": (_gain_names, None),
-        "frozen": (_gain_names, []),
+        "free": (_names, None),
+        "frozen": (_names, []),
         "transform": (choice(*TRANSFORMS), "exp"),
         "floor": (_POS, 1e-4),
-        "lower": (_gain_table, {}),
-        "upper": (_gain_table, {}),
+        "scale_floor": (_POS, DEFAULT_SCALE_FLOOR),
+        "lower": (_table, {}),
+        "upper": (_table, {}),
     },
     "cost": {
         "aggregate": (choice(*AGGREGATES), "mean"),
@@ -154,7 +209,6 @@ SCHEMA = {
         "position_axis_weights": (vector(3, _NONNEG), [1.0, 1.0, 1.0]),
         "u_limit": (vector(3, number(0.0, allow_inf=True)), [60.0, 60.0, 80.0]),
         "cable_margin": (_NONNEG, 0.05),
-        "filter_radius": (_POS, 2.0),
         "weights": (_weights, {}),
     },
     "optimizer": {
@@ -191,9 +245,28 @@ def validate(raw: dict, base_dir: str = ".") -> dict:
     """Check a parsed TOML dict against the schema, fill defaults, resolve the
     init_gains path against ``base_dir``, and check cross-key consistency.
     Returns the resolved config.  Raises ConfigError naming the key."""
+    _refuse_removed(raw)
     cfg = sections(raw, SCHEMA, renamed={"scenarios": OLD_NAMES})
     _cross_checks(cfg, base_dir)
     return cfg
+
+
+#: Keys that no longer exist, and why.
+REMOVED = {
+    ("cost", "filter_radius"): "the controller's filter is now advanced by its exact zero-order-hold update, "
+                               "stable at any Ts·|λ|, so there is no step-size limit to keep away from; delete the key",
+    ("cost", "weights", "filter_margin"): "the term kept the former RK4 filter update below Ts·|λ| ≈ 2.6; the update "
+                                          "is exact now (any Ts·|λ|); delete the key",
+}
+
+
+def _refuse_removed(raw):
+    for path, why in REMOVED.items():
+        t = raw
+        for k in path[:-1]:
+            t = t.get(k) if isinstance(t, dict) else None
+        if isinstance(t, dict) and path[-1] in t:
+            raise ConfigError(f"{'.'.join(path)}: removed: {why}")
 
 
 def _cross_checks(cfg, base_dir):
@@ -219,11 +292,17 @@ def _cross_checks(cfg, base_dir):
         ev.check_memory(batch=cfg["evaluation"]["n"], itemsize=_itemsize(cfg))
     # build what the run will build, so that a bad value fails here with its section's name
     named("scenarios: ", scenario_distribution, cfg)
+    ctrl = named("controller: ", controller, cfg)
     g = cfg["gains"]
-    if not free_entries(g["free"], g["frozen"]):
+    for key in ("free", "frozen"):
+        for x in g[key] or ():
+            named(f"gains.{key}: ", expand, x, ctrl)
+    for key in ("lower", "upper"):
+        _entry_values(f"gains.{key}", g[key], ctrl)
+    if not free_entries(g["free"], g["frozen"], ctrl):
         raise ConfigError(f"gains.{'frozen' if g['frozen'] else 'free'}: leaves no gain entry to tune (free = "
                           f"{g['free'] or 'all'}, frozen = {g['frozen']}); free at least one")
-    named("gains: ", gain_space, cfg)
+    named("gains: ", param_space, cfg)
     named("cost: ", build_objective, cfg)
 
 
@@ -266,50 +345,63 @@ def scenario_distribution(cfg):
     return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"], **specs)
 
 
-def initial_gains(cfg):
+def _start_file(cfg):
+    """The controller of ``controller.init_gains`` when it is a file (else None)."""
     import cranejax
 
     ig = cfg["controller"]["init_gains"]
-    if ig == "paper":
-        base = cranejax.PAPER_GAINS
-    elif ig == "sane":
-        base = cranejax.Gains.from_dict(SANE_GAINS)
-    else:
-        base = cranejax.Gains.load(ig)
-    overrides = {}
-    for name, value in cfg["controller"]["gains"].items():
-        entries = expand(name)
-        vals = value if isinstance(value, list) else [value] * len(entries)
-        for e, v in zip(entries, vals):
-            overrides[e] = v
-    if not overrides:
-        return base
-    d = base.to_dict()
-    for e, v in overrides.items():
-        if "[" in e:
-            f, i = e[: e.index("[")], int(e[e.index("[") + 1])
-            d[f][i] = float(v)
-        else:
-            d[e] = float(v)
-    return cranejax.Gains.from_dict(d)
-
-
-def gain_space(cfg):
-    from .constraints import GainSpace
-
-    g = cfg["gains"]
-    return GainSpace(base=initial_gains(cfg), free=g["free"], frozen=g["frozen"], transform=g["transform"],
-                     floor=g["floor"], lower=g["lower"], upper=g["upper"])
+    return None if ig in ("paper", "sane") else cranejax.load_controller(ig)
 
 
 def controller(cfg, gains=None):
-    """The ``[controller]`` options' adaptive law (``cranejax.build_controller``),
-    with ``gains`` or the config's initial gains."""
+    """The start controller: ``[controller]`` law and options
+    (``cranejax.build_controller``), its gains from ``init_gains`` and
+    ``[controller.gains]``, its other parameters from an ``init_gains``
+    controller file (those the law has) and ``[controller.params]`` (the
+    rest: the law's defaults, 0).  ``gains``: use these gains instead."""
     import cranejax
 
     c = cfg["controller"]
-    return cranejax.build_controller("proposed", gains=initial_gains(cfg) if gains is None else gains,
-                                     estimator=c["estimator"], filter_init=c["filter_init"], mcp0=c["mcp0"])
+    start = _start_file(cfg)
+    template = cranejax.build_controller(c["law"])
+    params = {name: getattr(template, name) for name, _, _ in leaves(template)}
+    if start is not None:
+        params.update({n: getattr(start, n) for n in params
+                       if hasattr(start, n) and np.shape(getattr(start, n)) == np.shape(params[n])})
+    elif c["init_gains"] == "paper":
+        params["gains"] = cranejax.PAPER_GAINS
+    else:
+        params["gains"] = cranejax.Gains.from_dict(SANE_GAINS)
+    ctrl = cranejax.build_controller(c["law"], estimator=c["estimator"], filter_init=c["filter_init"],
+                                     mcp0=c["mcp0"], **params)
+    gain_names = set(entry_names(cranejax.build_controller("proposed")))
+    for name in c["params"]:
+        if set(named(f"controller.params.{name}: ", expand, name, ctrl)) & gain_names:
+            raise ConfigError(f"controller.params.{name}: a gain; set gains in [controller.gains]")
+    overrides = {**_entry_values("controller.gains", c["gains"], ctrl),
+                 **_entry_values("controller.params", c["params"], ctrl, number())}
+    if overrides:
+        names, vec = entry_names(ctrl), flat(ctrl)
+        for e, v in overrides.items():
+            vec[names.index(e)] = v
+        ctrl = ctrl.replace(**unflat(vec, ctrl))
+    return ctrl if gains is None else ctrl.replace(gains=gains)
+
+
+def initial_gains(cfg):
+    """The start controller's gains (``controller(cfg).gains``)."""
+    return controller(cfg).gains
+
+
+def param_space(cfg):
+    """The ``ParamSpace`` of ``[gains]`` around the start controller."""
+    from .constraints import ParamSpace
+
+    g = cfg["gains"]
+    ctrl = controller(cfg)
+    return ParamSpace(base=ctrl, free=g["free"], frozen=g["frozen"], transform=g["transform"], floor=g["floor"],
+                      scale_floor=g["scale_floor"], lower=_entry_values("gains.lower", g["lower"], ctrl),
+                      upper=_entry_values("gains.upper", g["upper"], ctrl))
 
 
 def build_objective(cfg, duration=None, settle_time=None):
@@ -319,7 +411,7 @@ def build_objective(cfg, duration=None, settle_time=None):
     settings = CostSettings(
         settle_time=c["settle_time"] if settle_time is None else settle_time,
         position_axis_weights=tuple(c["position_axis_weights"]), u_limit=tuple(c["u_limit"]),
-        cable_margin=c["cable_margin"], filter_radius=c["filter_radius"],
+        cable_margin=c["cable_margin"],
     )
     return Objective(
         weights=dict(c["weights"]), settings=settings, aggregate=c["aggregate"], cvar_alpha=c["cvar_alpha"],

@@ -22,19 +22,12 @@ effort_peak        max_t max_i |u_i − u_hover,i|  [N, N·m]                   
 saturation         ∫₀ᵀ Σ_i relu(|u_i| − u_limit,i)² dt  [N²·s]                    1e-2
 mass_error         mean over t ≥ t_s of (m̂_c − m_c)²  [kg²]                          0
 cable_margin       ∫₀ᵀ relu(margin − min(l − l_min, l_max − l))² dt  [m²·s]       1e3
-filter_margin      Σ_axes relu(h·|λ_fast| − r_max)²  [1] (gains only, see below)    1e3
 =================  ==========================================================  ==========
 
-``filter_margin`` keeps the controller's virtual filter inside the stability
-region of its discretisation.  The simulator advances the filter state by one
-RK4 step of the control period h = Ts (h = dt in continuous mode).  Per axis
-the filter m_v s² + φ s + (k_v1 + k_v2) = 0 has roots λ; RK4 is unstable once
-h·|λ| leaves its stability region (on the negative real axis at 2.785, nowhere
-in the left half-plane closer than 2.62).  A light virtual mass makes the root
-−φ/m_v fast, and a tuner drifts there (a pure virtual damper is what damps the
-swing), so without this term a step from h|λ| = 2.78 to 2.87 flips a whole
-batch from fine to diverged within 0.75 s.  The term is 0 while h·|λ| ≤ r_max
-(``CostSettings.filter_radius``, default 2.0).
+(There is no filter-step term: the controller's virtual filter is advanced by
+its exact zero-order-hold discretisation, ``AdaptiveController.advance``,
+stable at any Ts·|λ|; the former ``filter_margin`` term and
+``cost.filter_radius`` kept an RK4 update below Ts·|λ| ≈ 2.6.)
 
 t_s is ``settle_time`` (default 10 s; a term over an empty window is 0).  With
 the defaults a good Exp. 1 run scores O(1): the transfer itself costs
@@ -63,10 +56,8 @@ import cranejax
 
 TERMS = (
     "swing_ise", "swing_peak", "swing_residual", "position_ise", "final_error", "effort", "effort_peak",
-    "saturation", "mass_error", "cable_margin", "filter_margin",
+    "saturation", "mass_error", "cable_margin",
 )
-#: Terms that depend on the controller's gains only (not on the trajectory).
-GAIN_TERMS = ("filter_margin",)
 AGGREGATES = ("mean", "cvar", "worst")
 FAILED_MODES = ("penalize", "mask")
 
@@ -81,7 +72,6 @@ DEFAULT_WEIGHTS = {
     "saturation": 1e-2,
     "mass_error": 0.0,
     "cable_margin": 1e3,
-    "filter_margin": 1e3,
 }
 
 
@@ -94,14 +84,12 @@ class CostSettings:
     u_limit: soft actuator limits (τs N·m, Fx N, Fl N) of ``saturation``
       (|F_l| includes the hover force m_c g).
     cable_margin: m, distance to l_min / l_max below which ``cable_margin`` grows.
-    filter_radius: r_max of ``filter_margin`` (h·|λ| of the virtual filter).
     """
 
     settle_time: float = 10.0
     position_axis_weights: tuple = (1.0, 1.0, 1.0)
     u_limit: tuple = (60.0, 60.0, 80.0)
     cable_margin: float = 0.05
-    filter_radius: float = 2.0
 
 
 def _trapz(y, t):
@@ -196,23 +184,6 @@ def cable_margin(traj, scenarios, s: CostSettings):
     return _trapz(jax.nn.relu(s.cable_margin - d) ** 2, traj.t)
 
 
-def filter_speed(gains, dtype=jnp.float32):
-    """|λ|max per axis, 1/s, shape (3,): the largest root magnitude of the
-    virtual filter m_v s² + φ s + (k_v1 + k_v2) (eq. 6)."""
-    mv, phi = jnp.asarray(gains.mv, dtype), jnp.asarray(gains.phi, dtype)
-    k = jnp.asarray(gains.kv1, dtype) + jnp.asarray(gains.kv2, dtype)
-    disc = phi * phi - 4.0 * mv * k
-    real = disc >= 0
-    fast_real = (phi + jnp.sqrt(jnp.where(real, disc, 1.0))) / (2.0 * mv)
-    modulus = jnp.sqrt(k / mv)  # |λ| of a complex pair
-    return jnp.where(real, fast_real, modulus)
-
-
-def filter_margin(gains, h, settings: CostSettings, dtype=jnp.float32):
-    """Σ_axes relu(h·|λ|max − r_max)², dimensionless, scalar (see module docstring)."""
-    return jnp.sum(jax.nn.relu(h * filter_speed(gains, dtype) - settings.filter_radius) ** 2)
-
-
 TERM_FUNCTIONS = {
     "swing_ise": swing_ise,
     "swing_peak": swing_peak,
@@ -227,18 +198,9 @@ TERM_FUNCTIONS = {
 }
 
 
-def cost_terms(traj, scenarios, settings: CostSettings = CostSettings(), names=TERMS, gains=None, h=None) -> dict:
-    """{term name: (B,) array} for the terms in ``names``.  Gain-only terms
-    (``filter_margin``) need ``gains`` and the filter step ``h`` (s); without
-    ``gains`` (e.g. for the LQR) they are 0."""
-    out = {}
-    for n in names:
-        if n in GAIN_TERMS:
-            v = jnp.zeros((), traj.q.dtype) if gains is None else filter_margin(gains, h, settings, traj.q.dtype)
-            out[n] = jnp.broadcast_to(v, traj.failed.shape)
-        else:
-            out[n] = TERM_FUNCTIONS[n](traj, scenarios, settings)
-    return out
+def cost_terms(traj, scenarios, settings: CostSettings = CostSettings(), names=TERMS) -> dict:
+    """{term name: (B,) array} for the terms in ``names``."""
+    return {n: TERM_FUNCTIONS[n](traj, scenarios, settings) for n in names}
 
 
 def aggregate(costs, how: str = "mean", alpha: float = 0.1):
@@ -318,17 +280,10 @@ class Objective:
             continuous=self.continuous, record_every=self.record_every, dtype=self.jnp_dtype,
         )
 
-    @property
-    def filter_step(self) -> float:
-        """h of the controller-filter discretisation: Ts, or dt when continuous."""
-        return self.dt if self.continuous else self.control_period
-
-    def scenario_costs(self, traj, scenarios, report_all: bool = False, controller=None):
-        """(per-scenario cost (B,), {term: (B,)}) for a simulated batch;
-        ``controller`` supplies the gains of the gain-only terms."""
+    def scenario_costs(self, traj, scenarios, report_all: bool = False):
+        """(per-scenario cost (B,), {term: (B,)}) for a simulated batch."""
         names = TERMS if report_all else tuple(n for n in TERMS if self.weights[n] != 0)
-        gains = getattr(controller, "gains", None)
-        terms = cost_terms(traj, scenarios, self.settings, names, gains=gains, h=self.filter_step)
+        terms = cost_terms(traj, scenarios, self.settings, names)
         total = sum(self.weights[n] * terms[n] for n in names if self.weights[n] != 0)
         if not names or isinstance(total, int):
             total = jnp.zeros(traj.failed.shape, traj.q.dtype)
@@ -342,6 +297,6 @@ class Objective:
         """(J, aux) for ``controller`` on the batch; aux = dict(costs (B,),
         terms {name: (B,)}, failed (B,)).  Differentiable in the controller's leaves."""
         traj = self.simulate(controller, scenarios)
-        costs, terms = self.scenario_costs(traj, scenarios, report_all, controller)
+        costs, terms = self.scenario_costs(traj, scenarios, report_all)
         J = aggregate(costs, self.aggregate, self.cvar_alpha)
         return J, {"costs": costs, "terms": terms, "failed": traj.failed}

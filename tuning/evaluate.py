@@ -1,4 +1,4 @@
-"""Held-out evaluation: paper gains vs LQR vs tuned gains on unseen scenarios.
+"""Held-out evaluation: paper gains vs LQR vs the tuned controller on unseen scenarios.
 
 ``evaluate_controllers`` simulates each controller on one held-out batch
 (drawn from the config's distribution with a seed the tuner never uses) over
@@ -60,23 +60,23 @@ def evaluation_objective(cfg):
         record_every=_record_every(cfg), aggregate="mean")
 
 
-def baseline_controllers(cfg, tuned_gains=None) -> dict:
+def baseline_controllers(cfg, tuned=None) -> dict:
     """{label: controller}: the paper's law with the paper's gains (faithful
-    options), the LQR designed on the nominal 1 kg plant, and the tuned gains
-    with the config's controller options."""
+    options), the LQR designed on the nominal 1 kg plant, and ``tuned`` (a
+    controller, e.g. ``cranejax.load_controller(best_gains.json)``) if given."""
     dist = cfgmod.scenario_distribution(cfg)
     out = {
         "paper gains": cranejax.build_controller("proposed"),
         "LQR (1 kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), nominal_m_c=1.0),
     }
-    if tuned_gains is not None:
-        out["tuned"] = cfgmod.controller(cfg, tuned_gains)
+    if tuned is not None:
+        out["tuned"] = tuned
     return out
 
 
-def summarize(traj, scenarios, objective, controller=None) -> dict:
+def summarize(traj, scenarios, objective) -> dict:
     """Per-controller statistics of a held-out run (plain floats)."""
-    costs, terms = objective.scenario_costs(traj, scenarios, controller=controller)
+    costs, terms = objective.scenario_costs(traj, scenarios)
     s = metrics.summary(traj, residual_after=RESIDUAL_AFTER)
     failed = np.asarray(traj.failed)
     finite = np.all(np.isfinite(np.asarray(traj.q)), axis=(1, 2)) & np.isfinite(np.asarray(traj.m_hat)).all(axis=1)
@@ -125,7 +125,7 @@ def evaluate_controllers(cfg, controllers: dict, scenarios=None, return_trajecto
     out, trajs = {}, {}
     for label, ctrl in controllers.items():
         traj = obj.simulate(ctrl, scenarios)
-        out[label] = summarize(traj, scenarios, obj, ctrl)
+        out[label] = summarize(traj, scenarios, obj)
         if return_trajectories:
             trajs[label] = traj
     return (out, trajs) if return_trajectories else out
@@ -182,9 +182,9 @@ def write_evaluation(results: dict, out_dir) -> None:
 
 
 def evaluate_run(cfg, gains_path, out_dir) -> dict:
-    """Held-out check of a finished run: writes evaluation.json/.md to ``out_dir``."""
-    tuned = cranejax.Gains.load(gains_path)
-    res = evaluate_controllers(cfg, baseline_controllers(cfg, tuned))
+    """Held-out check of a finished run (its controller file ``gains_path``):
+    writes evaluation.json/.md to ``out_dir``."""
+    res = evaluate_controllers(cfg, baseline_controllers(cfg, cranejax.load_controller(gains_path)))
     write_evaluation(res, out_dir)
     return {k: {"objective": v["objective"], "failed": v["failed"],
                 "share_residual_below_0.5deg": v["residual_swing_10s_deg"]["share_below_0.5deg"]} for k, v in res.items()}

@@ -53,8 +53,7 @@ def gradient_norms(cfg, gain_sets: dict, horizons, batch_size=16, seed=None, set
     position_ise, effort, saturation, cable_margin; the window and end-point
     terms swing_residual, final_error, mass_error, swing_peak, effort_peak
     set to 0), so that a longer horizon only adds time to the same integrals."""
-    space = cfgmod.gain_space(cfg)
-    ctrl0 = cfgmod.controller(cfg)
+    space = cfgmod.param_space(cfg)
     batch = cfgmod.scenario_distribution(cfg).sample(batch_size, cfg["run"]["seed"] if seed is None else seed)
     out = []
     for H in horizons:
@@ -65,14 +64,13 @@ def gradient_norms(cfg, gain_sets: dict, horizons, batch_size=16, seed=None, set
         obj = obj.replace(weights=w)
 
         def costs(z):
-            ctrl = ctrl0.replace(gains=space.to_gains(z))
-            traj = obj.simulate(ctrl, batch)
-            return obj.scenario_costs(traj, batch, controller=ctrl)[0]
+            traj = obj.simulate(space.to_controller(z), batch)
+            return obj.scenario_costs(traj, batch)[0]
 
         jac = jax.jit(jax.jacrev(costs))
         val = jax.jit(costs)
         for label, gains in gain_sets.items():
-            z = jnp.asarray(space.from_gains(gains), jnp.float32)
+            z = jnp.asarray(space.from_controller(space.base.replace(gains=gains)), jnp.float32)
             t0 = time.perf_counter()
             J = np.asarray(jax.block_until_ready(jac(z)))  # (B, n)
             c = np.asarray(val(z))
@@ -133,8 +131,8 @@ def remedies(cfg, iterations=40, batch_size=16, full=30.0, trunc=10.0, n_heldout
         res = tuner.run()
         wall = time.perf_counter() - t0
         hist = [r for r in read_history(os.path.join(workdir, name, "history.jsonl")) if not r.get("final")]
-        best = cranejax.Gains.load(res["best_gains"])
-        ev = evaluate_controllers(heldout_cfg, {name: cfgmod.controller(c, best)}, scenarios=scen)[name]
+        best = cranejax.load_controller(res["best_gains"])
+        ev = evaluate_controllers(heldout_cfg, {name: best}, scenarios=scen)[name]
         out[name] = {
             "wall_s": wall, "iterations": iterations,
             "train_cost": [r["cost"] for r in hist], "grad_norm": [r["grad_norm"] for r in hist],
@@ -143,7 +141,7 @@ def remedies(cfg, iterations=40, batch_size=16, full=30.0, trunc=10.0, n_heldout
             "heldout_objective": ev["objective"], "heldout_failed": ev["failed"],
             "heldout_residual_share_below_0.5deg": ev["residual_swing_10s_deg"]["share_below_0.5deg"],
             "heldout_residual_median_deg": ev["residual_swing_10s_deg"]["median"],
-            "best_gains": best.to_dict(),
+            "best_gains": cranejax.controller_to_dict(best),
         }
         print(name, json.dumps({k: v for k, v in out[name].items() if not isinstance(v, list)}), flush=True)
     return out

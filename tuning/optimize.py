@@ -1,14 +1,14 @@
 """The gradient-based tuning loop: optax optimiser, guards, history, resume.
 
-``Tuner(cfg, out_dir).run()`` optimises the free gains of the adaptive law
-against ``Objective`` (``tuning.costs``) on scenario batches drawn from the
-config's distribution.  Each iteration k:
+``Tuner(cfg, out_dir).run()`` optimises the free parameters (``ParamSpace``
+of ``[gains]``) of the config's law against ``Objective`` (``tuning.costs``)
+on scenario batches drawn from the config's distribution.  Each iteration k:
 
 1. picks the curriculum stage in force at k (its horizon and settle time);
 2. takes the training batch (fixed, drawn once from ``run.seed``; or, with
    ``scenarios.resample``, a fresh one drawn from (seed, k));
-3. evaluates J(z_k) and ∇J(z_k) in one jitted ``value_and_grad`` through
-   ``cranejax.simulate``, then hands ∇J to the ``on_iteration`` callback, if
+3. evaluates J(z_k) and ∇J(z_k) in one jitted ``value_and_grad`` of
+   ``tuning.problem.loss`` through ``cranejax.simulate``, then hands ∇J to the ``on_iteration`` callback, if
    any, which returns the gradient to use (the tests inject a NaN or slow a
    run down with it; see ``Tuner``);
 4. **guard**: if J or any gradient entry is non-finite, or the update would
@@ -33,10 +33,12 @@ Output folder::
   config.toml        the config text as given;  config.json  the resolved config
   history.jsonl      one line per iteration (+ a final line, "final": true)
   checkpoint.npz     resume state (atomic)
-  best_gains.json    best gains so far (``cranejax simulate --gains`` reads it)
-  final_gains.json   gains after the last iteration
+  best_gains.json    best controller so far, self-describing
+                     (``cranejax.save_controller``: law, estimator, filter
+                     options, parameters); ``cranejax simulate --gains`` replays it
+  final_gains.json   the controller after the last iteration (same format)
   result.json        summary: best cost/iteration, controller options, the
-                     ``cranejax simulate`` command that replays the best gains
+                     ``cranejax simulate`` command that replays the best controller
   evaluation.json, evaluation.md   held-out check (when [evaluation] n > 0)
 """
 
@@ -54,10 +56,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+import cranejax
 from cranejax.common import jsonio
 from cranejax.common.io import atomic_write_bytes, existing, make_out_dir
 
 from . import config as cfgmod
+from .problem import loss
 
 class RunDirError(ValueError):
     """The output folder does not fit the request (exists without --resume, etc.)."""
@@ -150,18 +154,21 @@ def read_history(path) -> list[dict]:
     return out
 
 
+#: ``cranejax simulate``'s default control period, s.
+SIMULATE_CONTROL_PERIOD = 5e-3
+
+
 def simulate_command(gains_path, cfg) -> str:
-    """The ``cranejax simulate`` command that replays ``gains_path`` on Exp. 1."""
-    c = cfg["controller"]
-    parts = ["cranejax", "simulate", "--gains", gains_path, "--estimator", c["estimator"],
-             "--filter-init", c["filter_init"]]
-    if c["mcp0"]:
-        parts += ["--mcp0", repr(c["mcp0"])]
+    """The ``cranejax simulate`` command that replays the controller file
+    ``gains_path`` on Exp. 1: the file fixes the law and its options, so the
+    only flags are the plant's and the sampling's where they differ from the
+    command's defaults (``--friction``, ``--continuous``, ``--control-period``)."""
+    parts = ["cranejax", "simulate", "--gains", gains_path]
     if cfgmod.scenario_distribution(cfg).friction:
         parts.append("--friction")
     if cfg["simulation"]["continuous"]:
         parts.append("--continuous")
-    else:
+    elif cfg["simulation"]["control_period"] != SIMULATE_CONTROL_PERIOD:
         parts += ["--control-period", repr(cfg["simulation"]["control_period"])]
     return " ".join(parts)
 
@@ -176,7 +183,7 @@ class Tuner:
     progress: show the tqdm bar (default: the config's ``run.progress``);
     on_iteration: ``callable(iteration, grad) -> grad`` called once per
       iteration with the iteration index k and ∇J(z_k) (a 1-D array over the
-      free gains), before the guarded update; the update uses what it returns.
+      free parameters), before the guarded update; the update uses what it returns.
       None: the gradient as computed.
     """
 
@@ -186,8 +193,7 @@ class Tuner:
         self.out = out_dir
         self.resume = resume
         self.progress = cfg["run"]["progress"] if progress is None else progress
-        self.space = cfgmod.gain_space(cfg)
-        self.controller0 = cfgmod.controller(cfg)
+        self.space = cfgmod.param_space(cfg)
         self.dist = cfgmod.scenario_distribution(cfg)
         self.iterations = cfg["run"]["iterations"]
         self.optimizer, self.schedule = make_optimizer(cfg["optimizer"], self.iterations)
@@ -229,16 +235,7 @@ class Tuner:
         """Jitted (z, batch) -> ((J, aux), ∇J) for a curriculum stage."""
         key = (stage["duration"], stage["settle_time"])
         if key not in self._vg_cache:
-            objective = self.objective(stage)
-            space, ctrl0 = self.space, self.controller0
-
-            def f(z, batch):
-                ctrl = ctrl0.replace(gains=space.to_gains(z))
-                J, aux = objective.evaluate(ctrl, batch)
-                terms = {k: jnp.mean(v) for k, v in aux["terms"].items()}
-                return J, {"terms": terms, "n_failed": jnp.sum(aux["failed"])}
-
-            self._vg_cache[key] = jax.jit(jax.value_and_grad(f, has_aux=True))
+            self._vg_cache[key] = jax.jit(jax.value_and_grad(loss(self.space, self.objective(stage)), has_aux=True))
         return self._vg_cache[key]
 
     def batch(self, iteration: int):
@@ -250,7 +247,7 @@ class Tuner:
         return self._train_batch
 
     def z0(self):
-        return jnp.asarray(self.space.from_gains(self.space.base), self.dtype)
+        return jnp.asarray(self.space.start(), self.dtype)
 
     # ---------------------------------------------------------- state
     def _fresh_state(self):
@@ -324,6 +321,17 @@ class Tuner:
                 bar.close()
         return self._finish(st)
 
+    def _save(self, z, which):
+        """Write ``to_controller(z)`` to best_gains.json / final_gains.json (atomic)."""
+        cranejax.save_controller(self.space.to_controller(jnp.asarray(np.asarray(z, dtype=float))), self.paths[which])
+
+    def _params_row(self, z) -> dict:
+        """History fields of z: "gains" (``Gains.to_dict()``) and, for a law
+        with more parameters, "params" (the others, as lists)."""
+        p = self.space.params(z)
+        gains = p.pop("gains")
+        return {"gains": gains, "params": p} if p else {"gains": gains}
+
     def _iterate(self, st) -> dict:
         k = st["iteration"]
         t0 = time.perf_counter()
@@ -340,7 +348,7 @@ class Tuner:
         z_before = st["z"]
         if math.isfinite(J_f) and (st["best"]["cost"] is None or J_f < st["best"]["cost"]):
             st["best"] = {"stage": stage_idx, "cost": J_f, "iteration": k, "z": np.asarray(z_before)}
-            self.space.to_gains(jnp.asarray(np.asarray(z_before, dtype=float))).save(self.paths["best"])  # atomic
+            self._save(z_before, "best")
         z_new, opt_new, skipped, reason = guarded_update(self.optimizer, st["z"], st["opt_state"], J, grad)
         st["z"], st["opt_state"] = z_new, opt_new
         st["skipped" if skipped else "updates"] += 1
@@ -360,7 +368,7 @@ class Tuner:
             "n_failed": n_failed, "batch_size": self.cfg["scenarios"]["batch_size"],
             "grad_norm": _finite_or_none(grad_norm), "lr": lr, "skipped": skipped, "reason": reason,
             "best_cost": st["best"]["cost"], "time_s": dt_, "elapsed_s": st["elapsed_s"],
-            "gains": self.space.to_dict(np.asarray(z_before, dtype=float)),
+            **self._params_row(z_before),
         }
 
     def _finish(self, st) -> dict:
@@ -370,24 +378,23 @@ class Tuner:
         J_f = float(J)
         if stage_idx == st["best"]["stage"] and math.isfinite(J_f) and (st["best"]["cost"] is None or J_f < st["best"]["cost"]):
             st["best"] = {"stage": stage_idx, "cost": J_f, "iteration": self.iterations, "z": np.asarray(st["z"])}
-            self.space.to_gains(jnp.asarray(np.asarray(st["z"], dtype=float))).save(self.paths["best"])
+            self._save(st["z"], "best")
         if st["best"]["cost"] is None:  # every iteration non-finite: keep the start
-            self.space.to_gains(jnp.asarray(np.asarray(st["best"]["z"], dtype=float))).save(self.paths["best"])
-        final_gains = self.space.to_gains(jnp.asarray(np.asarray(st["z"], dtype=float)))
-        final_gains.save(self.paths["final"])
+            self._save(st["best"]["z"], "best")
+        self._save(st["z"], "final")
         rows = read_history(self.paths["history"])
         if not rows or not rows[-1].get("final"):
             self._append_history({"iteration": self.iterations, "final": True, "stage": stage_idx,
                                   "cost": _finite_or_none(J_f),
                                   "terms": {n: _finite_or_none(v) for n, v in aux["terms"].items()},
-                                  "n_failed": int(aux["n_failed"]), "gains": final_gains.to_dict()})
+                                  "n_failed": int(aux["n_failed"]), **self._params_row(st["z"])})
         result = {
             "iterations": self.iterations, "iterations_done": st["iteration"], "updates": st["updates"],
             "skipped": st["skipped"],
             "final_cost": _finite_or_none(J_f), "best_cost": st["best"]["cost"], "best_iteration": st["best"]["iteration"],
             "best_stage": st["best"]["stage"], "elapsed_s": st["elapsed_s"],
             "best_gains": self.paths["best"], "final_gains": self.paths["final"],
-            "controller": dict(self.cfg["controller"]),
+            "controller": dict(self.cfg["controller"]), "parameters": self.space.size,
             "simulate_command": simulate_command(self.paths["best"], self.cfg),
         }
         if self.cfg["evaluation"]["n"]:

@@ -33,7 +33,7 @@ from .optimize import read_history
 
 def _load_run(path):
     cfg = jsonio.load(os.path.join(path, "config.json"))
-    return cfg, cranejax.Gains.load(os.path.join(path, "best_gains.json"))
+    return cfg, cranejax.load_controller(os.path.join(path, "best_gains.json"))
 
 
 def main(argv=None) -> int:
@@ -56,13 +56,13 @@ def main(argv=None) -> int:
         cfg0["evaluation"]["n"] = a.n
     scen = heldout_batch(cfg0)
     ctrls = baseline_controllers(cfg0)
-    for label, (_, cfg, gains) in runs.items():
-        ctrls[label] = cfgmod.controller(cfg, gains)
+    for label, (_, cfg, ctrl) in runs.items():
+        ctrls[label] = ctrl
     res, trajs = evaluate_controllers(cfg0, ctrls, scenarios=scen, return_trajectories=True)
     os.makedirs(a.out, exist_ok=True)
     info = {"n": int(np.shape(scen.q0)[0]), "seed": cfg0["evaluation"]["seed"], "duration_s": cfg0["evaluation"]["duration"],
             "distribution": cfgmod.scenario_distribution(cfg0).to_dict(),
-            "runs": {k: {"dir": v[0], "controller": v[1]["controller"], "gains": v[2].to_dict()} for k, v in runs.items()}}
+            "runs": {k: {"dir": v[0], "controller": v[1]["controller"], "gains": cranejax.controller_to_dict(v[2])} for k, v in runs.items()}}
     jsonio.write(os.path.join(a.out, "heldout.json"), {"setup": info, "results": res}, default=str)
     with open(os.path.join(a.out, "heldout.md"), "w") as fh:
         fh.write(markdown_table(res))

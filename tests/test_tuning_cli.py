@@ -75,6 +75,29 @@ BAD = [
     ("[curriculum]\nstages = [{from = 0, horizon = 2.0}]\n", "curriculum.stages[0].horizon: unknown key"),
     ("[controller]\ninit_gains = 'missing.json'\n", "controller.init_gains: no such gains file"),
     ("[controller]\nestimator = 'kalman'\n", "controller.estimator: must be one of"),
+    ("[controller]\nlaws = 'scheduled'\n", "controller.laws: unknown key (did you mean 'law'?)"),
+    ("[controller]\nlaw = 'pid'\n", "controller.law: must be one of ['enhanced_coupling', 'proposed', 'scheduled', "
+                                     "'swing_feedback']"),
+    ("[controller]\nlaw = 'lqr'\n", "controller.law: must be one of"),
+    ("[cost]\nfilter_radius = 2.0\n", "cost.filter_radius: removed: the controller's filter is now advanced by its "
+                                      "exact zero-order-hold update"),
+    ("[cost.weights]\nfilter_margin = 1000.0\n", "cost.weights.filter_margin: removed"),
+    ("[gains]\nfree = ['kp', 'k_swing']\n", "gains.free: unknown gain 'k_swing' of AdaptiveController"),
+    ("[gains]\nscale_floor = 0.0\n", "gains.scale_floor: must be > 0"),
+    ("[controller]\nlaw = 'swing_feedback'\n[controller.params]\nk_swing = [1.0]\n",
+     "controller.params.k_swing: must be a number or a list of 2 numbers"),
+    ("[controller]\nlaw = 'enhanced_coupling'\n[controller.params]\nlam = ['a', 1.0]\n",
+     "controller.params.lam: must be a number or a list of 2 numbers"),
+    ("[controller]\nlaw = 'swing_feedback'\n[controller.params]\nkp = 1.0\n",
+     "controller.params.kp: a gain; set gains in [controller.gains]"),
+    ("[controller]\nlaw = 'swing_feedback'\n[gains.lower]\nk_swing = 0.0\n",
+     "signed parameter k_swing[0]: give both a lower and an upper bound"),
+    ("[controller]\nlaw = 'swing_feedback'\n[controller.params]\nk_swing = [2.0, 1.0]\n[gains.lower]\n"
+     "k_swing = 0.0\n[gains.upper]\nk_swing = [5.0, 0.5]\n", "base value k_swing[1] = 1.0 lies outside its bounds"),
+    ("[controller]\nlaw = 'scheduled'\n[gains]\nfrozen = ['schedule.foo']\n",
+     "gains.frozen: parameter 'schedule.foo': unknown row 'foo' of schedule"),
+    ("[controller]\nlaw = 'scheduled'\n[gains.upper]\n'schedule[2]' = [1.0, 2.0]\n",
+     "gains.upper.schedule[2]: must be a number or a list of 8 numbers"),
     ("[run\n", "not valid TOML"),
 ]
 
@@ -88,6 +111,43 @@ def test_bad_config_is_a_usage_error_naming_the_key(tmp_path, capsys, text, mess
     assert message in err, err
     assert len(err.strip().splitlines()) == 1
     assert not (tmp_path / "out" / "history.jsonl").exists()
+
+
+def test_start_controller_of_each_law(tmp_path):
+    """[controller] law builds that law; [controller.params] sets its other parameters; an init_gains
+    controller file gives the gains and those parameters the law has, never its options."""
+    import tomllib
+
+    gains = cranejax.Gains.from_dict(dict(cfgmod.SANE_GAINS, kp=[30.0, 80.0, 390.0]))
+    swing = cranejax.build_controller("swing_feedback", gains=gains, k_swing=[3.0, -1.0], estimator="integral")
+    f = tmp_path / "swing.json"
+    cranejax.save_controller(swing, f)
+    row = [0.1 * j for j in range(8)]
+    cfg = cfgmod.validate(tomllib.loads(f'[controller]\nlaw = "scheduled"\ninit_gains = "{f}"\n'
+                                        f'[controller.params]\n"schedule.kv1[2]" = {row}\n"schedule[16][7]" = -2.0\n'
+                                        '[controller.gains]\nkm2 = 0.5\n'))
+    c = cfgmod.controller(cfg)
+    assert type(c) is cranejax.ScheduledController and c.estimator == "paper"  # the config's options
+    np.testing.assert_array_equal(np.asarray(c.k_swing), [3.0, -1.0])
+    assert c.gains.to_dict() == dict(gains.to_dict(), km2=0.5)
+    w = np.zeros((17, 8))
+    w[5], w[16, 7] = row, -2.0
+    np.testing.assert_array_equal(np.asarray(c.schedule), w)
+    assert cfgmod.param_space(cfg).size == 156
+    # the whole schedule, nested row by row; the paper's law from the swing file takes its gains only
+    cfg = cfgmod.validate(tomllib.loads(f'[controller]\nlaw = "scheduled"\n[controller.params]\nschedule = {w.tolist()}\n'))
+    np.testing.assert_array_equal(np.asarray(cfgmod.controller(cfg).schedule), w)
+    cfg = cfgmod.validate(tomllib.loads(f'[controller]\nlaw = "paper"\ninit_gains = "{f}"\n[gains]\nfrozen = ["kl"]\n'))
+    c = cfgmod.controller(cfg)
+    assert type(c) is cranejax.AdaptiveController and cfg["controller"]["law"] == "proposed"
+    assert c.gains.to_dict() == gains.to_dict() and cfgmod.param_space(cfg).size == 17
+    legacy = tmp_path / "legacy.json"
+    gains.save(legacy)  # an old flat gains file
+    cfg = cfgmod.validate(tomllib.loads(f'[controller]\nlaw = "enhanced_coupling"\ninit_gains = "{legacy}"\n'
+                                        '[controller.params]\n"lam.x" = -0.2\n'))
+    c = cfgmod.controller(cfg)
+    assert c.gains.to_dict() == gains.to_dict()
+    np.testing.assert_array_equal(np.asarray(c.lam), [0.0, -0.2])
 
 
 def test_missing_config_and_file(tmp_path, capsys):
@@ -157,7 +217,27 @@ def reference(tmp_path_factory, env):
 
 
 def load_gains(path):
-    return cranejax.Gains.load(path).to_dict()
+    """The controller file at ``path`` as its (strict JSON) dict: law, options, parameters."""
+    return cranejax.controller_to_dict(cranejax.load_controller(path))
+
+
+TINY_SWING = TINY + """
+[controller]
+law = "swing_feedback"
+[controller.params]
+k_swing = [2.0, 1.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def swing_reference(tmp_path_factory, env):
+    d = tmp_path_factory.mktemp("ref_swing")
+    cfg = d / "tiny_swing.toml"
+    cfg.write_text(TINY_SWING)
+    out = d / "out"
+    r = tune(["--config", str(cfg), "--out", str(out)], env)
+    assert r.returncode == 0, r.stderr
+    return cfg, out
 
 
 @pytest.mark.slow
@@ -170,11 +250,13 @@ def test_run_writes_history_best_gains_and_result(reference):
         assert r["skipped"] is False
     costs = [r["cost"] for r in rows]
     assert costs[-1] < costs[0]  # it descends
-    best = cranejax.Gains.load(out / "best_gains.json")  # the format `cranejax simulate --gains` reads
+    best = cranejax.load_controller(out / "best_gains.json")  # the file `cranejax simulate --gains` replays
     result = json.loads((out / "result.json").read_text())
     assert result["best_cost"] == min(costs)
-    assert "cranejax simulate --gains" in result["simulate_command"]
-    assert float(best.kl) == pytest.approx(0.01)  # frozen
+    assert result["simulate_command"] == f"cranejax simulate --gains {out / 'best_gains.json'}"  # the file says it all
+    assert result["parameters"] == 17
+    assert type(best) is cranejax.AdaptiveController and best.estimator == "paper"
+    assert float(best.gains.kl) == pytest.approx(0.01)  # frozen
 
 
 @pytest.mark.slow
@@ -195,8 +277,9 @@ def test_existing_out_without_resume_is_refused(reference, capsys):
 
 
 @pytest.mark.slow
-def test_kill_and_resume_loses_nothing_and_matches_uninterrupted(reference, env, tmp_path):
-    cfg, ref_out = reference
+@pytest.mark.parametrize("run", ["reference", "swing_reference"])
+def test_kill_and_resume_loses_nothing_and_matches_uninterrupted(run, request, env, tmp_path):
+    cfg, ref_out = request.getfixturevalue(run)
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, HOOKED, "--sleep", "1.5", "--config", str(cfg), "--out", str(out)],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -228,9 +311,12 @@ def test_kill_and_resume_loses_nothing_and_matches_uninterrupted(reference, env,
         assert a == b
     assert strip(before[-1]) == strip(after[len(before) - 1])
     for a, b in zip(after, ref):  # and the whole run equals the uninterrupted one
-        assert a["cost"] == b["cost"] and a["gains"] == b["gains"]
+        assert a["cost"] == b["cost"] and a["gains"] == b["gains"] and a.get("params") == b.get("params")
     assert load_gains(out / "final_gains.json") == load_gains(ref_out / "final_gains.json")
     assert load_gains(out / "best_gains.json") == load_gains(ref_out / "best_gains.json")
+    if run == "swing_reference":
+        assert load_gains(out / "best_gains.json")["law"] == "swing_feedback"
+        assert after[0]["params"]["k_swing"] == [2.0, 1.0] and after[-1]["params"]["k_swing"] != [2.0, 1.0]
 
 
 @pytest.mark.slow

@@ -14,18 +14,21 @@ import shlex
 from cranejax.common import jsonio
 from cranejax.common.io import check_out_dir
 
-HELP = """Tune the gains of the adaptive output-feedback law by gradients through batched closed-loop
-simulations (cranejax.simulate), as configured in a TOML file: scenario distribution (true mass
-range, targets, initial swings, knocks, friction, sensors), simulation settings (horizon, 5 ms
-sampled or continuous control), cost weights and aggregation (mean / CVaR / worst), free and frozen
-gains with bounds, optimiser (Adam by default, clipping, schedule), iterations, batch size, seed,
-an optional horizon curriculum and a held-out evaluation.
+HELP = """Tune the parameters of an adaptive output-feedback law ([controller] law: the paper's "proposed"
+(default), or "swing_feedback", "enhanced_coupling", "scheduled") by gradients through batched
+closed-loop simulations (cranejax.simulate), as configured in a TOML file: scenario distribution
+(true mass range, targets, initial swings, knocks, friction, sensors), simulation settings (horizon,
+5 ms sampled or continuous control), cost weights and aggregation (mean / CVaR / worst), free and
+frozen parameters (gains, k_swing, lam, schedule) with bounds, optimiser (Adam by default,
+clipping, schedule), iterations, batch size, seed, an optional horizon curriculum and a held-out
+evaluation.
 
 Writes to --out: config.toml and config.json, history.jsonl (one JSON line per iteration),
-checkpoint.npz (resume state, rewritten atomically every iteration), best_gains.json (the gains
-JSON that `cranejax simulate --gains` reads), final_gains.json, result.json (with the exact
-`cranejax simulate` command to replay the best gains) and, if [evaluation] n > 0,
-evaluation.json / evaluation.md (paper gains vs LQR vs tuned on held-out scenarios).
+checkpoint.npz (resume state, rewritten atomically every iteration), best_gains.json (a controller
+file: law, estimator, filter options and parameters, replayed by plain `cranejax simulate --gains`),
+final_gains.json, result.json (with the exact `cranejax simulate` command to replay the best
+controller) and, if [evaluation] n > 0, evaluation.json / evaluation.md (paper gains vs LQR vs
+tuned on held-out scenarios).
 
 A killed run continues where it stopped with --resume (no finished iteration is lost; the
 result equals an uninterrupted run's). See configs/tune_exp1.toml and docs/tuning.md.
@@ -37,7 +40,7 @@ examples:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("tune", help="tune the adaptive law's gains by gradient descent (TOML config)",
+    p = sub.add_parser("tune", help="tune an adaptive law's gains and parameters by gradient descent (TOML config)",
                        description=HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="FILE.toml",
                    help="tuning configuration (required unless --resume finds one in --out)")

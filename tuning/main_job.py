@@ -1,13 +1,15 @@
 """The main job: the paper's Experiment 1 and a short tuning run.
 
-    python -m tuning.main_job --out out/main
+    python -m tuning.main_job --out out/main [--law swing_feedback]
 
 1. ``cranejax simulate --experiment 1 --controller both`` with the paper's
    gains (frictionless plant, 5 ms zero-order hold) → ``OUT/exp1_paper/``;
-2. a short ``cranejax tune`` run (Exp. 1 task, true mass 0.5–3 kg, initial
-   swings up to 15°; small batch and horizon so it takes minutes) →
-   ``OUT/tune/`` (its config is written to ``OUT/tune_config.toml``);
-3. Exp. 1 again with the tuned gains → ``OUT/exp1_tuned/``;
+2. a short ``cranejax tune`` run of the law ``--law`` (default the paper's,
+   "proposed"; any tunable ``cranejax.LAWS`` name; Exp. 1 task, true mass
+   0.5–3 kg, initial swings up to 15°; small batch and horizon so it takes
+   minutes) → ``OUT/tune/`` (its config is written to ``OUT/tune_config.toml``);
+3. Exp. 1 again with the tuned controller file (plain ``cranejax simulate
+   --gains``: the file fixes the law and its options) → ``OUT/exp1_tuned/``;
 4. ``OUT/summary.md`` and ``OUT/summary.json`` comparing the runs.
 
 Everything goes through the ``cranejax`` command line.  Running it again on
@@ -25,7 +27,7 @@ from cranejax.common import jsonio
 
 QUICK_TUNE = """\
 # Written by python -m tuning.main_job: a short version of configs/tune_exp1.toml.
-# Start gains: the default "sane" point (tuning.config.SANE_GAINS).
+# Start gains: the default "sane" point (tuning.config.SANE_GAINS); the law's other parameters start at 0.
 [run]
 seed = 0
 iterations = 25
@@ -84,6 +86,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tuning.main_job", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="out/main", help="output folder (default out/main)")
+    ap.add_argument("--law", default="proposed", help="the law to tune (default proposed: the paper's; or "
+                    "swing_feedback, enhanced_coupling, scheduled)")
     args = ap.parse_args(argv)
     out = args.out
     os.makedirs(out, exist_ok=True)
@@ -92,14 +96,13 @@ def main(argv=None) -> int:
 
     cfg_path = os.path.join(out, "tune_config.toml")
     with open(cfg_path, "w") as fh:
-        fh.write(QUICK_TUNE)
+        fh.write(QUICK_TUNE + f'\n[controller]\nlaw = "{args.law}"\n')
     tune_dir = os.path.join(out, "tune")
     resume = ["--resume"] if os.path.exists(os.path.join(tune_dir, "checkpoint.npz")) else []
     _cli(["tune", "--config", cfg_path, "--out", tune_dir] + resume)
     gains = os.path.join(tune_dir, "best_gains.json")
 
-    _cli(["simulate", "--experiment", "1", "--controller", "proposed", "--gains", gains,
-          "--out", os.path.join(out, "exp1_tuned")])
+    _cli(["simulate", "--experiment", "1", "--gains", gains, "--out", os.path.join(out, "exp1_tuned")])
 
     paper = _load(os.path.join(out, "exp1_paper", "metrics.json"))
     tuned = _load(os.path.join(out, "exp1_tuned", "metrics.json"))
@@ -111,10 +114,10 @@ def main(argv=None) -> int:
         "|---|---|---|---|---|---|---|---|",
         _row("proposed law, paper gains", paper["proposed"]),
         _row("LQR (nominal 1 kg)", paper["lqr"]),
-        _row("proposed law, tuned gains", tuned),
+        _row(f"{args.law} law, tuned", tuned),
         "",
         f"Tuning: {result.get('iterations_done', '?')} iterations, best training cost "
-        f"{result.get('best_cost')} at iteration {result.get('best_iteration')}; best gains in `tune/best_gains.json`.",
+        f"{result.get('best_cost')} at iteration {result.get('best_iteration')}; best controller in `tune/best_gains.json`.",
     ]
     if "evaluation" in result:
         lines += ["", "Held-out scenarios (not used in tuning):", "",

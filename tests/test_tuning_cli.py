@@ -205,15 +205,20 @@ def tune(args, env, **kw):
                           text=True, timeout=900, **kw)
 
 
-@pytest.fixture(scope="module")
-def reference(tmp_path_factory, env):
+def uninterrupted(tmp_path_factory, env, text):
+    """(config path, output folder) of a finished ``cranejax tune`` run of the config ``text``."""
     d = tmp_path_factory.mktemp("ref")
     cfg = d / "tiny.toml"
-    cfg.write_text(TINY)
+    cfg.write_text(text)
     out = d / "out"
     r = tune(["--config", str(cfg), "--out", str(out)], env)
     assert r.returncode == 0, r.stderr
     return cfg, out
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, env):
+    return uninterrupted(tmp_path_factory, env, TINY)
 
 
 def load_gains(path):
@@ -231,13 +236,7 @@ k_swing = [2.0, 1.0]
 
 @pytest.fixture(scope="module")
 def swing_reference(tmp_path_factory, env):
-    d = tmp_path_factory.mktemp("ref_swing")
-    cfg = d / "tiny_swing.toml"
-    cfg.write_text(TINY_SWING)
-    out = d / "out"
-    r = tune(["--config", str(cfg), "--out", str(out)], env)
-    assert r.returncode == 0, r.stderr
-    return cfg, out
+    return uninterrupted(tmp_path_factory, env, TINY_SWING)
 
 
 @pytest.mark.slow

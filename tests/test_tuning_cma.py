@@ -48,3 +48,47 @@ def test_cma_reduces_the_cost(setup):
     assert np.all(np.isfinite(res["best_z"])) and res["best_z"].shape == z0.shape
     costs = [h["best_cost"] for h in res["history"]]
     assert costs == sorted(costs, reverse=True)
+
+
+def test_comparison_share_of_cma_time():
+    from benchmarks.tuning_vs_cma import compare, curve
+
+    grad = curve(10.0, [{"wall_s": 1.0, "best_cost": 8.0}, {"wall_s": 2.0, "best_cost": 5.0},
+                        {"wall_s": 3.0, "best_cost": 6.0}])
+    assert grad == [[0.0, 10.0], [1.0, 8.0], [2.0, 5.0], [3.0, 5.0]]  # best so far, from the common start
+    cma = curve(10.0, [{"wall_s": 4.0, "best_cost": 9.0}, {"wall_s": 10.0, "best_cost": 5.5},
+                       {"wall_s": 20.0, "best_cost": 5.5}])
+    c = compare(grad, cma, 30.0)
+    assert c["cma_final_best"] == 5.5 and c["gradient_reaches_cma_best_s"] == 2.0
+    assert c["cma_reaches_its_best_s"] == 10.0 and c["share_of_cma_time"] == 0.2
+    assert c["share_of_cma_budget"] == pytest.approx(2.0 / 30.0)
+    never = compare([[0.0, 10.0], [1.0, 7.0]], cma, 30.0)
+    assert never["gradient_reaches_cma_best_s"] is None and never["share_of_cma_time"] is None
+
+
+@pytest.mark.slow
+def test_benchmark_on_a_swing_law_writes_the_curves(tmp_path, strict_json):
+    """``python -m benchmarks.tuning_vs_cma`` on a swing-aware law, tiny budget: same start, the JSON as specified."""
+    from benchmarks import tuning_vs_cma
+    from test_tuning_cli import TINY_SWING
+
+    cfg = tmp_path / "swing.toml"
+    cfg.write_text(TINY_SWING)
+    out = tmp_path / "cmp.json"
+    assert tuning_vs_cma.main(["--config", str(cfg), "--seconds", "1", "--batch", "2", "--horizon", "0.3",
+                               "--popsize", "4", "--heldout", "0", "--no-plot", "--out", str(out)]) == 0
+    res = strict_json(out)
+    assert res["parameters"] == 19  # 17 gains (kl frozen) + k_swing (2)
+    assert res["settings"]["law"] == "swing_feedback"
+    for run in ("gradient", "cma"):
+        c = res[run]["curve"]
+        assert c[0] == [0.0, res["start_objective"]] and len(c) >= 2
+        assert all(b[0] >= a[0] and b[1] <= a[1] for a, b in zip(c, c[1:]))  # time on, best so far down
+        assert len(res[run]["best_z"]) == 19
+    cmp_ = res["comparison"]
+    assert cmp_["cma_final_best"] == res["cma"]["curve"][-1][1]
+    t = cmp_["gradient_reaches_cma_best_s"]
+    if t is not None:
+        assert next(v for s, v in res["gradient"]["curve"] if s == t) <= cmp_["cma_final_best"]
+        if cmp_["cma_reaches_its_best_s"]:  # 0 when CMA-ES never improved on the start
+            assert cmp_["share_of_cma_time"] == pytest.approx(t / cmp_["cma_reaches_its_best_s"])

@@ -148,6 +148,10 @@ def test_start_controller_of_each_law(tmp_path):
     c = cfgmod.controller(cfg)
     assert c.gains.to_dict() == gains.to_dict()
     np.testing.assert_array_equal(np.asarray(c.lam), [0.0, -0.2])
+    lqr = tmp_path / "lqr.json"
+    cranejax.save_controller(cranejax.build_controller("lqr"), lqr)
+    with pytest.raises(cfgmod.ConfigError, match="controller.init_gains: .*lqr.json holds a LQRController, which has no gains"):
+        cfgmod.validate(tomllib.loads(f'[controller]\ninit_gains = "{lqr}"\n'))
 
 
 def test_missing_config_and_file(tmp_path, capsys):

@@ -5,6 +5,7 @@ Uses the simulator only through its public API (``cranejax.simulate``,
 
     ParamSpace                constraints: unconstrained z ↔ a valid controller (its PARAMS: positive/signed, bounds, frozen)
     costs.*, Objective        documented differentiable cost terms, mean/CVaR/worst aggregation
+    loss                      z ↦ J(space.to_controller(z)) on a batch: the one objective of every optimiser
     ScenarioDistribution      the scenario family, in the robustness factor vocabulary (m_c, start_*_deg, ...)
     Tuner                     optax loop: clipping, schedules, non-finite guard, history, resume
     run_cma                   CMA-ES baseline (population evaluated as one batch)
@@ -27,6 +28,7 @@ from .costs import (
     aggregate,
     cost_terms,
 )
+from .problem import loss
 from .scenarios import ScenarioDistribution
 from .optimize import Tuner, guarded_update, make_optimizer, read_history
 from .cma_baseline import population_objective, run_cma
@@ -35,6 +37,6 @@ from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
 __all__ = [
     "ParamSpace", "entry_names", "expand",
     "AGGREGATES", "DEFAULT_WEIGHTS", "TERMS", "CostSettings", "Objective", "aggregate", "cost_terms",
-    "ScenarioDistribution", "Tuner", "guarded_update", "make_optimizer", "read_history",
+    "loss", "ScenarioDistribution", "Tuner", "guarded_update", "make_optimizer", "read_history",
     "population_objective", "run_cma", "baseline_controllers", "evaluate_controllers", "markdown_table",
 ]

@@ -366,6 +366,9 @@ def controller(cfg, gains=None):
     template = cranejax.build_controller(c["law"])
     params = {name: getattr(template, name) for name, _, _ in leaves(template)}
     if start is not None:
+        if not isinstance(getattr(start, "gains", None), cranejax.Gains):
+            raise ConfigError(f"controller.init_gains: {c['init_gains']} holds a {type(start).__name__}, which has no "
+                              "gains; give a gains file or a controller file of an adaptive law")
         params.update({n: getattr(start, n) for n in params
                        if hasattr(start, n) and np.shape(getattr(start, n)) == np.shape(params[n])})
     elif c["init_gains"] == "paper":

@@ -217,7 +217,7 @@ def main(argv=None) -> int:
         sets[f"light (φ×{a.light:g})"] = cranejax.Gains.from_dict(d)
     for item in a.gains:
         label, _, path = item.partition("=")
-        sets[label if path else "tuned"] = cranejax.Gains.load(path or label)
+        sets[label if path else "tuned"] = cranejax.load_controller(path or label).gains  # gains or controller file
     study = {"config": a.config, "batch": a.batch, "gradient_norms": gradient_norms(cfg, sets, a.horizons, a.batch)}
     if a.reuse_remedies:
         study["remedies"] = jsonio.load(a.reuse_remedies)["remedies"]

@@ -109,7 +109,7 @@ def main(argv=None) -> int:
     sets = {"paper": cranejax.PAPER_GAINS}
     for item in a.gains:
         label, _, path = item.partition("=")
-        sets[label] = cranejax.Gains.load(path)
+        sets[label] = cranejax.load_controller(path).gains  # a gains file or a tuner's controller file
     for axis, (i, _) in AXES.items():
         rate, g5 = robust_rate(a.masses, a.lengths, axis, a.starts)
         per_mass = {}

@@ -86,17 +86,6 @@ def _table(key, v):
     return _dotted(v)
 
 
-def _gain_table(key, v):
-    """A table gain = value (or a list of one value per entry), values > 0, inf allowed."""
-    value = number(0.0, lo_open=True, allow_inf=True)
-    out = {}
-    for name, x in _table(key, v).items():
-        n = len(named(f"{key}.{name}: ", expand, name))
-        one_or_list = either(value, vector(n, value), what=f"a number or a list of {n} numbers")
-        out[name] = one_or_list(f"{key}.{name}", x)
-    return out
-
-
 def _entry_values(key, table, controller, value=number(allow_inf=True)) -> dict:
     """{entry: float} of a {name: number or list} table for ``controller``'s
     parameters; a list holds one number per selected entry (a 2-D selection
@@ -111,6 +100,13 @@ def _entry_values(key, table, controller, value=number(allow_inf=True)) -> dict:
         got = one_or_list(f"{key}.{name}", x)
         out.update(zip(entries, got if isinstance(got, list) else [got] * n))
     return out
+
+
+def _gain_table(key, v):
+    """{entry: value} of a table gain = value (or a list of one value per entry), values > 0."""
+    from cranejax import build_controller
+
+    return _entry_values(key, _table(key, v), build_controller("proposed"), number(0.0, lo_open=True))
 
 
 def _law(key, v):

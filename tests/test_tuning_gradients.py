@@ -63,7 +63,10 @@ def test_gradient_matches_central_differences_for_every_gain(problem):
     assert np.isfinite(j0)
     errors = {}
     for i, name in enumerate(entry_names()):
-        h = 1e-3 * v0[i]
+        # step 1e-3 of the gain, larger where the gradient is tiny, so that J moves by at least
+        # 1e-8·|J| (round-off ~1e-16·|J|/h would swamp it: km2's gradient is ~1e-6·|J|/km2 and at
+        # 1e-3·km2 its difference was off by 1.3e-5, at 0.1·km2 by 4e-8); at most 0.1 of the gain
+        h = min(max(1e-3 * v0[i], 1e-8 * abs(j0) / abs(grad[i])), 0.1 * v0[i])
 
         def f(step):
             v = v0.copy()

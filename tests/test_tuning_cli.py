@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import jax
 import numpy as np
 import pytest
 
@@ -148,6 +149,17 @@ def test_start_controller_of_each_law(tmp_path):
     c = cfgmod.controller(cfg)
     assert c.gains.to_dict() == gains.to_dict()
     np.testing.assert_array_equal(np.asarray(c.lam), [0.0, -0.2])
+    assert c.friction_feedforward is None
+    # friction feed-forward: the paper's identified friction, kept in the controller file
+    cfg = cfgmod.validate(tomllib.loads('[controller]\nlaw = "swing_feedback"\nfriction_feedforward = true\n'))
+    def same_friction(c):
+        got, paper = (jax.tree.leaves(f) for f in (c.friction_feedforward, cranejax.PAPER_FRICTION))
+        return len(got) == len(paper) and all(np.array_equal(a, b) for a, b in zip(got, paper))
+
+    c = cfgmod.controller(cfg)
+    assert same_friction(c)
+    cranejax.save_controller(c, tmp_path / "ff.json")
+    assert same_friction(cranejax.load_controller(tmp_path / "ff.json"))
     lqr = tmp_path / "lqr.json"
     cranejax.save_controller(cranejax.build_controller("lqr"), lqr)
     with pytest.raises(cfgmod.ConfigError, match="controller.init_gains: .*lqr.json holds a LQRController, which has no gains"):

@@ -17,7 +17,8 @@ Sections::
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
   [controller]  law (a tunable ``cranejax.LAWS`` name: "proposed" (default; alias
                 "paper"), "swing_feedback", "enhanced_coupling", "scheduled"),
-                estimator, filter_init, mcp0, init_gains ("sane" (default,
+                estimator, filter_init, mcp0, friction_feedforward (true: the
+                paper's identified friction fed forward, ``PAPER_FRICTION``), init_gains ("sane" (default,
                 ``SANE_GAINS``), "paper", or a gains or controller JSON file,
                 relative to the config file: its gains and those of its other
                 parameters that the law has); [controller.gains] inline
@@ -183,6 +184,7 @@ SCHEMA = {
         "estimator": (choice("paper", "integral"), "paper"),
         "filter_init": (choice("paper", "plant"), "paper"),
         "mcp0": (number(), 0.0),
+        "friction_feedforward": (boolean, False),
         "init_gains": (_init_gains, "sane"),
         "gains": (_gain_table, {}),
         "params": (_table, {}),
@@ -372,7 +374,7 @@ def controller(cfg, gains=None):
     else:
         params["gains"] = cranejax.Gains.from_dict(SANE_GAINS)
     ctrl = cranejax.build_controller(c["law"], estimator=c["estimator"], filter_init=c["filter_init"],
-                                     mcp0=c["mcp0"], **params)
+                                     mcp0=c["mcp0"], friction_feedforward=c["friction_feedforward"], **params)
     gain_names = set(entry_names(cranejax.build_controller("proposed")))
     for name in c["params"]:
         if set(named(f"controller.params.{name}: ", expand, name, ctrl)) & gain_names:

@@ -236,15 +236,6 @@ def results_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def load_controller_file(path):
-    """The controller of a controller file (``cranejax.load_controller``: a
-    self-describing file, or an old gains JSON = the paper's law)."""
-    load = getattr(cranejax, "load_controller", None)
-    if load is None:  # before cranejax.control.files: old gains files only
-        return cranejax.build_controller("proposed", gains=cranejax.Gains.load(path))
-    return load(path)
-
-
 def main(argv=None) -> int:
     """``python -m tuning.evaluate``: the held-out results tool (see ``--help``)."""
     import argparse
@@ -277,7 +268,7 @@ def main(argv=None) -> int:
             label, sep, path = item.partition("=")
             if not sep or not label or not path:
                 raise ConfigError(f"--controller: expected LABEL=FILE, got {item!r}")
-            ctrls[label] = load_controller_file(path)
+            ctrls[label] = cranejax.load_controller(path)
         if not ctrls:
             raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
         scen = heldout_batch(cfg, a.n, a.seed)

@@ -20,6 +20,10 @@ tangential swing cannot decay faster than σ ≈ 0.2 s⁻¹, i.e. a 15° initial
 scenarios" target is out of reach for this law whatever the mass estimator.
 
     python -m tuning.linear_bound --gains out/tune_exp1/best_gains.json --out docs/tuning/linear_bound.json
+
+``closed_loop`` and ``robust_rate`` also take the swing term of the laws of
+``cranejax.control.swing`` (``k_swing`` or ``lam``, ``TERMS``) and an optional
+gain box (``GAIN_BOX``); ``tuning.swing_bound`` sweeps them.
 """
 
 from __future__ import annotations

@@ -39,18 +39,27 @@ explicit and the solve is for the three actuated velocities a = Pᵀq̇:
                     [−x s2/S, −A/m_t, 1/m_c + (x s2)²/S + A²/m_t]]
 
 (S = J + m_t x², A = sinθ1 cosθ2: the actuated block of M⁻¹ from the block
-elimination of ``cranejax.plant.dynamics``).  ``NEWTON_ITERATIONS`` Newton
-iterations solve it (fixed: batched, no branches), the first ones with the
-diagonal of the Jacobian I + c N D(a), D = diag f'(a), the last with the full
-3×3; the force at the last iterate is f + D·(its step), the Newton step's own
-linearisation (no fourth tanh; the neglected ½f''δ² is below the scheme's
-error: closed-loop errors move by < 1 %, tests).  Each axis starts from the previous stage's velocity (on the slow
-manifold that is all but the root) unless its residual is larger than half
-the Coulomb level c N_ii f₁ (a breakaway or a stop), then from the Coulomb
-guess sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0 when the
-axis sticks), on the concave side of the residual, from which the iterations
+elimination of ``cranejax.plant.dynamics``).  ``NEWTON_ITERATIONS`` sweeps
+solve it (fixed: batched, no branches).  N₀₁ = 0, so the slew and trolley
+rows couple only to the hoist, and a sweep is nonlinear Gauss–Seidel–Newton in
+that order: the hoist row's scalar Newton step, then the slew and trolley
+rows' with the new hoist force (``_sweep``).  The last sweep returns the
+forces of its own linearisation, f − D δ, D = diag f'(a), and the velocities
+follow from them, a = b − c N f, so that the actuated rows of the momentum
+balance hold exactly for the returned forces (no further tanh; the neglected
+½f''δ² is below the scheme's error: closed-loop errors move by < 1 %, tests).
+Each axis starts from the previous stage's velocity (on the slow manifold
+that is all but the root) unless its residual is larger than half the Coulomb
+level c N_ii f₁ (a breakaway or a stop), then from the Coulomb guess
+sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0 when the axis
+sticks), on the concave side of the residual, from which the iterations
 approach the root without overshooting into the opposite saturated branch.
-The unactuated velocities follow from M⁻¹P (c f(a)) (``_input_response``).
+The swing velocities follow from M⁻¹P (c f) (``_swing_response``).
+Cost: XLA:CPU makes one kernel per materialised row and materialises any
+value it cannot fuse into all its consumers (a shared division or tanh, or a
+cheap value also used through one), so the rows are written to share as
+little as possible: no 3×3 solve, the swing rows from b − a instead of a
+second division by S and m_t (``benchmarks/friction_cost.py`` measures it).
 Every operation is elementwise on batch rows and differentiable by JAX as
 written (gradients match finite differences, tests).
 """
@@ -63,11 +72,16 @@ import numpy as np
 
 from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, accelerations_from_core
 
-#: Newton iterations of each friction solve (the last one with the full 3×3
-#: Jacobian).  Measured on the closed-loop test case: 3 leave some stages
-#: unconverged at dt = 1 ms (errors move by 2e-5, and the observed order of
-#: the damped case drops to 1.66, or 1.74 with a first Jacobi step from the
-#: previous stage's slope), 4 and more agree at 0.5 ms.
+#: Gauss–Seidel–Newton sweeps of each friction solve (the last one returns
+#: the forces).  Measured on the closed-loop test case: 3 leave some stages
+#: unconverged at dt = 1 ms (errors move by 3e-5, and the observed order of
+#: the damped case drops to 1.66); with 4 the errors at 1, 0.5, 0.25 ms equal
+#: those of the Jacobi–Newton solve with a final 3×3 step this replaced to 4
+#: digits.  Known weakness (of both): from a start on the saturated branch
+#: beyond a root near the knee of tanh, a step can overshoot into the opposite
+#: branch and cycle between the two; in the damped test case at 1 ms that
+#: happens in 2 of 15 000 stages during the first 20 ms (hoist velocity off by
+#: 3e-2 m/s in those stages).
 NEWTON_ITERATIONS = 4
 
 
@@ -109,25 +123,46 @@ def actuated_inverse_mass(params, q, trig):
             (-xs / S, -A / params.m_t, 1.0 / params.m_c + xs * xs / S + A * A / params.m_t))
 
 
-def _solve3(k, r):
-    """k⁻¹ r for a 3×3 ``k`` (nested tuples of rows) by its adjugate."""
-    adj = [[k[(j + 1) % 3][(i + 1) % 3] * k[(j + 2) % 3][(i + 2) % 3]
-            - k[(j + 1) % 3][(i + 2) % 3] * k[(j + 2) % 3][(i + 1) % 3] for j in range(3)] for i in range(3)]
-    det = k[0][0] * adj[0][0] + k[0][1] * adj[1][0] + k[0][2] * adj[2][0]
-    return tuple((adj[i][0] * r[0] + adj[i][1] * r[1] + adj[i][2] * r[2]) / det for i in range(3))
-
-
-def _input_response(params, q, trig, z):
-    """M(q)⁻¹ P z: the accelerations (5 rows) produced by actuated forces
-    ``z`` (3 rows: N·m, N, N) with no velocity and no gravity."""
+def _swing_response(params, q, trig, dds, ddx, fc):
+    """The swing rows (θ̈1, θ̈2) of M(q)⁻¹ P z for actuated forces z whose
+    slew and trolley accelerations are ``dds``, ``ddx`` (the first two rows of
+    M⁻¹Pz) and ``fc`` = z₂/m_c (the hoist force per cargo mass); no velocity,
+    no gravity (the block elimination of ``cranejax.plant.dynamics``)."""
     x, l = q[1], q[2]
     s1, c1, s2, c2 = trig
     A, B = s1 * c2, c1 * c2
-    dds = (z[0] - z[2] * x * s2) / (params.J + params.m_t * x * x)
-    ddx = (z[1] - z[2] * A) / params.m_t
-    f = z[2] / params.m_c
-    r = (f * A + l * s2 * dds - ddx, f * s2 - (x + l * A) * dds, -f * B)
-    return (dds, ddx) + _cargo_rows(q, trig, r)
+    r = (fc * A + l * s2 * dds - ddx, fc * s2 - (x + l * A) * dds, -fc * B)
+    return _cargo_rows(q, trig, r)[1:]
+
+
+def _nf_row(n, f, i):
+    """Row i of N f, ``n`` = (N₀₀, N₀₂, N₁₁, N₁₂, N₂₂) (N₀₁ = 0)."""
+    n00, n02, n11, n12, n22 = n
+    return (n00 * f[0] + n02 * f[2], n11 * f[1] + n12 * f[2], n02 * f[0] + n12 * f[1] + n22 * f[2])[i]
+
+
+def _residual_row(fr, n, b, c, a, f, i):
+    """Row i of G(a) = a − b + c N f."""
+    return a[i] - b[i] + c * _nf_row(n, f, i)
+
+
+def _sweep(fr, n, b, c, a, forces=False):
+    """One nonlinear Gauss–Seidel–Newton sweep: the hoist row first (its
+    scalar Newton step with the slew and trolley at their current values),
+    then the slew and trolley rows, which couple only to the hoist, with the
+    new hoist velocity.  With ``forces``, the forces the sweep's
+    linearisation gives at the new iterate, f − D δ, instead."""
+    f, d = force_and_slope(fr, a)
+    d2 = _residual_row(fr, n, b, c, a, f, 2) / (1.0 + c * n[4] * d[2])
+    a = [a[0], a[1], a[2] - d2]
+    if forces:
+        f = f[:2] + (f[2] - d[2] * d2,)
+    else:
+        f = f[:2] + (force_and_slope(fr, a)[0][2],)
+    delta = [_residual_row(fr, n, b, c, a, f, i) / (1.0 + c * n[2 * i] * d[i]) for i in range(2)]
+    if forces:
+        return [f[i] - d[i] * delta[i] for i in range(2)] + [f[2]]
+    return [a[i] - delta[i] for i in range(2)] + [a[2]]
 
 
 def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambda t: t, iterations=NEWTON_ITERATIONS):
@@ -139,8 +174,7 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
     Returns v, Φ = (v − z)/c (the friction's accelerations, 5 rows) and f(Pᵀv)
     (linearised from the last iterate as the Newton step is, so that the
     actuated rows of v = z − c M⁻¹P f hold exactly for the returned f).
-    ``barrier`` materialises each iterate (XLA:CPU would otherwise recompute
-    the chain of iterates inside every consumer)."""
+    ``barrier`` materialises N and the starting guess."""
     fr = params.friction
     n = actuated_inverse_mass(params, q, trig)
     b = z[:3]
@@ -155,27 +189,16 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
         res = jnp.abs(g - b[i] + kappa * fg)
         a.append(jnp.where(res <= 0.5 * kappa * fr.f1[i], g, coulomb))
     # materialise N's five distinct entries once (N is symmetric, N₀₁ = 0)
-    (n00, n02, n11, n12, n22), a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), a))
-    n = ((n00, 0.0, n02), (0.0, n11, n12), (n02, n12, n22))
-
-    def residual(a):
-        f, d = force_and_slope(fr, a)
-        return [a[i] - b[i] + c * (n[i][0] * f[0] + n[i][1] * f[1] + n[i][2] * f[2]) for i in range(3)], f, d
-
-    for _ in range(iterations - 1):  # Newton with the diagonal of the Jacobian (Jacobi–Newton)
-        r, _, d = residual(a)
-        a = barrier([a[i] - r[i] / (1.0 + c * n[i][i] * d[i]) for i in range(3)])
-    # a last full Newton step, with the 3×3 Jacobian I + cND
-    r, f, d = barrier(residual(a))
-    k = [[(1.0 if i == j else 0.0) + c * n[i][j] * d[j] for j in range(3)] for i in range(3)]
-    delta = _solve3(k, r)
-    a = [a[i] - delta[i] for i in range(3)]
-    # f at the new iterate linearised like the Newton step itself, f + D(−δ):
-    # then a = b − cN f holds for the returned f (to rounding), and the
-    # neglected ½f''δ² is below the step's convergence error
-    f = tuple(f[i] - d[i] * delta[i] for i in range(3))
-    resp = _input_response(params, q, trig, tuple(c * fi for fi in f))
-    v = tuple(a) + tuple(z[i] - resp[i] for i in (3, 4))
+    n, a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), a))
+    for _ in range(iterations - 1):
+        a = _sweep(fr, n, b, c, a)
+    # a last full Newton step; the velocities then follow from the force
+    f = _sweep(fr, n, b, c, a, forces=True)
+    a = [b[i] - c * _nf_row(n, f, i) for i in range(3)]
+    # the swing velocities from the same forces: M⁻¹P (c f) has the rows
+    # b − a (slew, trolley) and c f₂/m_c (hoist force per cargo mass)
+    resp = _swing_response(params, q, trig, b[0] - a[0], b[1] - a[1], c * f[2] * (1.0 / params.m_c))
+    v = tuple(a) + (z[3] - resp[0], z[4] - resp[1])
     return v, tuple((vi - zi) / c for vi, zi in zip(v, z)), f
 
 

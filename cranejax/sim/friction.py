@@ -192,7 +192,7 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
     n, a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), a))
     for _ in range(iterations - 1):
         a = _sweep(fr, n, b, c, a)
-    # a last full Newton step; the velocities then follow from the force
+    # the last sweep returns the forces; the velocities follow from them
     f = _sweep(fr, n, b, c, a, forces=True)
     a = [b[i] - c * _nf_row(n, f, i) for i in range(3)]
     # the swing velocities from the same forces: M⁻¹P (c f) has the rows

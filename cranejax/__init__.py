@@ -13,6 +13,7 @@ Public API (see README.md)::
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
     build_controller, LAWS                         a controller from options
     Scenario, scenario, stack_scenarios            what to simulate
+    scenarios_from_arrays                          a validated batch straight from arrays
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     TimeSettings                                   validated time settings
     experiments                                    the paper's presets
@@ -39,7 +40,7 @@ from .control.swing import SwingFeedbackController, EnhancedCouplingController
 from .control.scheduled import ScheduledController
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .control.build import LAWS, build_controller
-from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
+from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
 from .sim.timing import TimeSettings
 from .analysis.equilibrium import rest_point, lyapunov
@@ -54,7 +55,7 @@ __all__ = [
     "Gains", "PAPER_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
     "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
-    "Scenario", "scenario", "stack_scenarios", "index_scenarios",
+    "Scenario", "scenario", "scenarios_from_arrays", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
     "RAD_PER_DEG", "DEG_PER_RAD",
 ]

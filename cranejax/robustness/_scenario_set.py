@@ -146,7 +146,8 @@ class ScenarioSet:
 
         All rows must share ``friction``; ``noisy`` forces whether the batch
         carries a noise array (default: whether any row has noise > 0).
-        Leaves are float64 NumPy arrays; ``simulate`` casts them.
+        Built and validated by ``cranejax.scenarios_from_arrays``; leaves
+        are float64 NumPy arrays; ``simulate`` casts them.
         """
         import cranejax as cj
 
@@ -155,31 +156,23 @@ class ScenarioSet:
         fr = np.unique(c["friction"])
         if len(fr) != 1:
             raise ValueError("to_scenarios needs rows that share friction on/off (use groups())")
-        b = len(idx)
-        full = lambda v: np.full(b, float(v))
-        friction = None
-        if fr[0]:
-            p = cj.PAPER_FRICTION
-            friction = cj.Friction(f1=np.tile(np.asarray(p.f1, float), (b, 1)), f2=np.tile(np.asarray(p.f2, float), (b, 1)),
-                                   f3=np.tile(np.asarray(p.f3, float), (b, 1)))
-        defaults = cj.CraneParams()
-        plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], g=full(defaults.g), l_min=full(defaults.l_min),
-                               l_max=full(defaults.l_max), friction=friction)
-        q0 = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
-                       c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
+        friction = cj.PAPER_FRICTION if fr[0] else None
+        plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], friction=friction)
+        start = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
+                          c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
         target = np.stack([c["target_theta_s_deg"] * RAD_PER_DEG, c["target_x"], c["target_l"]], axis=-1)
         speed = c["kick_speed_deg_s"] * RAD_PER_DEG
         direction = c["kick_direction_deg"] * RAD_PER_DEG
-        zeros = np.zeros(b)
+        zeros = np.zeros(len(idx))
         kick_dq = np.stack([zeros, zeros, zeros, speed * np.cos(direction), speed * np.sin(direction)], axis=-1)
         res = resolution_vector(self.sensor_base)
         noisy = bool(np.any(c["noise"] > 0)) if noisy is None else noisy
-        return cj.Scenario(
-            plant=plant, q0=q0, dq0=np.zeros((b, 5)), target=target, kick_time=c["kick_time"].copy(), kick_dq=kick_dq,
+        return cj.scenarios_from_arrays(
+            plant=plant, start=start, target=target, kick_time=c["kick_time"], kick_dq=kick_dq,
             u_max=np.stack([c["u_max_tau_s"], c["u_max_F_x"], c["u_max_F_l"]], axis=-1),
             sensor_resolution=c["quantization"][:, None] * res[None, :],
             sensor_noise_std=(c["noise"][:, None] * res[None, :]) if noisy else None,
-            seed=self.noise_seed[idx].astype(np.int32),
+            seed=self.noise_seed[idx], batch=len(idx),
         )
 
     def scenario(self, i: int):

@@ -1,7 +1,9 @@
 """Scenarios: one closed-loop run's plant, start, target, disturbance and sensors.
 
 A ``Scenario`` is a pytree; a batch of scenarios is the same pytree with a
-leading axis on every leaf (``stack_scenarios``).  ``cranejax.simulate`` runs a
+leading axis on every leaf (``stack_scenarios`` of single scenarios, or
+``scenarios_from_arrays`` straight from arrays, validated vectorised with the
+same checks and messages as ``scenario``).  ``cranejax.simulate`` runs a
 batch in one call with ``vmap``.
 """
 
@@ -13,9 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..plant.params import CraneParams
+from ..plant.params import CraneParams, Friction
 from ..common.pytree import pytree_dataclass
-from ..common.validate import check_finite, check_nonnegative, check_open_interval, check_shape
+from ..common.validate import check, check_finite, check_nonnegative, check_open_interval, check_positive, check_shape
 
 HALF_PI = math.pi / 2
 
@@ -56,6 +58,11 @@ class Scenario:
         return tuple(np.shape(self.q0)[:-1])
 
 
+#: per-scenario shape of each array argument of ``scenario`` / ``scenarios_from_arrays``
+SHAPES = {"m_c": (), "start": (5,), "start_velocity": (5,), "target": (3,), "kick_time": (), "kick_dq": (5,),
+          "u_max": (3,), "sensor_resolution": (5,), "sensor_noise_std": (5,), "seed": ()}
+
+
 def scenario(
     *,
     plant: CraneParams | None = None,
@@ -80,41 +87,124 @@ def scenario(
     plant = CraneParams() if plant is None else plant
     if m_c is not None:
         plant = plant.replace(m_c=m_c)
+    return _validated(plant, start, start_velocity, target, float(kick_time), kick_dq, u_max, sensor_resolution,
+                      sensor_noise_std, seed, batched=False)
+
+
+def scenarios_from_arrays(
+    *,
+    plant: CraneParams | None = None,
+    m_c=None,
+    start=(0.0, 0.0, 0.3, 0.0, 0.0),
+    start_velocity=(0.0,) * 5,
+    target=(math.pi / 4, 0.5, 0.5),
+    kick_time=math.inf,
+    kick_dq=(0.0,) * 5,
+    u_max=(math.inf,) * 3,
+    sensor_resolution=(0.0,) * 5,
+    sensor_noise_std=None,
+    seed=0,
+    batch: int | None = None,
+) -> Scenario:
+    """A batch of B scenarios built from arrays and validated in one
+    vectorised pass: what ``stack_scenarios([scenario(...), ...])`` gives,
+    at array speed (10⁶ scenarios in well under 2 s).
+
+    Every argument is either one scenario's value (shape as in ``scenario``:
+    ``m_c``, ``kick_time``, ``seed`` scalars; ``start`` (5,), ``target`` (3,)
+    ...; shared by all scenarios) or an array with a leading axis B
+    (``m_c`` (B,), ``start`` (B, 5), ``target`` (B, 3), ...).  ``plant``'s
+    leaves may be scalars or (B,) (friction (B, 3)).  ``batch`` gives B when
+    no argument has the leading axis (default 1).  Units as in ``scenario``.
+
+    Raises ValueError with ``scenario``'s message for the first bad scenario,
+    plus `` (scenario i)``, e.g. ``start cable length l(0) must lie in the
+    open interval (0.01, 1.0) m, got 1.2 (scenario 7)``.  Leaves are
+    float64 NumPy arrays (``seed`` int32) with the leading axis B.
+    """
+    if batch is not None and not (isinstance(batch, (int, np.integer)) and batch >= 1):
+        raise ValueError(f"batch must be an integer >= 1, got {batch!r}")
+    plant = CraneParams() if plant is None else plant
+    given = dict(m_c=m_c, start=start, start_velocity=start_velocity, target=target, kick_time=kick_time,
+                 kick_dq=kick_dq, u_max=u_max, sensor_resolution=sensor_resolution,
+                 sensor_noise_std=sensor_noise_std, seed=seed)
+    arrays = {k: np.asarray(v, dtype=np.int32 if k == "seed" else float) for k, v in given.items() if v is not None}
+    leaves = {f"plant.{n}": np.asarray(v, dtype=float) for n, v in _plant_leaves(plant).items()}
+    sizes = {}
+    for k, a in {**arrays, **leaves}.items():
+        base = SHAPES.get(k, (3,) if k.startswith("plant.friction") else ())
+        if a.ndim == len(base) + 1:
+            sizes.setdefault(a.shape[0], k)
+        elif a.shape != base:
+            raise ValueError(f"{k} must have shape {base} or (B,) + {base}, got shape {a.shape}")
+    if len(sizes) > 1:
+        (b1, k1), (b2, k2) = list(sizes.items())[:2]
+        raise ValueError(f"batch sizes differ: {k1} has {b1} scenarios, {k2} has {b2}")
+    n = next(iter(sizes), batch or 1)
+    if batch is not None and n != batch:
+        raise ValueError(f"batch = {batch}, but {sizes[n]} has {n} scenarios")
+
+    def full(a, base):
+        return a if a.ndim == len(base) + 1 else np.ascontiguousarray(np.broadcast_to(a, (n,) + base))
+
+    arrays = {k: full(a, SHAPES[k]) for k, a in arrays.items()}
+    if "m_c" in arrays:  # the one plant leaf not checked yet (a CraneParams is valid by construction)
+        check_positive("CraneParams.m_c", arrays["m_c"], "kg", batched=True)
+        leaves["plant.m_c"] = arrays.pop("m_c")
+    fr = {k.rsplit(".", 1)[1]: full(a, (3,)) for k, a in leaves.items() if k.startswith("plant.friction")}
+    plant = CraneParams(**{k[6:]: full(a, ()) for k, a in leaves.items() if not k.startswith("plant.friction")},
+                        friction=Friction(**fr) if fr else None)
+    return _validated(plant, arrays["start"], arrays["start_velocity"], arrays["target"], arrays["kick_time"],
+                      arrays["kick_dq"], arrays["u_max"], arrays["sensor_resolution"], arrays.get("sensor_noise_std"),
+                      arrays["seed"], batched=True)
+
+
+def _plant_leaves(plant: CraneParams) -> dict:
+    out = {n: getattr(plant, n) for n in ("m_c", "m_t", "J", "g", "l_min", "l_max")}
+    if plant.friction is not None:
+        out.update({f"friction.{n}": getattr(plant.friction, n) for n in ("f1", "f2", "f3")})
+    return out
+
+
+def _validated(plant, start, start_velocity, target, kick_time, kick_dq, u_max, sensor_resolution, sensor_noise_std,
+               seed, batched: bool) -> Scenario:
+    """The one set of scenario checks (``scenario``: one scenario;
+    ``scenarios_from_arrays``: a batch, ``batched``), then the Scenario."""
+    b = batched
     q0 = np.asarray(start, dtype=float)
     dq0 = np.asarray(start_velocity, dtype=float)
     tgt = np.asarray(target, dtype=float)
     check_shape("start", q0, (5,))
     check_shape("start_velocity", dq0, (5,))
     check_shape("target", tgt, (3,))
-    check_finite("start", q0)
-    check_finite("start_velocity", dq0)
-    check_finite("target", tgt)
-    check_open_interval("start cable length l(0)", q0[2], plant.l_min, plant.l_max, "m")
-    check_open_interval("target cable length l_d", tgt[2], plant.l_min, plant.l_max, "m")
-    check_open_interval("start swing angles (θ1, θ2)", q0[3:], -HALF_PI, HALF_PI, "rad")
+    check_finite("start", q0, b)
+    check_finite("start_velocity", dq0, b)
+    check_finite("target", tgt, b)
+    check_open_interval("start cable length l(0)", q0[..., 2], plant.l_min, plant.l_max, "m", b)
+    check_open_interval("target cable length l_d", tgt[..., 2], plant.l_min, plant.l_max, "m", b)
+    check_open_interval("start swing angles (θ1, θ2)", q0[..., 3:], -HALF_PI, HALF_PI, "rad", b)
     kick_dq = np.asarray(kick_dq, dtype=float)
     check_shape("kick_dq", kick_dq, (5,))
-    check_finite("kick_dq", kick_dq)
-    if math.isnan(kick_time):
-        raise ValueError("kick_time must be a time in s or inf, got nan")
+    check_finite("kick_dq", kick_dq, b)
+    kick_time = np.asarray(kick_time, dtype=float)
+    check(~np.isnan(kick_time), lambda t: f"kick_time must be a time in s or inf, got {t}", kick_time, batched=b)
     u_max = np.asarray(u_max, dtype=float)
     check_shape("u_max", u_max, (3,))
-    if np.any(np.isnan(u_max)) or np.any(u_max <= 0):
-        raise ValueError(f"u_max must be > 0 (allowed range (0, inf]), got {u_max.tolist()}")
+    check(u_max > 0, lambda u: f"u_max must be > 0 (allowed range (0, inf]), got {u.tolist()}", u_max, batched=b)
     res = np.asarray(sensor_resolution, dtype=float)
     check_shape("sensor_resolution", res, (5,))
-    check_nonnegative("sensor_resolution", res)
+    check_nonnegative("sensor_resolution", res, batched=b)
     if sensor_noise_std is not None:
         sensor_noise_std = np.asarray(sensor_noise_std, dtype=float)
         check_shape("sensor_noise_std", sensor_noise_std, (5,))
-        check_nonnegative("sensor_noise_std", sensor_noise_std)
+        check_nonnegative("sensor_noise_std", sensor_noise_std, batched=b)
     # NumPy float64 leaves: exact under --x64, cast to the run's dtype by simulate
     return Scenario(
         plant=plant,
         q0=q0,
         dq0=dq0,
         target=tgt,
-        kick_time=np.asarray(float(kick_time)),
+        kick_time=kick_time,
         kick_dq=kick_dq,
         u_max=u_max,
         sensor_resolution=res,

@@ -46,6 +46,9 @@ def add_parser(sub) -> None:
                    help="continue the run in --out from its last checkpoint (the config, if given, must match; "
                         "only run.iterations and run.progress may change)")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    from cranejax.cli import scale
+
+    scale.add_args(p)
     p.set_defaults(func=run, resume_hint=resume_hint)
 
 

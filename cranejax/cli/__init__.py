@@ -99,6 +99,10 @@ def main(argv=None) -> int:
     args = None
     try:
         args = build_parser().parse_args(argv)
+        if hasattr(args, "devices"):  # the command runs bigger (cranejax.cli.scale): set up before JAX starts
+            from . import scale
+
+            scale.setup(args)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:  # also while starting up (args still None)
         hint = getattr(args, "resume_hint", None)

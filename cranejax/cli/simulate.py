@@ -69,6 +69,9 @@ def add_parser(sub) -> None:
     p.add_argument("--x64", action="store_true", help="float64 arithmetic (default float32)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder (default out/simulate)")
+    from . import scale
+
+    scale.add_args(p, processes=False)
     p.set_defaults(func=run)
 
 

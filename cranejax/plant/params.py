@@ -6,6 +6,7 @@ m_t = 8 kg, J = 6.8 kg·m², g = 9.8 m/s², m_c = 1 kg, l_m = 0.01 m, l_M = 1 m.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -88,6 +89,7 @@ class CraneParams:
         check_positive("CraneParams.g", self.g, "m/s²")
         check_positive("CraneParams.l_min", self.l_min, "m")
         check_finite("CraneParams.l_max", self.l_max)
-        check_positive("CraneParams.l_max - l_min", jnp.asarray(self.l_max) - jnp.asarray(self.l_min), "m")
+        if not any(isinstance(v, jax.core.Tracer) for v in (self.l_max, self.l_min)):  # NumPy: JAX need not start
+            check_positive("CraneParams.l_max - l_min", np.asarray(self.l_max, float) - np.asarray(self.l_min, float), "m")
         if self.friction is not None and not isinstance(self.friction, Friction):
             raise TypeError(f"CraneParams.friction must be a Friction or None, got {type(self.friction).__name__}")

@@ -21,6 +21,17 @@ batch file is written only once its batch is finished, with a rename, so a
 run killed at any moment leaves only complete batch files; ``resume=True``
 skips them and runs the rest, then rebuilds the CSV, summary and figures from
 all batch files — the same bytes an uninterrupted run writes.
+
+Several processes (``jax.distributed``, ``cranejax.common.devices``) share
+one study folder (a shared filesystem): process 0 prepares it (or checks it
+on ``--resume``) while the others wait, then every process takes unfinished
+batches one at a time by creating ``DIR/batches/CTRL/gG-bBBBBB.claim``
+exclusively (process p starts its search p/N of the way down the list, so
+that each mostly compiles its own groups), and process 0, its own work done,
+waits for every batch file (bounded: it gives up after ``wait_bound`` seconds
+without a new one) and assembles the results.  A killed process leaves
+complete batch files and a stale claim; ``--resume`` (all processes
+relaunched) clears the claims and runs what is missing.
 """
 
 from __future__ import annotations
@@ -30,6 +41,7 @@ import io
 import math
 import os
 import sys
+import time
 
 import numpy as np
 
@@ -163,6 +175,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
             raise StudyError(f"--batch-size {batch_size_override}: the interrupted run used {old['batch_size']}; "
                              "drop --batch-size to resume")
         sset = ScenarioSet.load(os.path.join(out, "scenarios.npz"))
+        clear_claims(out)  # an interrupted multi-process run's; the processes claim anew
         if config_text is not None:  # [criteria], [figures], [run] may have changed
             atomic_write_bytes(os.path.join(out, "config.toml"), config_text.encode())
         return sset, int(old["batch_size"]), True
@@ -186,7 +199,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
 
 def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: int | None = None,
               progress: bool = True, figures: bool = True, config_text: str | None = None,
-              stop_after: int | None = None) -> dict:
+              stop_after: int | None = None) -> dict | None:
     """Run a study; write batch files, metrics.csv, summary.json and figures.
 
     Args:
@@ -195,36 +208,48 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
         continued with ``resume=True`` (and only if its fingerprint matches).
       batch_size: scenarios per ``simulate`` call (default: ``run.batch_size``,
         "auto" = from ``run.max_memory_mb``).
-      progress: show a tqdm progress bar on stderr.
+      progress: show a tqdm progress bar on stderr (process 0 only).
       figures: write the PNG figures.
       config_text: the TOML text to copy to ``out/config.toml``.
       stop_after: run at most this many new batches, then return None
         without assembling (for tests and notebooks).
     Returns the summary dict as ``out/summary.json`` holds it (read back with
-    ``cranejax.common.jsonio``: null for not available, inf for "inf").
+    ``cranejax.common.jsonio``: null for not available, inf for "inf"); on
+    the processes other than 0 of a multi-process run, None once their share
+    is done (process 0 assembles; see the module docstring).
     """
-    if cfg.dtype == "float64":
-        import jax
+    import jax
 
+    from ..common.devices import agree
+
+    if cfg.dtype == "float64":
         if not jax.config.jax_enable_x64:
             raise ConfigError('simulation.dtype: float64 needs jax.config.update("jax_enable_x64", True) first')
-    sset, bs, resumed = _prepare_dir(cfg, out, resume, config_text, batch_size)
+    proc, nproc = jax.process_index(), jax.process_count()
+    if proc == 0:
+        sset, bs, resumed = agree(lambda: _prepare_dir(cfg, out, resume, config_text, batch_size), "study setup")
+    else:  # process 0 prepared or checked the folder: read what it holds
+        agree(lambda: None, "study setup")
+        sset, bs, resumed = ScenarioSet.load(os.path.join(out, "scenarios.npz")), \
+            int(jsonio.load(os.path.join(out, "plan.json"))["batch_size"]), True
     jobs = plan(cfg, sset, bs)
     env_t = envelope_times(cfg)
     todo = [j for j in jobs if _load_batch(os.path.join(out, j["file"])) is None]
     done_n = sum(len(j["rows"]) for j in jobs) - sum(len(j["rows"]) for j in todo)
     from tqdm import tqdm
 
-    bar = tqdm(total=sum(len(j["rows"]) for j in jobs), initial=done_n, unit="run", disable=not progress,
+    bar = tqdm(total=sum(len(j["rows"]) for j in jobs), initial=done_n, unit="run", disable=not progress or proc > 0,
                desc=cfg.name, file=sys.stderr, dynamic_ncols=True)
-    if resumed and progress:
+    if resumed and progress and proc == 0:
         bar.write(f"resuming {out}: {len(jobs) - len(todo)} of {len(jobs)} batches already done")
     cache = {}
     ran = 0
+    slowest = 0.0
     try:
-        for job in todo:
+        for job in _my_jobs(out, todo, proc, nproc):
             if stop_after is not None and ran >= stop_after:
                 return None
+            t0 = time.perf_counter()
             spec = cfg.controllers[job["controller"]]
             # the LQR ignores friction (and its design takes seconds): build it once
             ckey = (job["controller"], job["key"].friction if spec.type == "proposed" else None)
@@ -232,14 +257,77 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
                 cache[ckey] = build_controller(cfg.controllers[job["controller"]], cfg, job["key"].friction)
             bar.set_postfix_str(f"{job['controller']} {job['key'].label()}")
             res = _simulate_batch(cfg, sset, job, cache[ckey], env_t)
-            path = os.path.join(out, job["file"])
-            os.makedirs(os.path.dirname(path), exist_ok=True)
-            _save_npz(path, res)
+            _save_npz(os.path.join(out, job["file"]), res)
             ran += 1
+            slowest = max(slowest, time.perf_counter() - t0)
             bar.update(len(job["rows"]))
+        if nproc > 1:
+            if proc > 0:
+                return None
+            _wait_for_batches(out, jobs, bar, wait_bound(slowest))
+            clear_claims(out)
     finally:
         bar.close()
     return assemble(cfg, out, sset, jobs, figures=figures)
+
+
+CLAIM = ".claim"
+
+
+def _my_jobs(out, todo, proc, nproc):
+    """The batches this process runs, in order: all of ``todo`` for one
+    process; else the ones it claims (creating ``<batch file>.claim``
+    exclusively, skipping finished batches), its search starting
+    ``proc/nproc`` of the way down ``todo``."""
+    for job in todo:
+        os.makedirs(os.path.dirname(os.path.join(out, job["file"])), exist_ok=True)
+    if nproc == 1:
+        yield from todo
+        return
+    start = len(todo) * proc // nproc
+    for job in todo[start:] + todo[:start]:
+        path = os.path.join(out, job["file"])
+        if os.path.exists(path):
+            continue
+        try:
+            os.close(os.open(path + CLAIM, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            continue
+        yield job
+
+
+def clear_claims(out) -> None:
+    """Remove the claims of an earlier (interrupted) multi-process run."""
+    for root, _, files in os.walk(os.path.join(out, "batches")):
+        for f in files:
+            if f.endswith(CLAIM):
+                os.remove(os.path.join(root, f))
+
+
+def wait_bound(slowest_s: float) -> float:
+    """Seconds process 0 waits without a new batch file from the others
+    before it gives up: 120 s plus 5 × its own slowest batch (compile
+    included)."""
+    return 120.0 + 5.0 * slowest_s
+
+
+def _wait_for_batches(out, jobs, bar, bound_s: float, poll_s: float = 0.2) -> None:
+    """Wait until every batch file exists; StudyError after ``bound_s``
+    seconds in which none appeared."""
+    missing = [j for j in jobs if not os.path.exists(os.path.join(out, j["file"]))]
+    last = time.monotonic()
+    while missing:
+        still = [j for j in missing if not os.path.exists(os.path.join(out, j["file"]))]
+        if len(still) < len(missing):
+            bar.update(sum(len(j["rows"]) for j in missing) - sum(len(j["rows"]) for j in still))
+            last = time.monotonic()
+        missing = still
+        if missing and time.monotonic() - last > bound_s:
+            raise StudyError(f"{out}: no batch finished in {bound_s:.0f} s; {len(missing)} of {len(jobs)} missing "
+                             f"(e.g. {missing[0]['file']}): another process stopped? Run all processes again with "
+                             "--resume")
+        if missing:
+            time.sleep(poll_s)
 
 
 def load_results(cfg: StudyConfig, out: str, sset: ScenarioSet | None = None) -> dict:

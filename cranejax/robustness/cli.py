@@ -70,6 +70,9 @@ def add_parser(sub) -> None:
                    "metrics.csv) and the equivalent single 'cranejax simulate' command per controller, and exit")
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from ..cli import scale
+
+    scale.add_args(p)
     p.set_defaults(func=run, resume_hint=resume_hint)
 
 
@@ -259,6 +262,11 @@ def run(args) -> int:
                             figures=not args.no_figures, config_text=text)
     except (ConfigError, StudyError) as exc:
         raise _usage(str(exc)) from None
+    if summary is None:  # a process other than 0 of a multi-process run: its batches are written
+        import jax
+
+        print(f"process {jax.process_index()} of {jax.process_count()}: batches done; process 0 writes the results")
+        return 0
     for name, r in summary["results"].items():
         print(f"{name}: success {r['n_success']}/{r['n']} ({100 * r['success_rate']:.1f} %), "
               f"failed {r['n_failed']}, non-finite {r['n_nonfinite']}")

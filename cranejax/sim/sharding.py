@@ -23,12 +23,21 @@ for kernels this small costs about as much as it gains (measured: the same
 512-scenario plant loop ran 2× faster pinned to one core with ``taskset``).
 Either way one program keeps about one core busy.  With
 ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` JAX exposes N CPU
-devices, each of which runs its shard's program on its own thread.  On one
-GPU (one device) nothing changes; across hosts (``jax.distributed``) the mesh
-spans ``jax.devices()``, i.e. all processes' devices.
+devices, each of which runs its shard's program on its own thread
+(``cranejax.use_all_cores()`` and the command line set that count from the
+usable cores, ``cranejax.common.devices``).  On one GPU (one device) nothing
+changes.
+
+Processes (``jax.distributed``): a ``simulate`` call splits its batch over
+this process's own devices (``jax.local_devices()``): each process of a
+robustness study runs its own batches.  Inside ``across_processes()`` it
+splits over every process's devices (``jax.devices()``), the global mesh of
+data-parallel tuning, whose inputs are then global arrays.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import jax
 import jax.numpy as jnp
@@ -40,11 +49,39 @@ AXIS = "batch"
 MIN_PER_DEVICE = 32
 
 
+_GLOBAL = []  # non-empty inside across_processes()
+
+
+@contextlib.contextmanager
+def across_processes():
+    """Inside this context (at trace time), a batched ``simulate`` splits its
+    batch over ``jax.devices()``, every process's devices, whatever the batch
+    size (padded up to a multiple of the device count); its inputs must be
+    global arrays (``jax.make_array_from_callback``).  Outside: this
+    process's devices only."""
+    _GLOBAL.append(True)
+    try:
+        yield
+    finally:
+        _GLOBAL.pop()
+
+
+def _mesh_devices(n_shards: int = 0) -> list:
+    """The devices a batch is split over: this process's, or every
+    process's inside ``across_processes`` (or when ``n_shards`` exceeds the
+    local count, as only a global split can)."""
+    local = jax.local_devices()
+    return jax.devices() if _GLOBAL or n_shards > len(local) else local
+
+
 def shard_count(batch: int, devices=None) -> int:
     """How many devices a batch of ``batch`` scenarios is split over: all of
-    ``jax.devices()`` (or ``devices``) when there are several and every shard
-    gets at least ``MIN_PER_DEVICE`` scenarios, else 1."""
-    n = len(jax.devices() if devices is None else devices)
+    this process's devices (or ``devices``) when there are several and every
+    shard gets at least ``MIN_PER_DEVICE`` scenarios, else 1; inside
+    ``across_processes``, every process's devices."""
+    if _GLOBAL and devices is None:
+        return jax.device_count()
+    n = len(_mesh_devices() if devices is None else devices)
     if n <= 1 or batch < n * MIN_PER_DEVICE:
         return 1
     return n
@@ -94,7 +131,7 @@ def shard_batch(fn, n_shards: int, batch: int):
     shard.  Returns a function of the same signature."""
     if n_shards <= 1:
         return fn
-    mesh = Mesh(jax.devices()[:n_shards], (AXIS,))
+    mesh = Mesh(_mesh_devices(n_shards)[:n_shards], (AXIS,))
     pad = (-batch) % n_shards
 
     def per_device(copies, batched):

@@ -1,0 +1,168 @@
+"""Scale-out set-up: every local core as a JAX CPU device, and several
+processes (one machine or many) joined by ``jax.distributed``.
+
+XLA:CPU runs one program on about one core (``cranejax.sim.sharding``), so a
+batch only uses the machine when JAX exposes several CPU devices and the
+batch is split over them.  Both settings must be made **before JAX starts
+its backend** (the first array, ``jax.devices()``, a jitted call): the
+command line does it first thing; from Python or a notebook call
+``cranejax.use_all_cores()`` right after ``import cranejax``.  Called too
+late it changes nothing and warns (``RuntimeWarning``), naming the device
+count in force.
+
+Processes: ``start_processes(coordinator, num_processes, process_id)`` calls
+``jax.distributed.initialize`` (CPU collectives through gloo, so that
+tuning's gradient can be reduced across processes); with no arguments it
+does so only under a launcher that JAX detects by itself (SLURM's ``srun``
+or Open MPI's ``mpirun`` with more than one task).  The processes of one
+machine share its cores: each takes ``usable_cores() // processes on this
+machine`` devices, known for a coordinator on the loopback address (all
+processes local) and from SLURM's per-node task count.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+import re
+import socket
+import warnings
+
+FLAG = "--xla_force_host_platform_device_count"
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity; ``os.cpu_count()``
+    where the platform has no affinity)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def flag_count() -> int | None:
+    """The device count the user's ``XLA_FLAGS`` sets, or None."""
+    m = re.search(FLAG + r"=(\d+)", os.environ.get("XLA_FLAGS", ""))
+    return int(m.group(1)) if m else None
+
+
+def backend_started() -> bool:
+    """Whether JAX has started its backends (device settings are then fixed)."""
+    from jax._src import xla_bridge
+
+    return xla_bridge.backends_are_initialized()
+
+
+def use_all_cores(n: int | None = None, *, processes_here: int = 1) -> int:
+    """Expose ``n`` JAX CPU devices (default: ``usable_cores() //
+    processes_here``, unless ``XLA_FLAGS`` already sets
+    ``--xla_force_host_platform_device_count``, which is then kept).
+    Returns the device count that will be in force.
+
+    Must run before JAX starts its backend.  Afterwards it changes nothing:
+    it warns (``RuntimeWarning``) when the devices in force differ from the
+    request, and returns their count.  Results equal one device's to float32
+    rounding (README, "Running bigger")."""
+    import jax
+
+    if n is not None and (not isinstance(n, int) or n < 1):
+        raise ValueError(f"device count must be an integer >= 1, got {n!r}")
+    want = n if n is not None else flag_count() or max(1, usable_cores() // max(1, processes_here))
+    if backend_started():
+        have = jax.local_device_count("cpu") if jax.default_backend() == "cpu" else jax.local_device_count()
+        if have != want and jax.default_backend() == "cpu":
+            warnings.warn(f"cranejax.use_all_cores: JAX has already started with {have} CPU device(s); call it "
+                          "right after 'import cranejax', before any JAX work (the first array or jax.devices())",
+                          RuntimeWarning, stacklevel=2)
+        return have
+    if n is not None or flag_count() is None:
+        jax.config.update("jax_num_cpu_devices", want)
+    return want
+
+
+# ---------------------------------------------------------------- processes
+def _loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(socket.gethostbyname(host)).is_loopback
+    except (OSError, ValueError):
+        return False
+
+
+def cluster_processes() -> int:
+    """Tasks of the launcher JAX auto-detects (SLURM, Open MPI), 1 outside one."""
+    for var in ("SLURM_NTASKS", "OMPI_COMM_WORLD_SIZE"):
+        if os.environ.get(var, "").isdigit() and (var != "SLURM_NTASKS" or "SLURM_JOB_ID" in os.environ):
+            return int(os.environ[var])
+    return 1
+
+
+def _processes_here(coordinator: str | None, num_processes: int) -> int:
+    if coordinator is not None:
+        return num_processes if _loopback(coordinator.rsplit(":", 1)[0]) else 1
+    if os.environ.get("SLURM_CPUS_PER_TASK"):  # SLURM bound each task to its own cores already
+        return 1
+    if os.environ.get("OMPI_COMM_WORLD_LOCAL_SIZE", "").isdigit():
+        return int(os.environ["OMPI_COMM_WORLD_LOCAL_SIZE"])
+    nodes = os.environ.get("SLURM_JOB_NUM_NODES") or os.environ.get("SLURM_NNODES") or "1"
+    return -(-num_processes // max(1, int(nodes))) if nodes.isdigit() else 1
+
+
+def start_processes(coordinator: str | None = None, num_processes: int | None = None,
+                    process_id: int | None = None, *, devices: int | None = None,
+                    timeout_s: int = 120) -> tuple[int, int]:
+    """Join this process to a multi-process run and set its CPU devices;
+    returns (process index, process count).
+
+    coordinator ("HOST:PORT" of process 0), num_processes, process_id: all
+    three, or none under a launcher JAX detects (``srun``, ``mpirun``); with
+    none outside a launcher this is a one-process run (no
+    ``jax.distributed``).  devices: CPU devices of this process (default:
+    its share of this machine's cores, see ``use_all_cores``).  Waits at
+    most ``timeout_s`` for all processes to join.  Must run before JAX
+    starts its backend."""
+    import jax
+
+    given = [v is not None for v in (coordinator, num_processes, process_id)]
+    if any(given) and not all(given):
+        raise ValueError("--coordinator, --num-processes and --process-id go together (or none of them, "
+                         "under srun/mpirun)")
+    n = num_processes if all(given) else cluster_processes()
+    if n > 1 and backend_started():
+        raise RuntimeError("start_processes must run before JAX starts its backend (the first JAX operation)")
+    use_all_cores(devices, processes_here=_processes_here(coordinator, n) if n > 1 else 1)
+    if n <= 1:
+        return 0, 1
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=timeout_s,
+                               shutdown_timeout_seconds=3600)
+    return jax.process_index(), jax.process_count()
+
+
+class ProcessError(ValueError):
+    """Another process of a multi-process run stopped (its own error says why)."""
+
+
+def agree(fn, what: str = "setup"):
+    """``fn()`` on every process of a multi-process run, then a collective
+    check that it succeeded everywhere: the local exception is re-raised,
+    and a process whose own ``fn`` succeeded raises ``ProcessError`` naming
+    the first process that failed (so that no process goes on alone into a
+    collective that would never complete).  One process: just ``fn()``."""
+    import jax
+
+    if jax.process_count() == 1:
+        return fn()
+    import numpy as np
+    from jax.experimental import multihost_utils
+
+    try:
+        out, err = fn(), None
+    except Exception as exc:  # noqa: BLE001 - re-raised below, on this process
+        out, err = None, exc
+    failed = np.asarray(multihost_utils.process_allgather(np.int32(err is not None))).ravel()
+    if err is not None:
+        raise err
+    if failed.any():
+        raise ProcessError(f"process {int(np.argmax(failed))} of {len(failed)} failed in its {what} "
+                           "(see its error); stopping")
+    return out

@@ -16,6 +16,7 @@ Public API (see README.md)::
     scenarios_from_arrays                          a validated batch straight from arrays
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     TimeSettings                                   validated time settings
+    use_all_cores                                  every usable core as a JAX CPU device (call first)
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
     RAD_PER_DEG, DEG_PER_RAD                       degree/radian factors (cranejax.common.units)
@@ -43,6 +44,7 @@ from .control.build import LAWS, build_controller
 from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
 from .sim.timing import TimeSettings
+from .common.devices import use_all_cores
 from .analysis.equilibrium import rest_point, lyapunov
 from .analysis import metrics
 from . import experiments
@@ -57,5 +59,5 @@ __all__ = [
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "Scenario", "scenario", "scenarios_from_arrays", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
-    "RAD_PER_DEG", "DEG_PER_RAD",
+    "RAD_PER_DEG", "DEG_PER_RAD", "use_all_cores",
 ]

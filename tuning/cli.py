@@ -59,6 +59,12 @@ def resume_hint(args) -> str | None:
     return None
 
 
+def tuner_process() -> str:
+    import jax
+
+    return f"{jax.process_index()} of {jax.process_count()}"
+
+
 def _usage(msg):
     from cranejax.cli import UsageError
 
@@ -87,19 +93,31 @@ def run(args, on_iteration=None) -> int:
     """``cranejax tune`` for parsed ``args``; ``on_iteration``: passed to ``Tuner``."""
     check_out_dir(args.out)
     cfg, text = load_run_config(args)
+    from cranejax.common.devices import agree
+
+    from . import distributed
     from .optimize import RunDirError, Tuner
 
+    out = distributed.process_out(args.out, args.resume)  # processes other than 0 write a scratch copy
     try:
-        tuner = Tuner(cfg, args.out, config_text=text, resume=args.resume,
-                      progress=False if args.no_progress else None, on_iteration=on_iteration)
+        tuner = agree(lambda: Tuner(cfg, out, config_text=text, resume=args.resume,
+                                    progress=False if args.no_progress or out != args.out else None,
+                                    on_iteration=on_iteration), "tuning setup")
     except (RunDirError, ValueError) as exc:
+        distributed.release(args.out, out)
         raise _usage(str(exc)) from None
     except (KeyError, TypeError) as exc:
         if text is not None:  # from a checked --config: a bug
             raise
         raise _usage(f"--resume: {os.path.join(args.out, 'config.json')} is not a run config of this version "
                      f"({type(exc).__name__}: {exc}); give --config") from None
-    result = tuner.run()  # Ctrl-C: cranejax.cli.main prints resume_hint(args), exit 130
+    try:
+        result = tuner.run()  # Ctrl-C: cranejax.cli.main prints resume_hint(args), exit 130
+    finally:
+        distributed.release(args.out, out)
+    if out != args.out:
+        print(f"process {tuner_process()}: done; process 0 writes the results")
+        return 0
     best = result["best_cost"]
     print(f"best cost {best:.6g} at iteration {result['best_iteration']} (final {result['final_cost']}); "
           f"{result['skipped']} skipped step(s)" if best is not None else "no finite cost was reached")

@@ -58,6 +58,7 @@ from cranejax.common import jsonio
 from cranejax.common.io import atomic_write_bytes, existing, make_out_dir
 
 from . import config as cfgmod
+from . import distributed
 
 class RunDirError(ValueError):
     """The output folder does not fit the request (exists without --resume, etc.)."""
@@ -238,7 +239,8 @@ class Tuner:
                 terms = {k: jnp.mean(v) for k, v in aux["terms"].items()}
                 return J, {"terms": terms, "n_failed": jnp.sum(aux["failed"])}
 
-            self._vg_cache[key] = jax.jit(jax.value_and_grad(f, has_aux=True))
+            vg = jax.jit(jax.value_and_grad(f, has_aux=True))
+            self._vg_cache[key] = distributed.data_parallel(vg)  # multi-process: over all devices
         return self._vg_cache[key]
 
     def batch(self, iteration: int):

@@ -290,9 +290,11 @@ def _my_jobs(out, todo, proc, nproc):
         if os.path.exists(path):
             continue
         try:
-            os.close(os.open(path + CLAIM, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+            fd = os.open(path + CLAIM, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
         except FileExistsError:
             continue
+        with os.fdopen(fd, "w") as fh:  # who runs it, for the curious
+            fh.write(f"process {proc} of {nproc}, pid {os.getpid()}\n")
         yield job
 
 

@@ -1,0 +1,291 @@
+"""Running bigger: the CPU device count from the usable cores, and studies and
+tuning runs split over 2 local processes (``jax.distributed``, coordinator on
+127.0.0.1) that equal one process; a killed process, relaunched with
+``--resume``, loses no finished batch.
+
+Every subprocess wait is bounded; stragglers are killed by their own pids."""
+
+from __future__ import annotations
+
+import glob
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import textwrap
+import time
+
+import numpy as np
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+TIMEOUT = 600  # s, for any one subprocess
+
+STUDY = """
+[study]
+name = "two"
+seed = 11
+samples_per_cell = 4
+
+[simulation]
+duration = 1.0
+
+[run]
+batch_size = 4
+
+[controllers.lqr]
+type = "lqr"
+
+[controllers.damped]
+type = "proposed"
+gains = "{gains}"
+
+[factors]
+m_c = { grid = [0.7, 1.4] }
+start_theta1_deg = { uniform = [-8.0, 8.0] }
+control_period = { grid = [0.005, 0.01] }
+"""  # 16 scenarios × 2 controllers in 8 batches of 4
+
+TUNE = """
+[run]
+seed = 3
+iterations = {iterations}
+progress = false
+[scenarios]
+batch_size = 8
+[simulation]
+duration = 0.5
+record_every = 0.05
+[gains]
+frozen = ["kl"]
+[cost]
+settle_time = 0.3
+[optimizer]
+learning_rate = 0.05
+schedule = "constant"
+clip_norm = 1.0
+"""
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("jax_cache")  # shared by every process of the module
+    e = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
+             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
+    e.pop("XLA_FLAGS", None)
+    return e
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def cranejax(*args):
+    return [sys.executable, "-m", "cranejax", *args]
+
+
+def run_processes(args, env, n=2, timeout=TIMEOUT, on_start=None):
+    """``cranejax ARGS`` as ``n`` processes joined on 127.0.0.1; returns their
+    (returncode, stderr) once all ended, killing every one still alive at
+    the deadline (or whatever ``on_start(procs)`` leaves running)."""
+    port = free_port()
+    procs = [subprocess.Popen(cranejax(*args, "--coordinator", f"127.0.0.1:{port}", "--num-processes", str(n),
+                                       "--process-id", str(i)), env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True) for i in range(n)]
+    try:
+        if on_start is not None:
+            on_start(procs)
+        deadline = time.time() + timeout
+        errs = []
+        for p in procs:
+            _, err = p.communicate(timeout=max(1.0, deadline - time.time()))
+            errs.append(err)
+        return [(p.returncode, e) for p, e in zip(procs, errs)]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.kill(p.pid, signal.SIGKILL)
+                p.wait(timeout=30)
+
+
+def run_one(args, env, timeout=TIMEOUT):
+    r = subprocess.run(cranejax(*args), env=env, capture_output=True, text=True, timeout=timeout)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return r
+
+
+# ----------------------------------------------------------------- devices
+DEVICES = textwrap.dedent("""
+    import sys, warnings
+    import cranejax
+    from cranejax.common import devices
+    n = cranejax.use_all_cores(*(int(a) for a in sys.argv[1:]))
+    import jax
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        again = cranejax.use_all_cores(len(jax.devices()) + 1)  # too late: warns, changes nothing
+    print(n, len(jax.devices()), again, devices.usable_cores(), len(w), w[0].category.__name__ if w else "")
+""")
+
+
+def devices_in_subprocess(env, *args, xla_flags=None):
+    e = dict(env)
+    if xla_flags is not None:
+        e["XLA_FLAGS"] = xla_flags
+    r = subprocess.run([sys.executable, "-c", DEVICES, *map(str, args)], env=e, capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return [int(x) if x.isdigit() else x for x in r.stdout.split()]
+
+
+def test_device_count_follows_cores_flags_and_argument(env):
+    cores = len(os.sched_getaffinity(0))
+    n, have, again, usable, warned, kind = devices_in_subprocess(env)
+    assert (n, have, again, usable) == (cores, cores, cores, cores) and warned == 1 and kind == "RuntimeWarning"
+    assert devices_in_subprocess(env, xla_flags="--xla_force_host_platform_device_count=3")[:2] == [3, 3]
+    assert devices_in_subprocess(env, 1, xla_flags="--xla_force_host_platform_device_count=3")[:2] == [1, 1]
+
+
+def test_importing_cranejax_does_not_start_jax(env):
+    code = ("import cranejax, tuning.optimize, cranejax.robustness\n"
+            "from cranejax.cli import build_parser; build_parser()\n"
+            "from cranejax.common.devices import backend_started; print(backend_started())")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert r.stdout.strip() == "False", r.stderr[-2000:]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--devices", "0"], "--devices must be >= 1, got 0"),
+    (["--coordinator", "127.0.0.1:1234"], "--coordinator, --num-processes and --process-id go together"),
+    (["--coordinator", "nohost", "--num-processes", "2", "--process-id", "0"], "--coordinator must be HOST:PORT"),
+    (["--coordinator", "h:1", "--num-processes", "2", "--process-id", "2"], "--process-id must lie in 0..1"),
+])
+def test_bad_scale_flags_are_usage_errors(tmp_path, capsys, args, message):
+    from cranejax.cli import main
+
+    assert main(["robustness", "--config", str(tmp_path / "x.toml"), *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+# -------------------------------------------------------------- robustness
+@pytest.fixture(scope="module")
+def study(tmp_path_factory, env):
+    d = tmp_path_factory.mktemp("study")
+    cfg = d / "two.toml"
+    cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
+    one = d / "one"
+    run_one(["robustness", "--config", str(cfg), "--out", str(one), "--quiet", "--no-figures"], env)
+    return cfg, one
+
+
+def _metrics(out):
+    with open(os.path.join(out, "metrics.csv")) as fh:
+        rows = [line.rstrip("\n").split(",") for line in fh]
+    return rows[0], rows[1:]
+
+
+def assert_same_study(a, b, rtol=1e-4):
+    """Every metrics.csv cell equal (numbers to ``rtol``), summaries alike."""
+    head_a, rows_a = _metrics(a)
+    head_b, rows_b = _metrics(b)
+    assert head_a == head_b and len(rows_a) == len(rows_b) > 0
+    for ra, rb in zip(rows_a, rows_b):
+        for h, x, y in zip(head_a, ra, rb):
+            try:
+                fx, fy = float(x), float(y)
+            except ValueError:
+                assert x == y, h
+                continue
+            assert (np.isnan(fx) and np.isnan(fy)) or fx == pytest.approx(fy, rel=rtol, abs=1e-9), (h, x, y)
+    sa = json.load(open(os.path.join(a, "summary.json")))
+    sb = json.load(open(os.path.join(b, "summary.json")))
+    assert {c: r["n_success"] for c, r in sa["results"].items()} == {c: r["n_success"] for c, r in sb["results"].items()}
+
+
+@pytest.mark.slow
+def test_two_process_study_equals_one_process(study, env, tmp_path):
+    cfg, one = study
+    two = tmp_path / "two"
+    res = run_processes(["robustness", "--config", str(cfg), "--out", str(two), "--quiet", "--no-figures"], env)
+    assert [rc for rc, _ in res] == [0, 0], res[0][1][-3000:] + res[1][1][-3000:]
+    assert_same_study(one, two)
+    assert not glob.glob(str(two / "batches" / "*" / "*.claim"))  # claims cleared once assembled
+
+
+def _batches(out):
+    return sorted(glob.glob(os.path.join(out, "batches", "*", "*.npz")))
+
+
+@pytest.mark.slow
+def test_sigkilled_process_resumes_without_losing_a_batch(study, env, tmp_path):
+    """Process 1 is SIGKILLed after it finished a batch (process 0 is killed
+    too, as when a job is cancelled); all relaunched with --resume: every
+    finished batch file stays as it was, and the result equals one process."""
+    cfg, one = study
+    out = tmp_path / "killed"
+    args = ["robustness", "--config", str(cfg), "--out", str(out), "--quiet", "--no-figures"]
+
+    def kill_after_one_batch_of_process_1(procs):
+        deadline = time.time() + TIMEOUT
+        while True:
+            claims = {c[:-len(".claim")]: open(c).read() for c in glob.glob(str(out / "batches" / "*" / "*.claim"))}
+            if any(os.path.exists(f) and text.startswith("process 1 ") for f, text in claims.items()):
+                break
+            assert all(p.poll() is None for p in procs), "a process ended before the kill"
+            assert time.time() < deadline, "process 1 finished no batch in time"
+            time.sleep(0.02)
+        os.kill(procs[1].pid, signal.SIGKILL)
+        os.kill(procs[0].pid, signal.SIGKILL)
+
+    res = run_processes(args, env, on_start=kill_after_one_batch_of_process_1)
+    assert [rc for rc, _ in res] == [-signal.SIGKILL] * 2
+    written = {f: (open(f, "rb").read(), os.stat(f).st_mtime_ns) for f in _batches(out)}
+    assert 0 < len(written) < 8, f"kill did not land mid-way: {len(written)} of 8 batches"
+    assert not os.path.exists(out / "metrics.csv")
+
+    res = run_processes(args + ["--resume"], env)
+    assert [rc for rc, _ in res] == [0, 0], res[0][1][-3000:] + res[1][1][-3000:]
+    assert len(_batches(out)) == 8
+    for f, (data, mtime) in written.items():  # nothing finished was lost or rewritten
+        assert open(f, "rb").read() == data and os.stat(f).st_mtime_ns == mtime, f
+    assert_same_study(one, out)
+
+
+def test_other_process_reports_a_refused_start(study, env, tmp_path):
+    """Process 0 refuses an --out that holds a study (no --resume); process 1
+    does not hang: it stops with a one-line error too."""
+    cfg, one = study
+    res = run_processes(["robustness", "--config", str(cfg), "--out", str(one), "--quiet"], env, timeout=180)
+    assert [rc for rc, _ in res] == [2, 2]
+    assert "add --resume" in res[0][1]
+    assert "process 0 of 2 failed in its study setup" in res[1][1]
+
+
+# ------------------------------------------------------------------ tuning
+@pytest.mark.slow
+def test_two_process_tuning_equals_one_process_and_resumes(env, tmp_path):
+    """6 iterations in 1 process against 2 processes that run 3 iterations,
+    stop, and resume to 6: the same best cost to 1e-4 relative; process 0
+    alone wrote the folder."""
+    six = tmp_path / "six.toml"
+    six.write_text(TUNE.format(iterations=6))
+    three = tmp_path / "three.toml"
+    three.write_text(TUNE.format(iterations=3))
+    run_one(["tune", "--config", str(six), "--out", str(tmp_path / "one")], env)
+    out = tmp_path / "two"
+    for extra in (["--config", str(three)], ["--config", str(six), "--resume"]):
+        res = run_processes(["tune", "--out", str(out), *extra], env)
+        assert [rc for rc, _ in res] == [0, 0], res[0][1][-3000:] + res[1][1][-3000:]
+    r1 = json.load(open(tmp_path / "one" / "result.json"))
+    r2 = json.load(open(out / "result.json"))
+    assert r2["iterations_done"] == 6 and r2["best_iteration"] == r1["best_iteration"]
+    assert r2["best_cost"] == pytest.approx(r1["best_cost"], rel=1e-4)
+    hist = [json.loads(line) for line in open(out / "history.jsonl")]
+    assert [h["iteration"] for h in hist] == list(range(7))  # one writer: no line twice
+    assert not glob.glob(os.path.join(tempfile.gettempdir(), "cranejax-tune-p1-*"))  # scratch removed

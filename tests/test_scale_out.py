@@ -208,7 +208,6 @@ def assert_same_study(a, b, rtol=1e-4):
     assert {c: r["n_success"] for c, r in sa["results"].items()} == {c: r["n_success"] for c, r in sb["results"].items()}
 
 
-@pytest.mark.slow
 def test_two_process_study_equals_one_process(study, env, tmp_path):
     cfg, one = study
     two = tmp_path / "two"

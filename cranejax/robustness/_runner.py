@@ -242,25 +242,11 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
                desc=cfg.name, file=sys.stderr, dynamic_ncols=True)
     if resumed and progress and proc == 0:
         bar.write(f"resuming {out}: {len(jobs) - len(todo)} of {len(jobs)} batches already done")
-    cache = {}
-    ran = 0
-    slowest = 0.0
     try:
-        for job in _my_jobs(out, todo, proc, nproc):
-            if stop_after is not None and ran >= stop_after:
-                return None
-            t0 = time.perf_counter()
-            spec = cfg.controllers[job["controller"]]
-            # the LQR ignores friction (and its design takes seconds): build it once
-            ckey = (job["controller"], job["key"].friction if spec.type == "proposed" else None)
-            if ckey not in cache:
-                cache[ckey] = build_controller(cfg.controllers[job["controller"]], cfg, job["key"].friction)
-            bar.set_postfix_str(f"{job['controller']} {job['key'].label()}")
-            res = _simulate_batch(cfg, sset, job, cache[ckey], env_t)
-            _save_npz(os.path.join(out, job["file"]), res)
-            ran += 1
-            slowest = max(slowest, time.perf_counter() - t0)
-            bar.update(len(job["rows"]))
+        ran, slowest = _run_jobs(cfg, sset, _my_jobs(out, todo, proc, nproc), out, env_t, bar, stop_after,
+                                 _workers(len(todo)))
+        if stop_after is not None and ran >= stop_after and len(todo) > ran:
+            return None
         if nproc > 1:
             if proc > 0:
                 return None
@@ -269,6 +255,87 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
     finally:
         bar.close()
     return assemble(cfg, out, sset, jobs, figures=figures)
+
+
+def _workers(n_todo: int) -> list:
+    """The devices that run batches side by side, one thread each: every
+    local device when there are several and at least as many batches to
+    run (each batch then runs whole on one device, and the devices compile
+    their programs in parallel too); else ``[None]``: one thread, each batch
+    split over the devices by ``simulate`` itself."""
+    import jax
+
+    local = jax.local_devices()
+    return local if len(local) > 1 and n_todo >= len(local) else [None]
+
+
+def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
+    """Run the batches that the iterator ``jobs`` hands out, on ``workers``
+    (``_workers``), writing each batch file; returns (batches run, slowest
+    batch in s).  At most ``stop_after`` batches start."""
+    import contextlib
+    import threading
+
+    import jax
+
+    from ..sim import sharding
+
+    lock = threading.Lock()
+    cache, errors = {}, []
+    state = {"started": 0, "slowest": 0.0}
+
+    def next_job():
+        with lock:
+            if errors or (stop_after is not None and state["started"] >= stop_after):
+                return None
+            job = next(jobs, None)
+            state["started"] += job is not None
+            return job
+
+    def controller(job):
+        spec = cfg.controllers[job["controller"]]
+        # the LQR ignores friction (and its design takes seconds): build it once, as host arrays (any device)
+        ckey = (job["controller"], job["key"].friction if spec.type == "proposed" else None)
+        with lock:
+            if ckey not in cache:
+                cache[ckey] = jax.device_get(build_controller(spec, cfg, job["key"].friction))
+            return cache[ckey]
+
+    def work(device):
+        pin = (jax.default_device(device), sharding.one_device()) if device is not None else ()
+        try:
+            with contextlib.ExitStack() as stack:
+                for ctx in pin:
+                    stack.enter_context(ctx)
+                while (job := next_job()) is not None:
+                    t0 = time.perf_counter()
+                    res = _simulate_batch(cfg, sset, job, controller(job), env_t)
+                    _save_npz(os.path.join(out, job["file"]), res)
+                    with lock:
+                        state["slowest"] = max(state["slowest"], time.perf_counter() - t0)
+                        bar.set_postfix_str(f"{job['controller']} {job['key'].label()}")
+                        bar.update(len(job["rows"]))
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
+            with lock:
+                errors.append(exc)
+
+    if len(workers) == 1:
+        work(workers[0])
+    else:
+        threads = [threading.Thread(target=work, args=(d,), daemon=True) for d in workers]
+        for t in threads:
+            t.start()
+        try:
+            for t in threads:
+                while t.is_alive():
+                    t.join(0.2)
+        except BaseException:  # Ctrl-C: no new batch starts; finished ones are on disk
+            with lock:
+                errors.append(KeyboardInterrupt())
+            raise
+    if errors:
+        raise errors[0]
+    return state["started"], state["slowest"]
 
 
 CLAIM = ".claim"

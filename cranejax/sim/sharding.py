@@ -38,6 +38,7 @@ data-parallel tuning, whose inputs are then global arrays.
 from __future__ import annotations
 
 import contextlib
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -66,6 +67,23 @@ def across_processes():
         _GLOBAL.pop()
 
 
+_PINNED = threading.local()
+
+
+@contextlib.contextmanager
+def one_device():
+    """Inside this context (this thread, at trace time), a batched
+    ``simulate`` runs whole on one device, the default one
+    (``jax.default_device``): how a robustness study runs its batches side
+    by side, one per device and thread."""
+    before = getattr(_PINNED, "on", False)
+    _PINNED.on = True
+    try:
+        yield
+    finally:
+        _PINNED.on = before
+
+
 def _mesh_devices(n_shards: int = 0) -> list:
     """The devices a batch is split over: this process's, or every
     process's inside ``across_processes`` (or when ``n_shards`` exceeds the
@@ -79,6 +97,8 @@ def shard_count(batch: int, devices=None) -> int:
     this process's devices (or ``devices``) when there are several and every
     shard gets at least ``MIN_PER_DEVICE`` scenarios, else 1; inside
     ``across_processes``, every process's devices."""
+    if getattr(_PINNED, "on", False) and devices is None:
+        return 1
     if _GLOBAL and devices is None:
         return jax.device_count()
     n = len(_mesh_devices() if devices is None else devices)

@@ -25,49 +25,21 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMEOUT = 600  # s, for any one subprocess
 
 STUDY = """
-[study]
-name = "two"
-seed = 11
-samples_per_cell = 4
-
-[simulation]
-duration = 1.0
-
-[run]
-batch_size = 4
-
-[controllers.lqr]
-type = "lqr"
-
-[controllers.damped]
-type = "proposed"
-gains = "{gains}"
-
-[factors]
-m_c = { grid = [0.7, 1.4] }
-start_theta1_deg = { uniform = [-8.0, 8.0] }
-control_period = { grid = [0.005, 0.01] }
+study = { name = "two", seed = 11, samples_per_cell = 4 }
+simulation = { duration = 1.0 }
+run = { batch_size = 4 }
+controllers = { lqr = { type = "lqr" }, damped = { type = "proposed", gains = "{gains}" } }
+factors = { m_c = { grid = [0.7, 1.4] }, start_theta1_deg = { uniform = [-8.0, 8.0] }, control_period = { grid = [0.005, 0.01] } }
 """  # 16 scenarios × 2 controllers in 8 batches of 4
 
 TUNE = """
-[run]
-seed = 3
-iterations = {iterations}
-progress = false
-[scenarios]
-batch_size = 8
-[simulation]
-duration = 0.5
-record_every = 0.05
-[gains]
-frozen = ["kl"]
-[cost]
-settle_time = 0.3
-[optimizer]
-learning_rate = 0.05
-schedule = "constant"
-clip_norm = 1.0
-"""
+run = { seed = 3, iterations = {iterations}, progress = false }
+scenarios = { batch_size = 8 }
+simulation = { duration = 0.5, record_every = 0.05 }
+gains = { frozen = ["kl"] }
+cost = { settle_time = 0.3 }
+optimizer = { learning_rate = 0.05, schedule = "constant", clip_norm = 1.0 }
+"""  # the distribution: tuning's defaults (mass 0.5–3 kg, swings ±15°)
 
 
 @pytest.fixture(scope="module")
@@ -180,7 +152,7 @@ def study(tmp_path_factory, env):
     cfg = d / "two.toml"
     cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
     one = d / "one"
-    run_one(["robustness", "--config", str(cfg), "--out", str(one), "--quiet", "--no-figures"], env)
+    run_one(["robustness", "--config", str(cfg), "--out", str(one), "--quiet", "--no-figures", "--devices", "1"], env)
     return cfg, one
 
 
@@ -217,36 +189,48 @@ def test_two_process_study_equals_one_process(study, env, tmp_path):
     assert not glob.glob(str(two / "batches" / "*" / "*.claim"))  # claims cleared once assembled
 
 
+def test_batches_side_by_side_on_two_devices_equal_one_device(study, env, tmp_path):
+    """Two devices in one process run whole batches side by side (a thread
+    each): the same bytes as one device."""
+    cfg, one = study
+    two = tmp_path / "devices2"
+    run_one(["robustness", "--config", str(cfg), "--out", str(two), "--quiet", "--no-figures", "--devices", "2"], env)
+    assert open(two / "metrics.csv", "rb").read() == open(one / "metrics.csv", "rb").read()
+
+
 def _batches(out):
     return sorted(glob.glob(os.path.join(out, "batches", "*", "*.npz")))
 
 
 @pytest.mark.slow
 def test_sigkilled_process_resumes_without_losing_a_batch(study, env, tmp_path):
-    """Process 1 is SIGKILLed after it finished a batch (process 0 is killed
-    too, as when a job is cancelled); all relaunched with --resume: every
-    finished batch file stays as it was, and the result equals one process."""
+    """Process 1 is SIGKILLed while it runs a batch it claimed, once a batch
+    is finished (process 0 is killed too, as when a job is cancelled); all
+    relaunched with --resume: every finished batch file stays as it was, the
+    stale claim does not block, and the result equals one process."""
     cfg, one = study
     out = tmp_path / "killed"
     args = ["robustness", "--config", str(cfg), "--out", str(out), "--quiet", "--no-figures"]
 
-    def kill_after_one_batch_of_process_1(procs):
+    def kill_process_1_mid_batch(procs):
         deadline = time.time() + TIMEOUT
         while True:
             claims = {c[:-len(".claim")]: open(c).read() for c in glob.glob(str(out / "batches" / "*" / "*.claim"))}
-            if any(os.path.exists(f) and text.startswith("process 1 ") for f, text in claims.items()):
+            running = [f for f, text in claims.items() if text.startswith("process 1 ") and not os.path.exists(f)]
+            if running and _batches(out):
                 break
             assert all(p.poll() is None for p in procs), "a process ended before the kill"
-            assert time.time() < deadline, "process 1 finished no batch in time"
-            time.sleep(0.02)
+            assert time.time() < deadline, "no batch finished in time"
+            time.sleep(0.005)
         os.kill(procs[1].pid, signal.SIGKILL)
         os.kill(procs[0].pid, signal.SIGKILL)
 
-    res = run_processes(args, env, on_start=kill_after_one_batch_of_process_1)
+    res = run_processes(args, env, on_start=kill_process_1_mid_batch)
     assert [rc for rc, _ in res] == [-signal.SIGKILL] * 2
     written = {f: (open(f, "rb").read(), os.stat(f).st_mtime_ns) for f in _batches(out)}
     assert 0 < len(written) < 8, f"kill did not land mid-way: {len(written)} of 8 batches"
     assert not os.path.exists(out / "metrics.csv")
+    assert glob.glob(str(out / "batches" / "*" / "*.claim"))  # the killed processes' claims
 
     res = run_processes(args + ["--resume"], env)
     assert [rc for rc, _ in res] == [0, 0], res[0][1][-3000:] + res[1][1][-3000:]
@@ -273,9 +257,9 @@ def test_two_process_tuning_equals_one_process_and_resumes(env, tmp_path):
     stop, and resume to 6: the same best cost to 1e-4 relative; process 0
     alone wrote the folder."""
     six = tmp_path / "six.toml"
-    six.write_text(TUNE.format(iterations=6))
+    six.write_text(TUNE.replace("{iterations}", "6"))
     three = tmp_path / "three.toml"
-    three.write_text(TUNE.format(iterations=3))
+    three.write_text(TUNE.replace("{iterations}", "3"))
     run_one(["tune", "--config", str(six), "--out", str(tmp_path / "one")], env)
     out = tmp_path / "two"
     for extra in (["--config", str(three)], ["--config", str(six), "--resume"]):

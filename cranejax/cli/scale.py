@@ -6,13 +6,8 @@ tune) and ``--coordinator``, ``--num-processes``, ``--process-id``
 from __future__ import annotations
 
 
-def add_args(parser, processes: bool = True, spread: bool = False) -> None:
-    """Add the scale-out flags to a subcommand's parser.  ``spread``: by
-    default (no flag, no ``XLA_FLAGS`` device count, no launcher) the
-    command runs as one local process per usable core, one device each
-    (``args.local_processes``; robustness studies, whose batches are
-    independent programs that then also compile in parallel)."""
-    parser.set_defaults(spread_processes=spread)
+def add_args(parser, processes: bool = True) -> None:
+    """Add the scale-out flags to a subcommand's parser."""
     g = parser.add_argument_group("running bigger (README: Running bigger)")
     g.add_argument("--devices", type=int, metavar="N",
                    help="JAX CPU devices of this process (default: its share of the usable cores, or what "
@@ -49,9 +44,6 @@ def setup(args) -> None:
             raise UsageError(f"--process-id must lie in 0..{nproc - 1} (--num-processes {nproc}), got {pid}")
     if devices.backend_started() and n is None and not all(given):
         return
-    if (getattr(args, "spread_processes", False) and n is None and not all(given)
-            and devices.flag_count() is None and devices.cluster_processes() == 1):
-        args.local_processes, n = devices.usable_cores(), 1
     try:
         devices.start_processes(coord, nproc, pid, devices=n)
     except RuntimeError as exc:  # JAX already running; or the other processes never joined

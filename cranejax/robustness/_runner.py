@@ -199,7 +199,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
 
 def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: int | None = None,
               progress: bool = True, figures: bool = True, config_text: str | None = None,
-              stop_after: int | None = None, processes: int = 1) -> dict | None:
+              stop_after: int | None = None) -> dict | None:
     """Run a study; write batch files, metrics.csv, summary.json and figures.
 
     Args:
@@ -213,12 +213,6 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
       config_text: the TOML text to copy to ``out/config.toml``.
       stop_after: run at most this many new batches, then return None
         without assembling (for tests and notebooks).
-      processes: run the batches in this many local processes, this one
-        and ``processes - 1`` helpers (``python -m
-        cranejax.robustness._helper``, one CPU device each, killed with
-        this process), where there are enough batches; what ``cranejax
-        robustness`` does by default with several cores.  Ignored in a
-        ``jax.distributed`` run.
     Returns the summary dict as ``out/summary.json`` holds it (read back with
     ``cranejax.common.jsonio``: null for not available, inf for "inf"); on
     the processes other than 0 of a multi-process run, None once their share
@@ -248,21 +242,18 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
                desc=cfg.name, file=sys.stderr, dynamic_ncols=True)
     if resumed and progress and proc == 0:
         bar.write(f"resuming {out}: {len(jobs) - len(todo)} of {len(jobs)} batches already done")
-    local = min(processes, len(todo)) if nproc == 1 and stop_after is None else 1
-    helpers = _start_helpers(cfg, out, local)
     try:
-        ran, slowest = _run_jobs(cfg, sset, _my_jobs(out, todo, proc, max(nproc, local)), out, env_t, bar,
-                                 stop_after, _workers(len(todo)))
+        ran, slowest = _run_jobs(cfg, sset, _my_jobs(out, todo, proc, nproc), out, env_t, bar, stop_after,
+                                 _workers(len(todo)))
         if stop_after is not None and ran >= stop_after and len(todo) > ran:
             return None
-        if nproc > 1 or local > 1:
+        if nproc > 1:
             if proc > 0:
                 return None
-            _wait_for_batches(out, jobs, bar, wait_bound(slowest), helpers)
+            _wait_for_batches(out, jobs, bar, wait_bound(slowest))
             clear_claims(out)
     finally:
         bar.close()
-        _stop_helpers(helpers)
     return assemble(cfg, out, sset, jobs, figures=figures)
 
 
@@ -389,71 +380,12 @@ def wait_bound(slowest_s: float) -> float:
     return 120.0 + 5.0 * slowest_s
 
 
-def run_share(cfg: StudyConfig, out: str, index: int, count: int) -> int:
-    """Process ``index`` of ``count`` local ones (``_helper``): claim and run
-    unfinished batches of the prepared study in ``out``; returns how many."""
-    sset = ScenarioSet.load(os.path.join(out, "scenarios.npz"))
-    jobs = plan(cfg, sset, int(jsonio.load(os.path.join(out, "plan.json"))["batch_size"]))
-    todo = [j for j in jobs if _load_batch(os.path.join(out, j["file"])) is None]
-    from tqdm import tqdm
-
-    with tqdm(disable=True) as bar:
-        return _run_jobs(cfg, sset, _my_jobs(out, todo, index, count), out, envelope_times(cfg), bar, None,
-                         [None])[0]
-
-
-def _die_with_parent():  # Linux: a helper is SIGKILLed when its parent dies, even by SIGKILL
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _start_helpers(cfg, out, local: int) -> list:
-    """``local - 1`` helper processes (``_helper``) for the study in ``out``:
-    (Popen, stderr file) pairs."""
-    import pickle
-    import subprocess
-    import tempfile
-
-    helpers = []
-    for i in range(1, local):
-        err = tempfile.TemporaryFile()
-        p = subprocess.Popen([sys.executable, "-m", "cranejax.robustness._helper"], stdin=subprocess.PIPE,
-                             stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_die_with_parent)
-        p.stdin.write(pickle.dumps((cfg, os.path.abspath(out), i, local)))
-        p.stdin.close()
-        helpers.append((p, err))
-    return helpers
-
-
-def _stop_helpers(helpers) -> None:
-    for p, err in helpers:
-        if p.poll() is None:
-            p.kill()
-        p.wait()
-        err.close()
-
-
-def _check_helpers(helpers) -> None:
-    """Raise if a helper failed (its last stderr lines)."""
-    for p, err in helpers:
-        if p.poll() not in (None, 0):
-            err.seek(0)
-            tail = err.read().decode(errors="replace").strip().splitlines()[-5:]
-            raise RuntimeError(f"a robustness helper process exited with code {p.returncode}: " + " | ".join(tail))
-
-
-def _wait_for_batches(out, jobs, bar, bound_s: float, helpers=(), poll_s: float = 0.2) -> None:
+def _wait_for_batches(out, jobs, bar, bound_s: float, poll_s: float = 0.2) -> None:
     """Wait until every batch file exists; StudyError after ``bound_s``
-    seconds in which none appeared (at once if a local helper failed)."""
+    seconds in which none appeared."""
     missing = [j for j in jobs if not os.path.exists(os.path.join(out, j["file"]))]
     last = time.monotonic()
     while missing:
-        _check_helpers(helpers)
         still = [j for j in missing if not os.path.exists(os.path.join(out, j["file"]))]
         if len(still) < len(missing):
             bar.update(sum(len(j["rows"]) for j in missing) - sum(len(j["rows"]) for j in still))

@@ -72,7 +72,7 @@ def add_parser(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     from ..cli import scale
 
-    scale.add_args(p, spread=True)
+    scale.add_args(p)
     p.set_defaults(func=run, resume_hint=resume_hint)
 
 
@@ -259,8 +259,7 @@ def run(args) -> int:
             args.out = os.path.join("out", "robustness", cfg.name)
         out = args.out
         summary = run_study(cfg, out, resume=args.resume, batch_size=args.batch_size, progress=not args.quiet,
-                            figures=not args.no_figures, config_text=text,
-                            processes=getattr(args, "local_processes", 1))
+                            figures=not args.no_figures, config_text=text)
     except (ConfigError, StudyError) as exc:
         raise _usage(str(exc)) from None
     if summary is None:  # a process other than 0 of a multi-process run: its batches are written

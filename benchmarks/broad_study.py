@@ -72,6 +72,7 @@ def run_mode(mode: str, config: str, out: str, processes: int, timeout_s: float)
         cmds = [base + ["--coordinator", f"127.0.0.1:{port}", "--num-processes", str(processes),
                         "--process-id", str(i)] for i in range(processes)]
     load0 = os.getloadavg()
+    cpu0 = os.times()
     t0 = time.perf_counter()
     procs = [subprocess.Popen(c, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for c in cmds]
     try:
@@ -82,10 +83,13 @@ def run_mode(mode: str, config: str, out: str, processes: int, timeout_s: float)
                 os.kill(p.pid, 9)
                 p.wait()
     wall = time.perf_counter() - t0
+    cpu1 = os.times()
+    cpu = (cpu1.children_user - cpu0.children_user) + (cpu1.children_system - cpu0.children_system)
     for p, e in zip(procs, errs):
         if p.returncode != 0:
             raise SystemExit(f"{mode}: exit {p.returncode}\n{e[-3000:]}")
-    return {"wall_s": wall, "processes": len(cmds), "command": " ".join(cmds[0][1:]),
+    return {"wall_s": wall, "cpu_s": cpu, "cpu_per_wall": cpu / wall, "processes": len(cmds),
+            "command": " ".join(cmds[0][1:]),
             "loadavg_before": list(load0), "loadavg_after": list(os.getloadavg())}
 
 

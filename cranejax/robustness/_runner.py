@@ -99,8 +99,9 @@ def auto_batch_size(cfg: StudyConfig, sset: ScenarioSet) -> int:
 
 
 def plan(cfg: StudyConfig, sset: ScenarioSet, batch_size: int) -> list:
-    """Jobs as dicts (controller, group index, group key, batch index, rows,
-    size, file).  A group of n rows is cut into ceil(n / batch_size) batches
+    """Jobs as dicts (controller, program: its type, whose batches of one
+    group share a compiled rollout, group index, group key, batch index,
+    rows, size, file).  A group of n rows is cut into ceil(n / batch_size) batches
     of one size (at most ``batch_size``, evened out so that at most one
     batch is padded, by fewer rows than there are batches)."""
     jobs = []
@@ -109,7 +110,8 @@ def plan(cfg: StudyConfig, sset: ScenarioSet, batch_size: int) -> list:
             n_b = math.ceil(len(rows) / batch_size)
             size = math.ceil(len(rows) / n_b)
             for bi in range(n_b):
-                jobs.append({"controller": ctrl, "group": gi, "key": key, "batch": bi, "size": size,
+                jobs.append({"controller": ctrl, "program": cfg.controllers[ctrl].type, "group": gi, "key": key,
+                             "batch": bi, "size": size,
                              "rows": rows[bi * size:(bi + 1) * size],
                              "file": os.path.join("batches", ctrl, f"g{gi}-b{bi:05d}.npz")})
     return jobs
@@ -243,8 +245,8 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
     if resumed and progress and proc == 0:
         bar.write(f"resuming {out}: {len(jobs) - len(todo)} of {len(jobs)} batches already done")
     try:
-        ran, slowest = _run_jobs(cfg, sset, _my_jobs(out, todo, proc, nproc), out, env_t, bar, stop_after,
-                                 _workers(len(todo)))
+        jobs_here = todo if nproc == 1 else _my_jobs(out, todo, proc, nproc)
+        ran, slowest = _run_jobs(cfg, sset, jobs_here, out, env_t, bar, stop_after, _workers(len(todo)))
         if stop_after is not None and ran >= stop_after and len(todo) > ran:
             return None
         if nproc > 1:
@@ -284,11 +286,25 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
     cache, errors = {}, []
     state = {"started": 0, "slowest": 0.0}
 
-    def next_job():
+    order = None if not isinstance(jobs, list) else \
+        sorted(jobs, key=lambda j: (j["group"], j["program"])) if len(workers) > 1 else jobs
+    taken = set()
+
+    def next_job(w):
+        """The next batch for worker ``w``: from ``jobs`` (an iterator, e.g.
+        of claims, shared), or, from a list, the first not taken yet from
+        ``w/len(workers)`` of the way down it by program (each worker then
+        mostly compiles its own programs: the compile cache is per device)."""
         with lock:
             if errors or (stop_after is not None and state["started"] >= stop_after):
                 return None
-            job = next(jobs, None)
+            if order is None:
+                job = next(jobs, None)
+            else:
+                start = len(order) * w // len(workers)
+                i = next((i for i in list(range(start, len(order))) + list(range(start)) if i not in taken), None)
+                job = None if i is None else order[i]
+                taken.add(i)
             state["started"] += job is not None
             return job
 
@@ -301,15 +317,16 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
                 cache[ckey] = jax.device_get(build_controller(spec, cfg, job["key"].friction))
             return cache[ckey]
 
-    def work(device):
+    def work(w, device):
         pin = (jax.default_device(device), sharding.one_device()) if device is not None else ()
         try:
             with contextlib.ExitStack() as stack:
                 for ctx in pin:
                     stack.enter_context(ctx)
-                while (job := next_job()) is not None:
+                while (job := next_job(w)) is not None:
                     t0 = time.perf_counter()
                     res = _simulate_batch(cfg, sset, job, controller(job), env_t)
+                    os.makedirs(os.path.dirname(os.path.join(out, job["file"])), exist_ok=True)
                     _save_npz(os.path.join(out, job["file"]), res)
                     with lock:
                         state["slowest"] = max(state["slowest"], time.perf_counter() - t0)
@@ -320,9 +337,9 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
                 errors.append(exc)
 
     if len(workers) == 1:
-        work(workers[0])
+        work(0, workers[0])
     else:
-        threads = [threading.Thread(target=work, args=(d,), daemon=True) for d in workers]
+        threads = [threading.Thread(target=work, args=(w, d), daemon=True) for w, d in enumerate(workers)]
         for t in threads:
             t.start()
         try:
@@ -345,12 +362,14 @@ def _my_jobs(out, todo, proc, nproc):
     """The batches this process runs, in order: all of ``todo`` for one
     process; else the ones it claims (creating ``<batch file>.claim``
     exclusively, skipping finished batches), its search starting
-    ``proc/nproc`` of the way down ``todo``."""
+    ``proc/nproc`` of the way down ``todo`` sorted by group and program
+    (``plan``), so that processes rarely compile the same program."""
     for job in todo:
         os.makedirs(os.path.dirname(os.path.join(out, job["file"])), exist_ok=True)
     if nproc == 1:
         yield from todo
         return
+    todo = sorted(todo, key=lambda j: (j["group"], j["program"]))  # a program's batches side by side
     start = len(todo) * proc // nproc
     for job in todo[start:] + todo[:start]:
         path = os.path.join(out, job["file"])

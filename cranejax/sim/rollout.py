@@ -496,10 +496,10 @@ def simulate(
     Returns a ``Trajectory``.  One compilation per (controller type and
     options, scenario structure, time settings, batch shape, ``Features``);
     ``jax.grad`` through ``simulate`` works (each control period is
-    rematerialised).  With several devices (e.g.
+    rematerialised).  With several devices (``cranejax.use_all_cores()`` or
     ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` on a CPU) a batch of
-    at least 32 scenarios per device is split over them (``_sharding``); the
-    returned arrays are then sharded along the batch.
+    at least 32 scenarios per device is split over this process's devices
+    (``_sharding``); the returned arrays are then sharded along the batch.
     """
     if time is None:
         cfg = make_config(duration, dt, control_period, record_every, continuous)

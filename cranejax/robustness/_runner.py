@@ -311,7 +311,7 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
     def controller(job):
         spec = cfg.controllers[job["controller"]]
         # the LQR ignores friction (and its design takes seconds): build it once, as host arrays (any device)
-        ckey = (job["controller"], job["key"].friction if spec.type == "proposed" else None)
+        ckey = (job["controller"], job["key"].friction if spec.type != "lqr" else None)
         with lock:
             if ckey not in cache:
                 cache[ckey] = jax.device_get(build_controller(spec, cfg, job["key"].friction))

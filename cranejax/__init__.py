@@ -15,8 +15,10 @@ Public API (see README.md)::
     save_controller, load_controller,              self-describing controller files (law, options,
     controller_to_dict, controller_from_dict       parameters; old gains files load as the paper's law)
     Scenario, scenario, stack_scenarios            what to simulate
+    scenarios_from_arrays                          a validated batch straight from arrays
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     TimeSettings                                   validated time settings
+    use_all_cores                                  every usable core as a JAX CPU device (call first)
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
     RAD_PER_DEG, DEG_PER_RAD                       degree/radian factors (cranejax.common.units)
@@ -42,9 +44,10 @@ from .control.scheduled import ScheduledController
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .control.build import LAWS, build_controller
 from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
-from .sim.scenario import Scenario, scenario, stack_scenarios, index_scenarios
+from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
 from .sim.rollout import FAIL_REASONS, Trajectory, simulate
 from .sim.timing import TimeSettings
+from .common.devices import use_all_cores
 from .analysis.equilibrium import rest_point, lyapunov
 from .analysis import metrics
 from . import experiments
@@ -58,7 +61,7 @@ __all__ = [
     "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "controller_to_dict", "controller_from_dict", "save_controller", "load_controller",
-    "Scenario", "scenario", "stack_scenarios", "index_scenarios",
+    "Scenario", "scenario", "scenarios_from_arrays", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
-    "RAD_PER_DEG", "DEG_PER_RAD",
+    "RAD_PER_DEG", "DEG_PER_RAD", "use_all_cores",
 ]

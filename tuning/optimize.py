@@ -61,6 +61,7 @@ from cranejax.common import jsonio
 from cranejax.common.io import atomic_write_bytes, existing, make_out_dir
 
 from . import config as cfgmod
+from . import distributed
 from .problem import loss
 
 class RunDirError(ValueError):
@@ -235,7 +236,8 @@ class Tuner:
         """Jitted (z, batch) -> ((J, aux), ∇J) for a curriculum stage."""
         key = (stage["duration"], stage["settle_time"])
         if key not in self._vg_cache:
-            self._vg_cache[key] = jax.jit(jax.value_and_grad(loss(self.space, self.objective(stage)), has_aux=True))
+            vg = jax.jit(jax.value_and_grad(loss(self.space, self.objective(stage)), has_aux=True))
+            self._vg_cache[key] = distributed.data_parallel(vg)  # multi-process: over all devices
         return self._vg_cache[key]
 
     def batch(self, iteration: int):

@@ -146,20 +146,32 @@ def _residual_row(fr, n, b, c, a, f, i):
     return a[i] - b[i] + c * _nf_row(n, f, i)
 
 
+def _bracketed_step(fr, n, b, c, a, f, d, i):
+    """Row i's Newton step δ, shortened so that the new iterate a_i − δ lies
+    between 0 and β_i = b_i − c Σ_{j≠i} N_ij f_j: the row's root (the other
+    rows held) lies there, f being odd and increasing.  Without the bracket a
+    step from tanh's saturated branch beyond a root near its knee overshoots
+    into the opposite branch and can cycle between the two."""
+    beta = b[i] - c * (_nf_row(n, f, i) - n[2 * i] * f[i])
+    new = a[i] - _residual_row(fr, n, b, c, a, f, i) / (1.0 + c * n[2 * i] * d[i])
+    return a[i] - jnp.clip(new, jnp.minimum(beta, 0.0), jnp.maximum(beta, 0.0))
+
+
 def _sweep(fr, n, b, c, a, forces=False):
     """One nonlinear Gauss–Seidel–Newton sweep: the hoist row first (its
     scalar Newton step with the slew and trolley at their current values),
     then the slew and trolley rows, which couple only to the hoist, with the
-    new hoist velocity.  With ``forces``, the forces the sweep's
-    linearisation gives at the new iterate, f − D δ, instead."""
+    new hoist velocity; every step bracketed (``_bracketed_step``).  With
+    ``forces``, the forces the sweep's linearisation gives at the new
+    iterate, f − D δ, instead."""
     f, d = force_and_slope(fr, a)
-    d2 = _residual_row(fr, n, b, c, a, f, 2) / (1.0 + c * n[4] * d[2])
+    d2 = _bracketed_step(fr, n, b, c, a, f, d, 2)
     a = [a[0], a[1], a[2] - d2]
     if forces:
         f = f[:2] + (f[2] - d[2] * d2,)
     else:
         f = f[:2] + (force_and_slope(fr, a)[0][2],)
-    delta = [_residual_row(fr, n, b, c, a, f, i) / (1.0 + c * n[2 * i] * d[i]) for i in range(2)]
+    delta = [_bracketed_step(fr, n, b, c, a, f, d, i) for i in range(2)]
     if forces:
         return [f[i] - d[i] * delta[i] for i in range(2)] + [f[2]]
     return [a[i] - delta[i] for i in range(2)] + [a[2]]

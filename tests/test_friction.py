@@ -103,6 +103,26 @@ def test_friction_solve_solves_the_implicit_equation():
     assert worst < 1e-8  # acceleration residual, m/s²
 
 
+def test_friction_solve_does_not_cycle_from_the_saturated_branch():
+    """A trolley stage that sticks (right-hand side β = 0.9 c f₁/m_t, root in
+    tanh's linear zone) started from the previous stage's velocity on the
+    saturated branch, g = 0.3 c f₁/m_t (kept as the guess: residual 0.4 c f₁/m_t
+    ≤ half the Coulomb level).  An unbracketed Newton step lands at −0.1 c f₁/m_t,
+    the next one at 1.9 c f₁/m_t, and so on for ever; bracketed, the iterates
+    stay in [0, β] and reach the root.  Swing angles zero: the rows decouple."""
+    p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION))
+    c = fr_mod.GAMMA * 1e-3
+    unit = c * float(p.friction.f1[1]) / float(p.m_t)  # c f₁ / m_t, m/s
+    qr = tuple(jnp.asarray(x, F64) for x in (0.3, 0.4, 0.5, 0.0, 0.0))
+    trig = tuple(jnp.asarray(x, F64) for x in (0.0, 1.0, 0.0, 1.0))
+    z = tuple(jnp.asarray(x, F64) for x in (0.0, 0.9 * unit, 0.0, 0.0, 0.0))
+    v, _, _ = fr_mod.solve_friction(p, qr, trig, z, c, (z[0], jnp.asarray(0.3 * unit, F64), z[2]), iterations=10)
+    v1 = float(v[1])
+    f = float(p.friction.f1[1]) * math.tanh(float(p.friction.f2[1]) * v1) + float(p.friction.f3[1]) * abs(v1) * v1
+    assert 0.0 <= v1 < 0.9 * unit
+    assert abs(v1 - 0.9 * unit + c * f / float(p.m_t)) / c < 1e-8  # acceleration residual, m/s²
+
+
 @pytest.mark.slow
 def test_gradient_through_friction_matches_finite_differences():
     """d(cost)/d(gains) through a sampled friction rollout (float64, 0.6 s,

@@ -52,8 +52,10 @@ Each axis starts from the previous stage's velocity (on the slow manifold
 that is all but the root) unless its residual is larger than half the Coulomb
 level c N_ii f₁ (a breakaway or a stop), then from the Coulomb guess
 sign(b)·y(|b| − c N_ii f₁), y the sliding root including f₃ (0 when the axis
-sticks), on the concave side of the residual, from which the iterations
-approach the root without overshooting into the opposite saturated branch.
+sticks), on the concave side of the residual.  Each row's step is kept
+between 0 and the row's right-hand side β_i = b_i − c Σ_{j≠i} N_ij f_j,
+where its root lies (f odd and increasing): an unbracketed step from the
+saturated branch can overshoot into the opposite one and cycle.
 The swing velocities follow from M⁻¹P (c f) (``_swing_response``).
 Cost: XLA:CPU makes one kernel per materialised row and materialises any
 value it cannot fuse into all its consumers (a shared division or tanh, or a
@@ -73,16 +75,13 @@ import numpy as np
 from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, accelerations_from_core
 
 #: Gauss–Seidel–Newton sweeps of each friction solve (the last one returns
-#: the forces).  Measured on the closed-loop test case: 3 leave some stages
-#: unconverged at dt = 1 ms (errors move by 3e-5, and the observed order of
-#: the damped case drops to 1.66); with 4 the errors at 1, 0.5, 0.25 ms equal
-#: those of the Jacobi–Newton solve with a final 3×3 step this replaced to 4
-#: digits.  Known weakness (of both): from a start on the saturated branch
-#: beyond a root near the knee of tanh, a step can overshoot into the opposite
-#: branch and cycle between the two; in the damped test case at 1 ms that
-#: happens in 2 of 15 000 stages during the first 20 ms (hoist velocity off by
-#: 3e-2 m/s in those stages).
-NEWTON_ITERATIONS = 4
+#: the forces).  Every step is bracketed (``_bracketed_step``); without the
+#: bracket a step from tanh's saturated branch beyond a root near its knee
+#: overshot into the opposite branch and cycled (2 of 15 000 stages of the
+#: damped closed-loop test case at 1 ms, hoist velocity off by 3e-2 m/s
+#: there), and 3 sweeps left stages unconverged.  With it, 3 sweeps give the
+#: errors of 4 at dt = 1, 0.5, 0.25 ms to 3 digits (test cases, both).
+NEWTON_ITERATIONS = 3
 
 
 def _tableau():

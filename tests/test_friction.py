@@ -56,9 +56,12 @@ def test_closed_loop_friction_converges_to_stiff_reference(gains, mass):
     """Continuous closed loop with the paper's friction over 5 s (estimator and
     filter running; both cases creep and stick on the trolley and hoist),
     against Radau: max error over the whole seconds at dt = 1, 0.5, 0.25 ms.
-    Measured (2026-12-15): damped 0.8 kg 5.8e-5, 7.7e-6, 2.6e-6 (order 2.25
-    overall); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.89 overall).
-    The split scheme this replaced had 3.5e-2 at 1 ms."""
+    Measured (2026-12-15, bracketed Newton steps): damped 0.8 kg 2.9e-5,
+    7.7e-6, 2.6e-6 (order 1.75: fails; 5.8e-5 at 1 ms and "order" 2.25 while
+    two stages cycled); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.89).
+    The damped error is mostly the unresolved breakaway from rest in the
+    first step (docs/model.md §6).  The split scheme this replaced had
+    3.5e-2 at 1 ms."""
     ctrl = cj.AdaptiveController(gains=gains)
     plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
     start = (0.0, 0.0, 0.3, 0.0, 0.0)

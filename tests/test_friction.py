@@ -56,9 +56,12 @@ def test_closed_loop_friction_converges_to_stiff_reference(gains, mass):
     """Continuous closed loop with the paper's friction over 5 s (estimator and
     filter running; both cases creep and stick on the trolley and hoist),
     against Radau: max error over the whole seconds at dt = 1, 0.5, 0.25 ms.
-    Measured (2026-12-15): damped 0.8 kg 5.8e-5, 7.7e-6, 2.6e-6 (order 2.25
-    overall); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.89 overall).
-    The split scheme this replaced had 3.5e-2 at 1 ms."""
+    Measured (2026-12-15, bracketed Newton steps): damped 0.8 kg 2.9e-5,
+    7.7e-6, 2.6e-6 (order 1.75: fails; 5.8e-5 at 1 ms and "order" 2.25 while
+    two stages cycled); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.89).
+    The damped error is mostly the unresolved breakaway from rest in the
+    first step (docs/model.md §6).  The split scheme this replaced had
+    3.5e-2 at 1 ms."""
     ctrl = cj.AdaptiveController(gains=gains)
     plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
     start = (0.0, 0.0, 0.3, 0.0, 0.0)
@@ -101,6 +104,26 @@ def test_friction_solve_solves_the_implicit_equation():
         n = np.array([[float(x) for x in row] for row in fr_mod.actuated_inverse_mass(p, qr, trig)])
         np.testing.assert_allclose(n, minv[:3, :3], rtol=1e-12, atol=1e-14)
     assert worst < 1e-8  # acceleration residual, m/s²
+
+
+def test_friction_solve_does_not_cycle_from_the_saturated_branch():
+    """A trolley stage that sticks (right-hand side β = 0.9 c f₁/m_t, root in
+    tanh's linear zone) started from the previous stage's velocity on the
+    saturated branch, g = 0.3 c f₁/m_t (kept as the guess: residual 0.4 c f₁/m_t
+    ≤ half the Coulomb level).  An unbracketed Newton step lands at −0.1 c f₁/m_t,
+    the next one at 1.9 c f₁/m_t, and so on for ever; bracketed, the iterates
+    stay in [0, β] and reach the root.  Swing angles zero: the rows decouple."""
+    p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION))
+    c = fr_mod.GAMMA * 1e-3
+    unit = c * float(p.friction.f1[1]) / float(p.m_t)  # c f₁ / m_t, m/s
+    qr = tuple(jnp.asarray(x, F64) for x in (0.3, 0.4, 0.5, 0.0, 0.0))
+    trig = tuple(jnp.asarray(x, F64) for x in (0.0, 1.0, 0.0, 1.0))
+    z = tuple(jnp.asarray(x, F64) for x in (0.0, 0.9 * unit, 0.0, 0.0, 0.0))
+    v, _, _ = fr_mod.solve_friction(p, qr, trig, z, c, (z[0], jnp.asarray(0.3 * unit, F64), z[2]), iterations=10)
+    v1 = float(v[1])
+    f = float(p.friction.f1[1]) * math.tanh(float(p.friction.f2[1]) * v1) + float(p.friction.f3[1]) * abs(v1) * v1
+    assert 0.0 <= v1 < 0.9 * unit
+    assert abs(v1 - 0.9 * unit + c * f / float(p.m_t)) / c < 1e-8  # acceleration residual, m/s²
 
 
 @pytest.mark.slow

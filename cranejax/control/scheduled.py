@@ -24,6 +24,8 @@ filter is still advanced exactly (``AdaptiveController.advance``).
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 
@@ -90,8 +92,6 @@ class ScheduledController(SwingFeedbackController):
         scale = jnp.exp(delta[:n])
         g = self.gains
         fields = {f: jnp.asarray(getattr(g, f), dtype) * scale[3 * i : 3 * i + 3] for i, f in enumerate(AXIS_FIELDS)}
-        return SwingFeedbackController(
-            gains=g.replace(**fields), g=self.g, l_min=self.l_min, l_max=self.l_max, mcp0=self.mcp0,
-            friction_feedforward=self.friction_feedforward, filter_init=self.filter_init, estimator=self.estimator,
-            k_swing=jnp.asarray(self.k_swing, dtype) + delta[n:],
-        )
+        kept = {f.name: getattr(self, f.name) for f in dataclasses.fields(SwingFeedbackController)}
+        return SwingFeedbackController(**dict(kept, gains=g.replace(**fields),
+                                              k_swing=jnp.asarray(self.k_swing, dtype) + delta[n:]))

@@ -52,10 +52,8 @@ def radau_closed_loop(ctrl, plant, start, target, times):
 
 #: (gains, true cargo mass kg) of the closed-loop convergence cases.
 CONVERGENCE_CASES = {"damped-0.8kg": (DAMPED, 0.8), "paper-1kg": (cj.PAPER_GAINS, 1.0)}
-#: The observed order each case is held to: the issue's target 1.8 for the paper's gains; the damped
-#: case reaches 1.75 only (measured 2026-12-15), so it is held there against regressions and its
-#: shortfall is the strict expected failure ``test_damped_case_reaches_the_target_order`` below.
-ORDER_FLOOR = {"damped-0.8kg": 1.7, "paper-1kg": 1.8}
+#: The observed order each case is held to: the issue's target.
+ORDER_FLOOR = {"damped-0.8kg": 1.8, "paper-1kg": 1.8}
 
 
 @pytest.fixture(scope="module")
@@ -93,24 +91,56 @@ def test_closed_loop_friction_converges_to_stiff_reference(case, convergence):
     """Continuous closed loop with the paper's friction over 5 s (estimator and
     filter running; both cases creep and stick on the trolley and hoist),
     against Radau: max error over the whole seconds at dt = 1, 0.5, 0.25 ms.
-    Measured (2026-12-15, bracketed Newton steps): damped 0.8 kg 2.9e-5,
-    7.7e-6, 2.6e-6 (order 1.75; 5.8e-5 at 1 ms and "order" 2.25 while
-    two stages cycled); paper gains 1 kg 6.8e-5, 1.9e-5, 4.9e-6 (1.89).
-    The damped error is mostly the unresolved breakaway from rest in the
-    first step (docs/model.md §6).  The split scheme this replaced had
+    Measured (2026-12-15, knee passages in 8 substeps): damped 0.8 kg
+    2.3e-6, 7.2e-7, 4.6e-8 (order 2.83); paper gains 1 kg 4.7e-6, 1.6e-6,
+    1.6e-7 (2.46).  Without the substeps (one ARS(3,4,3) step everywhere):
+    2.9e-5, 7.7e-6, 2.6e-6 (1.75) and 6.8e-5, 1.9e-5, 4.9e-6 (1.89): the
+    unresolved breakaways (docs/model.md §6).  The split scheme this replaced
+    had
     3.5e-2 at 1 ms."""
     errs, order = convergence(case)
     assert errs[0] <= 1e-4
     assert order >= ORDER_FLOOR[case]
 
 
+def test_knee_passage_flags_breakaways_and_stops_only():
+    """``knee_passage`` flags a step whose actuated velocity crosses tanh's
+    knee (a breakaway from rest, a stop, a reversal) and no step that stays on
+    one side: sliding, or creeping with the force changing slowly."""
+    fr = cj.PAPER_FRICTION
+    rest, sliding = np.zeros(5), np.array([0.0, 0.05, -0.02, 0.0, 0.0])
+    creep = np.array([0.0, 0.3 / 8000.11, 0.0, 0.0, 0.0])  # tanh(f₂v) = 0.29
+    cases = {"breakaway": (rest, sliding, True), "stop": (sliding, creep, True), "reversal": (sliding, -sliding, True),
+             "hoist breakaway": (rest, np.array([0.0, 0.0, 2e-3, 0.0, 0.0]), True),
+             "sliding": (sliding, 1.1 * sliding, False), "creeping": (creep, 1.05 * creep, False),
+             "slew (not stiff)": (rest, np.array([0.05, 0.0, 0.0, 0.0, 0.0]), False)}
+    for name, (a, b, want) in cases.items():
+        assert bool(fr_mod.knee_passage(fr, jnp.asarray(a), jnp.asarray(b))) is want, name
+
+
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known shortfall (issue 10 open): the damped case's observed order is 1.75 "
-                                       "< 1.8, the unresolved breakaway from rest (docs/model.md §6)")
-def test_damped_case_reaches_the_target_order(convergence):
-    """The issue's target order 1.8 in the damped case; strict: passing it
-    turns this into a failure, to be promoted to a plain assertion."""
-    assert convergence("damped-0.8kg")[1] >= 1.8
+def test_gradient_through_continuous_friction_matches_finite_differences():
+    """d(cost)/d(gains) through a continuous friction run whose first steps
+    are redone in substeps (the trolley and hoist break away from rest; a
+    ``lax.cond`` in the loop) is finite and equals central differences."""
+    sc = cj.scenario(plant=cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION), target=TARGET)
+    space = jnp.asarray([86.0, 220.0])
+
+    def cost(k):
+        gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
+        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.05, dt=1e-3, continuous=True, dtype=F64,
+                         record_every=0.01)
+        return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
+
+    g = jax.jit(jax.grad(cost))(space)
+    assert np.all(np.isfinite(np.asarray(g)))
+    f = jax.jit(cost)
+    for i in range(2):
+        e = jnp.zeros(2).at[i].set(1e-6 * space[i])
+        fd = (f(space + e) - f(space - e)) / (2 * e[i])
+        rel = abs(float(g[i]) - float(fd)) / abs(float(fd))
+        print(f"continuous: d cost / d kp[{i + 1}]: autodiff {float(g[i]):.9e}, central difference {float(fd):.9e}")
+        assert rel < 1e-5
 
 
 def test_friction_solve_solves_the_implicit_equation():

@@ -64,6 +64,10 @@ little as possible: no 3×3 solve, the swing rows from b − a instead of a
 second division by S and m_t (``benchmarks/friction_cost.py`` measures it).
 Every operation is elementwise on batch rows and differentiable by JAX as
 written (gradients match finite differences, tests).
+
+Knee passages: a breakaway or a stop crosses tanh's knee faster than a step;
+in continuous mode such a step is redone in ``PASSAGE_SUBSTEPS`` substeps
+(``knee_passage``; the rollout's ``_rollout_tile`` does it).
 """
 
 from __future__ import annotations
@@ -82,6 +86,30 @@ from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, acceleration
 #: there), and 3 sweeps left stages unconverged.  With it, 3 sweeps give the
 #: errors of 4 at dt = 1, 0.5, 0.25 ms to 3 digits (test cases, both).
 NEWTON_ITERATIONS = 3
+
+#: Continuous mode: a step in which an actuated axis passes the knee of its
+#: friction, |Δ tanh(f₂ v)| > ``PASSAGE_THRESHOLD`` between the step's start
+#: and end, is redone as ``PASSAGE_SUBSTEPS`` equal substeps (``knee_passage``).
+#: A breakaway or a stop crosses the knee |v| ≲ 3/f₂ in τ ≈ (3/f₂)/|v̇|: 30 µs
+#: (hoist) to 0.4 ms (trolley) in the test cases, shorter than any step of
+#: 0.25–1 ms, and an unresolved passage leaves an error that does not fall with
+#: dt (docs/model.md §6).  8 and 0.1: the most cases reaching the observed
+#: order 1.8 in ``benchmarks/friction_convergence.py`` (13 of 20, against 5 of
+#: 14 without the substeps) among 8/16/32/64/256 substeps, thresholds
+#: 0.005–0.1 and a geometrically graded first substep (measured 2026-12-15).
+#: Sampled mode does not redo steps: there the batch's plant steps run in
+#: lock-step, and in a batch of 1024 some scenario passes a knee in most steps,
+#: so the redo would cost its 8× nearly always.
+PASSAGE_SUBSTEPS = 8
+PASSAGE_THRESHOLD = 0.1
+
+
+def knee_passage(fr, dq_start, dq_end):
+    """Whether an actuated axis passes its friction's knee over a step:
+    any |tanh(f₂ v_end) − tanh(f₂ v_start)| > ``PASSAGE_THRESHOLD`` on the
+    three actuated velocities (``dq_*`` (5,) or (5, ...) rows first)."""
+    change = [jnp.abs(jnp.tanh(fr.f2[i] * dq_end[i]) - jnp.tanh(fr.f2[i] * dq_start[i])) for i in range(3)]
+    return (change[0] > PASSAGE_THRESHOLD) | (change[1] > PASSAGE_THRESHOLD) | (change[2] > PASSAGE_THRESHOLD)
 
 
 def _tableau():

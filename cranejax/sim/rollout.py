@@ -62,7 +62,7 @@ from . import fusion as _fusion
 from . import sharding as _sharding
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
-from .friction import closed_loop_step
+from .friction import PASSAGE_SUBSTEPS, closed_loop_step, knee_passage
 from .integrate import plant_steps_rows, rk4
 from ..common.pytree import pytree_dataclass, static_field
 from .scenario import HALF_PI, Scenario
@@ -338,10 +338,11 @@ def plant_steps(loop: Loop, s: SimState) -> SimState:
     return s.replace(q=jnp.stack(q), dq=jnp.stack(dq))
 
 
-def continuous_step(loop: Loop, s: SimState) -> SimState:
+def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
     """Continuous control: plant and controller as one ODE, one step of
-    ``cfg.dt`` with the control recomputed at every stage: RK4 without
-    friction, the IMEX step of ``friction.py`` (friction implicit) with it."""
+    ``cfg.dt`` (``refined``: as ``friction.PASSAGE_SUBSTEPS`` equal substeps)
+    with the control recomputed at every stage: RK4 without friction, the
+    IMEX step of ``friction.py`` (friction implicit) with it."""
     sc, ctrl, h = loop.scenario, loop.controller, loop.cfg.dt
 
     def f(y):
@@ -353,8 +354,31 @@ def continuous_step(loop: Loop, s: SimState) -> SimState:
     if sc.plant.friction is None:
         q_, dq_, cs_ = rk4(f, (s.q, s.dq, s.ctrl), h)
     else:
-        q_, dq_, cs_ = closed_loop_step(f, sc.plant, (s.q, s.dq, s.ctrl), h)
+        y = (s.q, s.dq, s.ctrl)
+        if refined:
+            sub = h / PASSAGE_SUBSTEPS
+            y = jax.lax.fori_loop(0, PASSAGE_SUBSTEPS, lambda _, y: tuple(closed_loop_step(f, sc.plant, y, sub)), y)
+        else:
+            y = closed_loop_step(f, sc.plant, y, h)
+        q_, dq_, cs_ = y
     return s.replace(q=q_, dq=dq_, ctrl=cs_)
+
+
+def passes_knee(loop: Loop, start: SimState, end: SimState):
+    """Whether a continuous friction step from ``start`` to ``end`` passes an
+    axis's friction knee (``friction.knee_passage``); it is then redone in
+    ``friction.PASSAGE_SUBSTEPS`` substeps (``_rollout_tile``)."""
+    return knee_passage(loop.scenario.plant.friction, start.dq, end.dq)
+
+
+def take_refined(loop: Loop, start: SimState, trial: SimState, fine: SimState) -> SimState:
+    """``fine`` (the period in substeps) where ``start`` -> ``trial`` passes a
+    knee, else ``trial``; per scenario, so a row's result never depends on
+    the rest of its batch."""
+    take = passes_knee(loop, start, trial)
+    pick = lambda a, b: jnp.where(take, a, b)
+    return trial.replace(q=pick(fine.q, trial.q), dq=pick(fine.dq, trial.dq), ctrl=jax.tree.map(pick, fine.ctrl, trial.ctrl),
+                         reason=pick(fine.reason, trial.reason), fail_time=pick(fine.fail_time, trial.fail_time))
 
 
 def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimState:
@@ -371,12 +395,13 @@ def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimS
     return end.replace(q=q, dq=dq, ctrl=cs, k=start.k + 1, reason=reason, fail_time=fail_time)
 
 
-def period(loop: Loop, s: SimState) -> SimState:
+def period(loop: Loop, s: SimState, refined: bool = False) -> SimState:
     """One control period of one scenario (the unbatched view; ``_rollout_tile``
-    maps it over the batch-minor axis): the stages in order."""
+    maps it over the batch-minor axis): the stages in order.  ``refined``:
+    continuous mode's step in substeps (``continuous_step``)."""
     loop, s = guard_gradients(loop, s)
     start = apply_kick(loop, s)
-    end = continuous_step(loop, start) if loop.cfg.continuous else plant_steps(loop, control(loop, start))
+    end = continuous_step(loop, start, refined) if loop.cfg.continuous else plant_steps(loop, control(loop, start))
     return check_failure_and_freeze(loop, start, end)
 
 
@@ -449,10 +474,19 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
     token = _fusion.runtime_token() if feats.barriers else None
     loop = Loop(controller, sc, token, cfg, feats)
     state0 = over_batch(init_state, loop, out_axes=STATE_AXES)
+    refine = cfg.continuous and sc.plant.friction is not None
 
     @partial(jax.checkpoint, policy=jax.checkpoint_policies.save_only_these_names("freeze"))
     def tick(s, _):
-        return over_batch(period, loop, s, out_axes=STATE_AXES), None
+        trial = over_batch(period, loop, s, out_axes=STATE_AXES)
+        if refine:
+            # redo in substeps the scenarios whose step passed a friction knee
+            # (computed only when one of the batch did)
+            need = jnp.any(over_batch(passes_knee, loop, s, trial))
+            fine = jax.lax.cond(need, lambda: over_batch(partial(period, refined=True), loop, s,
+                                                         out_axes=STATE_AXES), lambda: trial)
+            trial = over_batch(take_refined, loop, s, trial, fine, out_axes=STATE_AXES)
+        return trial, None
 
     def chunk(s, _):
         rec = over_batch(record, loop, s)

@@ -14,40 +14,22 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.flatten_util import ravel_pytree
-from scipy.integrate import solve_ivp
 
 import cranejax as cj
 from cranejax import robustness as rb
 from cranejax.cli import main as cli_main
 from cranejax.sim import friction as fr_mod
+from benchmarks import friction_convergence
 
 F64 = jnp.float64
 DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})
 TARGET = (math.pi / 4, 0.5, 0.5)
 
 
-def radau_closed_loop(ctrl, plant, start, target, times):
-    """The continuous closed loop (plant with friction + controller states) as
-    one ODE, built from the public API and integrated by scipy's Radau at
-    rtol 1e-10, atol 1e-12 with its exact Jacobian (``jax.jacfwd``); positions
-    (len(times), 5) at ``times``."""
-    ctrl = jax.tree.map(lambda x: jnp.asarray(x, F64), ctrl)
-    plant = jax.tree.map(lambda x: jnp.asarray(x, F64), plant)
-    q0, target = jnp.asarray(start, F64), jnp.asarray(target, F64)
-    flat0, unravel = ravel_pytree((q0, jnp.zeros(5, F64), ctrl.init(q0, target)))
-
-    def rhs(z):
-        q, dq, cs = unravel(z)
-        meas = cj.Measurement(q=q, dq=None)
-        u = ctrl.force(cs, meas, target) - plant.friction.force(dq[:3])
-        return ravel_pytree((dq, cj.forward_dynamics(plant, q, dq, u), ctrl.rates(cs, meas, target)))[0]
-
-    f, jac = jax.jit(rhs), jax.jit(jax.jacfwd(rhs))
-    sol = solve_ivp(lambda t, z: np.asarray(f(z)), (0.0, times[-1]), np.asarray(flat0), method="Radau",
-                    t_eval=times, rtol=1e-10, atol=1e-12, jac=lambda t, z: np.asarray(jac(z)))
-    assert sol.success, sol.message
-    return sol.y.T[:, :5]
+#: The continuous closed loop (plant with friction + controller states) as one
+#: ODE, built from the public API and integrated by scipy's Radau at rtol 1e-10,
+#: atol 1e-12 with its exact Jacobian; positions (len(times), 5) at ``times``.
+radau_closed_loop = friction_convergence.radau
 
 
 #: (gains, true cargo mass kg) of the closed-loop convergence cases.
@@ -132,15 +114,7 @@ def test_gradient_through_continuous_friction_matches_finite_differences():
                          record_every=0.01)
         return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
 
-    g = jax.jit(jax.grad(cost))(space)
-    assert np.all(np.isfinite(np.asarray(g)))
-    f = jax.jit(cost)
-    for i in range(2):
-        e = jnp.zeros(2).at[i].set(1e-6 * space[i])
-        fd = (f(space + e) - f(space - e)) / (2 * e[i])
-        rel = abs(float(g[i]) - float(fd)) / abs(float(fd))
-        print(f"continuous: d cost / d kp[{i + 1}]: autodiff {float(g[i]):.9e}, central difference {float(fd):.9e}")
-        assert rel < 1e-5
+    assert_gradient_matches_central_differences(cost, space)
 
 
 def test_friction_solve_solves_the_implicit_equation():
@@ -189,6 +163,20 @@ def test_friction_solve_does_not_cycle_from_the_saturated_branch():
     assert abs(v1 - 0.9 * unit + c * f / float(p.m_t)) / c < 1e-8  # acceleration residual, m/s²
 
 
+def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-5):
+    """jax.grad of ``cost`` at ``space`` (kp of trolley and hoist) is finite and
+    each entry equals the central difference with a relative step ``step``."""
+    g = jax.jit(jax.grad(cost))(space)
+    assert np.all(np.isfinite(np.asarray(g)))
+    f = jax.jit(cost)
+    for i in range(len(space)):
+        e = jnp.zeros(len(space)).at[i].set(step * space[i])
+        fd = (f(space + e) - f(space - e)) / (2 * e[i])
+        rel = abs(float(g[i]) - float(fd)) / abs(float(fd))
+        print(f"d cost / d kp[{i + 1}]: autodiff {float(g[i]):.9e}, central difference {float(fd):.9e}, rel {rel:.1e}")
+        assert rel < rtol
+
+
 @pytest.mark.slow
 def test_gradient_through_friction_matches_finite_differences():
     """d(cost)/d(gains) through a sampled friction rollout (float64, 0.6 s,
@@ -204,15 +192,7 @@ def test_gradient_through_friction_matches_finite_differences():
         tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.6, dtype=F64, record_every=0.05)
         return jnp.mean((tr.q[:, 1] - 0.5) ** 2 + (tr.q[:, 2] - 0.5) ** 2 + tr.q[:, 3] ** 2)
 
-    g = jax.jit(jax.grad(cost))(space)
-    assert np.all(np.isfinite(np.asarray(g)))
-    f = jax.jit(cost)
-    for i in range(2):
-        e = jnp.zeros(2).at[i].set(1e-6 * space[i])
-        fd = (f(space + e) - f(space - e)) / (2 * e[i])
-        rel = abs(float(g[i]) - float(fd)) / abs(float(fd))
-        print(f"d cost / d kp[{i + 1}]: autodiff {float(g[i]):.9e}, central difference {float(fd):.9e}, rel {rel:.1e}")
-        assert rel < 1e-5
+    assert_gradient_matches_central_differences(cost, space)
 
 
 @pytest.fixture(scope="module")

@@ -94,8 +94,8 @@ NEWTON_ITERATIONS = 3
 #: (hoist) to 0.4 ms (trolley) in the test cases, shorter than any step of
 #: 0.25–1 ms, and an unresolved passage leaves an error that does not fall with
 #: dt (docs/model.md §6).  8 and 0.1: the most cases reaching the observed
-#: order 1.8 in ``benchmarks/friction_convergence.py`` (13 of 20, against 5 of
-#: 14 without the substeps) among 8/16/32/64/256 substeps, thresholds
+#: order 1.8 in ``benchmarks/friction_convergence.py`` (13 of 20, against 8 of
+#: 20 without the substeps) among 8/16/32/64/256 substeps, thresholds
 #: 0.005–0.1 and a geometrically graded first substep (measured 2026-12-15).
 #: Sampled mode does not redo steps: there the batch's plant steps run in
 #: lock-step, and in a batch of 1024 some scenario passes a knee in most steps,

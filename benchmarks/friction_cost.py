@@ -1,15 +1,18 @@
 """Cost of friction: a friction rollout against a frictionless one, same process.
 
-Both rollouts are ``cranejax.simulate`` of the same batch (Exp. 1 scenario with
-the hand-damped gains of ``docs/damped_gains.json``, so that the frictionless
-loop stays finite), differing only in ``CraneParams.friction`` (None or
-``PAPER_FRICTION``).  The two are compiled first, then timed interleaved
+Both rollouts are ``cranejax.simulate`` of the same batch (the hand-damped
+gains of ``docs/damped_gains.json``, so that the frictionless loop stays
+finite), differing only in ``CraneParams.friction`` (None or
+``PAPER_FRICTION``).  ``--scenarios same``: B copies of Exp. 1's move;
+``varied``: B seeded moves (cargo 0.5–3 kg, start length 0.3–0.6 m, targets
+slew ±1.2 rad, trolley 0.1–0.7 m, length 0.3–0.65 m), as in a robustness
+study, where the rows pass friction knees at different steps.  The two are compiled first, then timed interleaved
 (frictionless, friction, frictionless, …) so that the shared machine's noise
 hits both alike; the JSON holds every timing, the medians, the spread
 (min/max) and the ratio of medians, for sampled (5 ms hold) and continuous
 control.  Target (issue 10): ratio ≤ 3 at B = 1024.
 
-    python -m benchmarks.friction_cost --batch 1024 --duration 1 --repeats 7 --out DIR/friction_cost.json
+    python -m benchmarks.friction_cost --batch 1024 --duration 1 --repeats 7 --scenarios varied --out DIR/friction_cost.json
 """
 
 from __future__ import annotations
@@ -27,19 +30,35 @@ if ROOT not in sys.path:
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 
 
-def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous")):
+def scenarios(batch, friction, kind="same"):
+    """The benchmark's batch (``--scenarios``, module docstring)."""
+    import numpy as np
+    import cranejax as cj
+
+    if kind == "same":
+        return cj.stack_scenarios([cj.scenario(plant=cj.CraneParams(friction=friction))] * batch)
+    r = np.random.default_rng(0)
+    out = []
+    for _ in range(batch):
+        mass, l0 = float(r.uniform(0.5, 3.0)), float(r.uniform(0.3, 0.6))
+        target = (float(r.uniform(-1.2, 1.2)), float(r.uniform(0.1, 0.7)), float(r.uniform(0.3, 0.65)))
+        out.append(cj.scenario(plant=cj.CraneParams(m_c=mass, friction=friction), start=(0, 0, l0, 0, 0), target=target))
+    return cj.stack_scenarios(out)
+
+
+def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous"), kind="same"):
     """Timings (s) of friction and frictionless rollouts per mode; see module docstring."""
     import jax
     import cranejax as cj
 
     gains = cj.Gains.load(os.path.join(ROOT, "docs", "damped_gains.json"))
     ctrl = cj.AdaptiveController(gains=gains)
-    out = {"batch": batch, "duration_s": duration, "repeats": repeats, "backend": jax.default_backend(),
+    out = {"batch": batch, "scenarios": kind, "duration_s": duration, "repeats": repeats, "backend": jax.default_backend(),
            "devices": jax.device_count(), "modes": {}}
     for mode in modes:
         runs = {}
         for name, fr in (("frictionless", None), ("friction", cj.PAPER_FRICTION)):
-            batch_sc = cj.stack_scenarios([cj.scenario(plant=cj.CraneParams(friction=fr))] * batch)
+            batch_sc = scenarios(batch, fr, kind)
             run = lambda sc=batch_sc: jax.block_until_ready(
                 cj.simulate(ctrl, sc, duration=duration, continuous=mode == "continuous", record_every=0.1).q)
             t0 = time.perf_counter()
@@ -73,9 +92,10 @@ def main(argv=None):
     ap.add_argument("--duration", type=float, default=1.0)
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--modes", nargs="+", default=["sampled", "continuous"], choices=["sampled", "continuous"])
+    ap.add_argument("--scenarios", default="same", choices=["same", "varied"])
     ap.add_argument("--out", default="friction_cost.json")
     a = ap.parse_args(argv)
-    res = measure(a.batch, a.duration, a.repeats, tuple(a.modes))
+    res = measure(a.batch, a.duration, a.repeats, tuple(a.modes), a.scenarios)
     write_json(a.out, res)
     for mode, r in res["modes"].items():
         print(f"{mode}: friction / frictionless = {r['ratio_of_medians']:.2f} (medians "

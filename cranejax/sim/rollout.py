@@ -62,7 +62,7 @@ from . import fusion as _fusion
 from . import sharding as _sharding
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
-from .friction import PASSAGE_SUBSTEPS, closed_loop_step, knee_passage
+from .friction import closed_loop_step, knee_passage, passage_substeps
 from .integrate import plant_steps_rows, rk4
 from ..common.pytree import pytree_dataclass, static_field
 from .scenario import HALF_PI, Scenario
@@ -340,7 +340,7 @@ def plant_steps(loop: Loop, s: SimState) -> SimState:
 
 def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
     """Continuous control: plant and controller as one ODE, one step of
-    ``cfg.dt`` (``refined``: as ``friction.PASSAGE_SUBSTEPS`` equal substeps)
+    ``cfg.dt`` (``refined``: as ``friction.passage_substeps(dt)`` equal substeps)
     with the control recomputed at every stage: RK4 without friction, the
     IMEX step of ``friction.py`` (friction implicit) with it."""
     sc, ctrl, h = loop.scenario, loop.controller, loop.cfg.dt
@@ -356,29 +356,66 @@ def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
     else:
         y = (s.q, s.dq, s.ctrl)
         if refined:
-            sub = h / PASSAGE_SUBSTEPS
-            y = jax.lax.fori_loop(0, PASSAGE_SUBSTEPS, lambda _, y: tuple(closed_loop_step(f, sc.plant, y, sub)), y)
+            n = passage_substeps(h)
+            y = jax.lax.fori_loop(0, n, lambda _, y: tuple(closed_loop_step(f, sc.plant, y, h / n)), y)
         else:
             y = closed_loop_step(f, sc.plant, y, h)
         q_, dq_, cs_ = y
     return s.replace(q=q_, dq=dq_, ctrl=cs_)
 
 
-def passes_knee(loop: Loop, start: SimState, end: SimState):
-    """Whether a continuous friction step from ``start`` to ``end`` passes an
-    axis's friction knee (``friction.knee_passage``); it is then redone in
-    ``friction.PASSAGE_SUBSTEPS`` substeps (``_rollout_tile``)."""
-    return knee_passage(loop.scenario.plant.friction, start.dq, end.dq)
+def passes_knee(loop: Loop, before, trial: SimState):
+    """Whether a continuous friction step passed an axis's friction knee
+    (``friction.knee_passage``), judged from ``before``, the previous step's
+    single-step velocities (5,) (the start's at the first step), to
+    ``trial.dq``, this step's; such a step is redone in
+    ``friction.passage_substeps(dt)`` substeps (``_rollout_tile``).
+
+    Single step against single step, not against the (redone) start: the
+    single step's end velocity of an axis that creeps near its knee is off
+    the slow manifold by ≈ 1.5·10⁻⁴ m/s (hoist, 1 ms; its positions are not:
+    they integrate the stage velocities, which are on it), the same offset
+    step after step, so comparing it with a redone step's accurate velocity
+    flagged every step of a creep after a passage (30 of 500 in the cost
+    benchmark, which made continuous friction batches cost 3.7×)."""
+    return knee_passage(loop.scenario.plant.friction, before, trial.dq)
 
 
-def take_refined(loop: Loop, start: SimState, trial: SimState, fine: SimState) -> SimState:
-    """``fine`` (the period in substeps) where ``start`` -> ``trial`` passes a
-    knee, else ``trial``; per scenario, so a row's result never depends on
-    the rest of its batch."""
-    take = passes_knee(loop, start, trial)
+def take_refined(take, trial: SimState, fine: SimState) -> SimState:
+    """``fine`` (the period in substeps) where ``take`` (bool), else
+    ``trial``; per scenario, so a row's result never depends on the rest of
+    its batch."""
     pick = lambda a, b: jnp.where(take, a, b)
     return trial.replace(q=pick(fine.q, trial.q), dq=pick(fine.dq, trial.dq), ctrl=jax.tree.map(pick, fine.ctrl, trial.ctrl),
                          reason=pick(fine.reason, trial.reason), fail_time=pick(fine.fail_time, trial.fail_time))
+
+
+#: Continuous friction batches: the rows whose step is redone in substeps are
+#: gathered into a sub-batch of B // ``REDO_ROWS_DIVISOR`` rows and scattered
+#: back, when that many suffice (else the whole batch is redone): in a batch of
+#: 1024 varied scenarios some row needs a redo in most steps, but only 1.5 % of
+#: the rows do in a step.
+REDO_ROWS_DIVISOR = 16
+_BATCHED_FIELDS = ("q", "dq", "ctrl", "u", "reason", "fail_time")
+
+
+def _batch_rows(tree, idx):
+    """The batch-minor rows ``idx`` of every leaf of ``tree``."""
+    return jax.tree.map(lambda x: jnp.take(x, idx, axis=-1), tree)
+
+
+def redo_rows(loop: Loop, s: SimState, trial: SimState, take, rows: int) -> SimState:
+    """``trial`` with the rows where ``take`` (at most ``rows`` of them)
+    replaced by their period in substeps, computed on those rows only
+    (gathered, then scattered back; batch-minor layout)."""
+    B = take.shape[-1]
+    idx = jnp.nonzero(take, size=rows, fill_value=B)[0]
+    safe = jnp.minimum(idx, B - 1)
+    sub_loop = loop.replace(controller=_batch_rows(loop.controller, safe), scenario=_batch_rows(loop.scenario, safe))
+    sub = s.replace(**{f: _batch_rows(getattr(s, f), safe) for f in _BATCHED_FIELDS})
+    fine = over_batch(partial(period, refined=True), sub_loop, sub, out_axes=STATE_AXES)
+    put = lambda full, part: full.at[..., idx].set(part, mode="drop")
+    return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(fine, f)) for f in _BATCHED_FIELDS})
 
 
 def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimState:
@@ -476,24 +513,41 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
     state0 = over_batch(init_state, loop, out_axes=STATE_AXES)
     refine = cfg.continuous and sc.plant.friction is not None
 
+    def redo_all(s, trial, take):
+        fine = over_batch(partial(period, refined=True), loop, s, out_axes=STATE_AXES)
+        return jax.vmap(take_refined, in_axes=(-1, STATE_AXES, STATE_AXES), out_axes=STATE_AXES)(take, trial, fine)
+
+    B = sc.q0.shape[-1]
+    rows = B // REDO_ROWS_DIVISOR
+
     @partial(jax.checkpoint, policy=jax.checkpoint_policies.save_only_these_names("freeze"))
-    def tick(s, _):
+    def tick(carry, _):
+        # before: the previous single step's velocities; after: whether it passed a knee
+        s, before, after = carry
         trial = over_batch(period, loop, s, out_axes=STATE_AXES)
         if refine:
             # redo in substeps the scenarios whose step passed a friction knee
-            # (computed only when one of the batch did)
-            need = jnp.any(over_batch(passes_knee, loop, s, trial))
-            fine = jax.lax.cond(need, lambda: over_batch(partial(period, refined=True), loop, s,
-                                                         out_axes=STATE_AXES), lambda: trial)
-            trial = over_batch(take_refined, loop, s, trial, fine, out_axes=STATE_AXES)
-        return trial, None
+            # or follows one (a passage's tail): nothing when none does, those
+            # rows alone when few do, else the whole batch
+            passed = jax.vmap(passes_knee, in_axes=(loop_axes(loop), -1, STATE_AXES))(loop, before, trial)
+            take = passed | after
+            n = jnp.sum(take)
+            branches = [lambda: trial, lambda: redo_all(s, trial, take)]
+            if rows >= 1:
+                branches.insert(1, lambda: redo_rows(loop, s, trial, take, rows))
+                which = jnp.where(n == 0, 0, jnp.where(n <= rows, 1, 2))
+            else:
+                which = jnp.where(n == 0, 0, 1)
+            trial, before, after = jax.lax.switch(which, branches), trial.dq, passed
+        return (trial, before, after), None
 
-    def chunk(s, _):
-        rec = over_batch(record, loop, s)
-        s, _ = jax.lax.scan(tick, s, None, length=cfg.n_per_record)
-        return s, rec
+    def chunk(carry, _):
+        rec = over_batch(record, loop, carry[0])
+        carry, _ = jax.lax.scan(tick, carry, None, length=cfg.n_per_record)
+        return carry, rec
 
-    s, recs = jax.lax.scan(chunk, state0, None, length=cfg.n_records)
+    carry0 = (state0, state0.dq, jnp.zeros_like(state0.reason, dtype=bool))
+    (s, _, _), recs = jax.lax.scan(chunk, carry0, None, length=cfg.n_records)
     last = over_batch(record, loop, s)
     # (T, ..., B) -> (B, T, ...)
     recs = jax.tree.map(lambda r, l: jnp.moveaxis(jnp.concatenate([r, l[None]], axis=0), -1, 0), recs, last)

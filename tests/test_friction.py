@@ -86,25 +86,38 @@ def test_closed_loop_friction_converges_to_stiff_reference(case, convergence):
 
 
 def test_knee_passage_flags_breakaways_and_stops_only():
-    """``knee_passage`` flags a step whose actuated velocity crosses tanh's
-    knee (a breakaway from rest, a stop, a reversal) and no step that stays on
-    one side: sliding, or creeping with the force changing slowly."""
+    """``knee_passage`` flags a step whose actuated velocity moves through
+    tanh's knee (a breakaway from rest, a stop, a reversal, a slow breakaway
+    through the knee's curved part) and no step that stays outside it
+    (sliding) or drifts slowly inside it (creeping with the force changing
+    slowly)."""
     fr = cj.PAPER_FRICTION
+    f2 = np.asarray(fr.f2)
     rest, sliding = np.zeros(5), np.array([0.0, 0.05, -0.02, 0.0, 0.0])
-    creep = np.array([0.0, 0.3 / 8000.11, 0.0, 0.0, 0.0])  # tanh(f₂v) = 0.29
+    creep = np.array([0.0, 0.3 / f2[1], 0.0, 0.0, 0.0])  # f₂v = 0.3
+    hoist = lambda x: np.array([0.0, 0.0, x / f2[2], 0.0, 0.0])  # hoist at f₂v = x
     cases = {"breakaway": (rest, sliding, True), "stop": (sliding, creep, True), "reversal": (sliding, -sliding, True),
              "hoist breakaway": (rest, np.array([0.0, 0.0, 2e-3, 0.0, 0.0]), True),
+             # a slow hoist breakaway (Δ tanh only 0.036; the old tanh test missed it)
+             "slow breakaway, curved part": (hoist(-1.88), hoist(-2.67), True),
              "sliding": (sliding, 1.1 * sliding, False), "creeping": (creep, 1.05 * creep, False),
+             "creep drift": (hoist(0.70), hoist(0.80), False), "beyond the clip": (hoist(6.0), hoist(40.0), False),
              "slew (not stiff)": (rest, np.array([0.05, 0.0, 0.0, 0.0, 0.0]), False)}
     for name, (a, b, want) in cases.items():
         assert bool(fr_mod.knee_passage(fr, jnp.asarray(a), jnp.asarray(b))) is want, name
+
+
+def test_passage_substeps_grow_as_one_over_dt():
+    """8 substeps at 1 ms, twice as many per halving: the substep h²/(8 ms)."""
+    assert [fr_mod.passage_substeps(h) for h in (2e-3, 1e-3, 5e-4, 2.5e-4, 1e-4)] == [4, 8, 16, 32, 80]
+    assert fr_mod.passage_substeps(0.1) == 1
 
 
 @pytest.mark.slow
 def test_gradient_through_continuous_friction_matches_finite_differences():
     """d(cost)/d(gains) through a continuous friction run whose first steps
     are redone in substeps (the trolley and hoist break away from rest; a
-    ``lax.cond`` in the loop) is finite and equals central differences."""
+    ``lax.switch`` in the loop) is finite and equals central differences."""
     sc = cj.scenario(plant=cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION), target=TARGET)
     space = jnp.asarray([86.0, 220.0])
 
@@ -115,6 +128,35 @@ def test_gradient_through_continuous_friction_matches_finite_differences():
         return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
 
     assert_gradient_matches_central_differences(cost, space)
+
+
+@pytest.mark.slow
+def test_redo_of_a_few_rows_equals_single_runs_and_differentiates(monkeypatch):
+    """In a continuous friction batch the rows to redo in substeps are
+    gathered into a sub-batch when few (``rollout.redo_rows``); with the
+    sub-batch as large as the batch (REDO_ROWS_DIVISOR = 1) every redo goes
+    that way.  Two different moves: each row equals its single run to 1e-12,
+    and the gradient of both rows' cost through the gather and scatter
+    equals central differences."""
+    from cranejax.sim import rollout
+
+    monkeypatch.setattr(rollout, "REDO_ROWS_DIVISOR", 1)
+    plants = [cj.CraneParams(m_c=m, friction=cj.PAPER_FRICTION) for m in (0.8, 2.0)]
+    targets = [TARGET, (-0.5, 0.3, 0.4)]
+    scs = [cj.scenario(plant=p, target=t) for p, t in zip(plants, targets)]
+    batch = cj.stack_scenarios(scs)
+    run = lambda ctrl, sc: cj.simulate(ctrl, sc, duration=0.1, dt=1e-3, continuous=True, dtype=F64, record_every=0.01)
+    ctrl = cj.AdaptiveController(gains=DAMPED)
+    both = run(ctrl, batch)
+    for i, sc in enumerate(scs):
+        np.testing.assert_allclose(np.asarray(both.q[i]), np.asarray(run(ctrl, sc).q), rtol=0, atol=1e-12)
+
+    def cost(k):
+        gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
+        tr = run(cj.AdaptiveController(gains=gains), batch)
+        return jnp.mean(tr.q[..., 1] ** 2 + tr.q[..., 2] ** 2 + tr.q[..., 3] ** 2)
+
+    assert_gradient_matches_central_differences(cost, jnp.asarray([86.0, 220.0]))
 
 
 def test_friction_solve_solves_the_implicit_equation():

@@ -73,7 +73,6 @@ in continuous mode such a step is redone in ``passage_substeps(h)`` substeps
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -90,23 +89,26 @@ from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, acceleration
 #: errors of 4 at dt = 1, 0.5, 0.25 ms to 3 digits (test cases, both).
 NEWTON_ITERATIONS = 3
 
-#: Continuous mode: a step in which an actuated axis passes the knee of its
-#: friction (``knee_passage``) is redone as ``passage_substeps(h)`` equal
-#: substeps.  A breakaway or a stop crosses the knee |v| ≲ 3/f₂ in
-#: τ ≈ (3/f₂)/|v̇|: 30 µs (hoist) to 0.4 ms (trolley) in the test cases,
-#: shorter than any step of 0.25–1 ms; unresolved, a passage leaves an error
-#: that does not fall with dt, and resolved by a fixed count of substeps it
-#: leaves one that falls as the substep, i.e. at first order in h
-#: (docs/model.md §6).  So the count grows as 1/h: ``PASSAGE_SUBSTEPS`` = 8
-#: at h = ``PASSAGE_REFERENCE_DT`` = 1 ms, 16 at 0.5 ms, 32 at 0.25 ms; the
-#: substep is h²/(8 ms) and the passage error second order in h (tolerance
-#: proportionality).  Measured 2026-12-15 on the 20 cases of
-#: ``benchmarks/friction_convergence.py``: order ≥ 1.8 in 19 of 20 (13 with
-#: 8 substeps at every dt, 8 without substeps); thresholds 0.005–0.1,
-#: 8–1024 fixed substeps and a graded first substep did no better.
+#: Continuous mode: knee passages (docs/model.md §6).  A breakaway or a stop
+#: takes an axis through the knee of tanh, |f₂v| ≲ 3, where friction goes
+#: from its creep value to ±f₁, in τ ≈ (3/f₂)/|v̇|: 30 µs (hoist) to 0.4 ms
+#: (trolley) from rest in the test cases, shorter than any step of 0.25–1 ms;
+#: a slow breakaway (the net force creeping past f₁) takes several steps
+#: through the knee's curved part, |f₂v| in 1–4.  Either, taken in one step,
+#: leaves a velocity error that does not fall with dt.  So a step in which an
+#: axis's f₂v, clipped to ±``PASSAGE_CLIP`` (beyond it tanh is 1 to 1e-4),
+#: changes by more than ``PASSAGE_THRESHOLD`` (``knee_passage``), and the
+#: step after it (the passage's tail), is redone as ``passage_substeps(h)``
+#: equal substeps: ``PASSAGE_SUBSTEPS`` = 8 at h = ``PASSAGE_REFERENCE_DT`` =
+#: 1 ms, 16 at 0.5 ms, 32 at 0.25 ms.  A fixed count leaves a passage error
+#: that falls as the substep, first order in h; growing as 1/h, the substep
+#: is h²/(8 ms) and the error second order (tolerance proportionality).
+#: Measured 2026-12-15 on the 20 cases of ``benchmarks/friction_convergence.py``
+#: (order ≥ 1.8 of 20): 20 with these settings; 19 flagging by a change of
+#: tanh(f₂v) > 0.1 (the slow breakaways missed); 13 with 8 substeps at every
+#: dt; 8 without substeps.
 #: Sampled mode does not redo steps: there the batch's plant steps run in
-#: lock-step, and in a batch of 1024 some scenario passes a knee in most steps,
-#: so the redo would cost its 8× nearly always.
+#: lock-step under a held input (and its cost target is met as is).
 PASSAGE_SUBSTEPS = 8
 PASSAGE_REFERENCE_DT = 1e-3
 PASSAGE_THRESHOLD = 0.25
@@ -121,27 +123,16 @@ def passage_substeps(h: float) -> int:
 
 def knee_passage(fr, dq_before, dq_after):
     """Whether an actuated axis moves through its friction's knee between two
-    velocities: any |clip(f₂ v_after) − clip(f₂ v_before)| >
-    ``PASSAGE_THRESHOLD`` on the three actuated rows, clip to
-    ±``PASSAGE_CLIP`` (beyond it tanh is 1 to 1e-4, friction constant);
-    ``dq_*`` (5,) or (5, ...) rows first."""
+    velocities: any |c(f₂ v_after) − c(f₂ v_before)| > ``PASSAGE_THRESHOLD``
+    on the three actuated rows, c the clip to ±``PASSAGE_CLIP``
+    (``dq_*`` (5,) or (5, ...), rows first).  The slew's f₂ = 1 s/rad makes it
+    never stiff and in practice never flagged."""
     clip = lambda i, v: jnp.clip(fr.f2[i] * v[i], -PASSAGE_CLIP, PASSAGE_CLIP)
     change = [jnp.abs(clip(i, dq_after) - clip(i, dq_before)) for i in range(3)]
     return (change[0] > PASSAGE_THRESHOLD) | (change[1] > PASSAGE_THRESHOLD) | (change[2] > PASSAGE_THRESHOLD)
 
 
-class Tableau(NamedTuple):
-    """An IMEX Runge–Kutta pair: ``explicit`` Ã and ``implicit`` A (s × s,
-    lists), common weights b, and γ, A's diagonal.  A first column of zeros
-    means friction is never evaluated at the step's start."""
-
-    explicit: list
-    implicit: list
-    weights: list
-    gamma: float
-
-
-def _ars343():
+def _tableau():
     """ARS(3,4,3): explicit Ã, implicit A (first column zero), weights b, γ.
     γ is the root of 6γ³ − 18γ² + 9γ − 1 in (1/3, 1/2) (L-stable SDIRK3);
     ã32 and ã42 = ã43 are the published values, ã42 solved again here so that
@@ -153,25 +144,10 @@ def _ars343():
     a32 = 0.3966543747
     w = (1 / 6 - b2 * a32 * c[1]) / (g * (c[1] + c[2]))
     exp = np.array([[0, 0, 0, 0], [g, 0, 0, 0], [c[2] - a32, a32, 0, 0], [1 - 2 * w, w, w, 0]])
-    return Tableau(exp.tolist(), imp.tolist(), imp[3].tolist(), g)
+    return exp.tolist(), imp.tolist(), imp[3].tolist(), g
 
 
-def _ark324():
-    """ARK3(2)4L[2]SA of Kennedy & Carpenter (Appl. Numer. Math. 44, 2003):
-    third order, its implicit part an L-stable, stiffly accurate ESDIRK of
-    stage order 2 (friction evaluated at the step's start too), γ = 0.4359,
-    c = (0, 2γ, 3/5, 1); the published rational coefficients."""
-    g = 1767732205903 / 4055673282236
-    b = [1471266399579 / 7840856788654, -4482444167858 / 7529755066697, 11266239266428 / 11593286722821, g]
-    imp = [[0, 0, 0, 0], [g, g, 0, 0], [2746238789719 / 10658868560708, -640167445237 / 6845629431997, g, 0], b]
-    exp = [[0, 0, 0, 0], [2 * g, 0, 0, 0], [5535828885825 / 10492691773637, 788022342437 / 10882634858940, 0, 0],
-           [6485989280629 / 16251701735622, -4246266847089 / 9704473918619, 10755448449292 / 10357097424841, 0]]
-    return Tableau(exp, imp, b, g)
-
-
-ARS343 = _ars343()
-ARK324 = _ark324()
-EXPLICIT, IMPLICIT, WEIGHTS, GAMMA = ARS343
+EXPLICIT, IMPLICIT, WEIGHTS, GAMMA = _tableau()
 
 
 def force_and_slope(fr, v):
@@ -204,18 +180,6 @@ def _swing_response(params, q, trig, dds, ddx, fc):
     A, B = s1 * c2, c1 * c2
     r = (fc * A + l * s2 * dds - ddx, fc * s2 - (x + l * A) * dds, -fc * B)
     return _cargo_rows(q, trig, r)[1:]
-
-
-def friction_acceleration(params, q, trig, v):
-    """Φ = −M(q)⁻¹ P f(Pᵀv), the friction's accelerations (5 rows) at
-    velocities ``v`` (5 rows): the actuated rows −N f, the swing rows from
-    ``_swing_response``."""
-    f, _ = force_and_slope(params.friction, v[:3])
-    n = actuated_inverse_mass(params, q, trig)
-    n = (n[0][0], n[0][2], n[1][1], n[1][2], n[2][2])
-    nf = [_nf_row(n, f, i) for i in range(3)]
-    resp = _swing_response(params, q, trig, nf[0], nf[1], f[2] * (1.0 / params.m_c))
-    return tuple(-x for x in nf) + (-resp[0], -resp[1])
 
 
 def _nf_row(n, f, i):
@@ -305,26 +269,22 @@ def _axpy_tree(y, terms):
     return jax.tree.map(lambda yi, *ts: yi + sum(c * t for (c, _), t in zip(terms, ts)), y, *[t for _, t in terms])
 
 
-def imex_step(explicit, implicit, y, h, tableau=ARS343, implicit_rhs=None):
-    """One step of length ``h`` of the IMEX pair ``tableau`` for
-    y' = F_E(y) + F_I(y) on a tuple ``y`` = (q, q̇, ...) of pytrees whose F_I
-    changes only y[1].
+def imex_step(explicit, implicit, y, h):
+    """One ARS(3,4,3) step of length ``h`` of y' = F_E(y) + F_I(y) on a tuple
+    ``y`` = (q, q̇, ...) of pytrees whose F_I changes only y[1].
 
     ``explicit(Y)`` returns F_E(Y) (shaped like ``y``); ``implicit(Z, c, Y')``
     returns (Y, Φ): the stage Y = Z + c·(0, Φ, 0…) with Φ = F_I(Y)[1], Y' the
-    previous stage (a starting guess); ``implicit_rhs(y)`` returns F_I(y)[1]
-    (needed only when the implicit tableau's first column is not zero)."""
-    ex, im, b = tableau.explicit, tableau.implicit, tableau.weights
-    E, yi = [explicit(y)], y
-    Phi = [implicit_rhs(y) if any(row[0] != 0.0 for row in im) else None]
-    for i in range(1, len(ex)):
-        z = _axpy_tree(y, [(h * ex[i][j], E[j]) for j in range(i)])
-        z = z[:1] + (_axpy_tree(z[1], [(h * im[i][j], Phi[j]) for j in range(i) if im[i][j] != 0.0]),) + z[2:]
-        yi, phi = implicit(z, h * tableau.gamma, yi)
+    previous stage (a starting guess)."""
+    E, Phi, yi = [explicit(y)], [], y
+    for i in range(1, 4):
+        z = _axpy_tree(y, [(h * EXPLICIT[i][j], E[j]) for j in range(i)])
+        z = z[:1] + (_axpy_tree(z[1], [(h * IMPLICIT[i][j + 1], Phi[j]) for j in range(i - 1)]),) + z[2:]
+        yi, phi = implicit(z, h * GAMMA, yi)
         Phi.append(phi)
         E.append(explicit(yi))
-    out = _axpy_tree(y, [(h * b[j], E[j]) for j in range(len(ex))])
-    return out[:1] + (_axpy_tree(out[1], [(h * b[j], Phi[j]) for j in range(len(ex)) if b[j] != 0.0]),) + out[2:]
+    out = _axpy_tree(y, [(h * WEIGHTS[j], E[j]) for j in range(4)])
+    return out[:1] + (_axpy_tree(out[1], [(h * WEIGHTS[j + 1], Phi[j]) for j in range(3)]),) + out[2:]
 
 
 def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
@@ -361,10 +321,9 @@ def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
     return imex_step(explicit, implicit, (tuple(q), tuple(dq)), h)
 
 
-def closed_loop_step(rates, params, y, h, tableau=ARS343):
-    """One IMEX step (``tableau``) of the continuous closed loop
-    y = (q (5,), q̇ (5,), controller state); ``rates(y)`` is its right-hand
-    side without friction."""
+def closed_loop_step(rates, params, y, h):
+    """One ARS(3,4,3) step of the continuous closed loop y = (q (5,), q̇ (5,),
+    controller state); ``rates(y)`` is its right-hand side without friction."""
     rows = lambda v: tuple(v[..., i] for i in range(v.shape[-1]))
 
     last = [None]  # f at the previous stage's velocities
@@ -374,8 +333,4 @@ def closed_loop_step(rates, params, y, h, tableau=ARS343):
         v, phi, last[0] = solve_friction(params, qr, _trig(qr), rows(z[1]), c, rows(prev[1])[:3], last[0])
         return (z[0], jnp.stack(v, axis=-1)) + tuple(z[2:]), jnp.stack(phi, axis=-1)
 
-    def implicit_rhs(y):
-        qr = rows(y[0])
-        return jnp.stack(friction_acceleration(params, qr, _trig(qr), rows(y[1])), axis=-1)
-
-    return imex_step(rates, implicit, tuple(y), h, tableau, implicit_rhs)
+    return imex_step(rates, implicit, tuple(y), h)

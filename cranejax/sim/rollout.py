@@ -9,7 +9,10 @@ laws' filter is linear with the sample held, so a matrix exponential per axis
 gives its zero-order-hold discretisation at any Ts·|λ|).
 
 Continuous mode.  The plant and the controller states form one ODE,
-integrated by RK4 at dt with the control recomputed at every stage.
+integrated by RK4 at dt with the control recomputed at every stage; with
+friction by the IMEX step of ``friction.py``, and a step that takes an axis
+through its friction's knee (and the step after it) is redone in substeps,
+for the rows that need it only (``_rollout_tile``, ``redo_rows``).
 
 Loop.  The scan carry is a ``SimState`` (q, dq, controller state, held
 input, period index, failure reason and time).  One control period
@@ -50,6 +53,7 @@ Performance (issue 4; measured by ``benchmarks/core_speed.py``).
 
 from __future__ import annotations
 
+import dataclasses
 from functools import partial
 from typing import NamedTuple
 
@@ -392,11 +396,12 @@ def take_refined(take, trial: SimState, fine: SimState) -> SimState:
 
 #: Continuous friction batches: the rows whose step is redone in substeps are
 #: gathered into a sub-batch of B // ``REDO_ROWS_DIVISOR`` rows and scattered
-#: back, when that many suffice (else the whole batch is redone): in a batch of
-#: 1024 varied scenarios some row needs a redo in most steps, but only 1.5 % of
-#: the rows do in a step.
+#: back when that many suffice, else the whole batch is redone.  In a batch of
+#: 1024 varied moves (``benchmarks/friction_cost.py --scenarios varied``, 2 s)
+#: some row needs a redo in 62 % of the steps but a step's median is 2 rows;
+#: redoing the whole batch then cost 20.6× a frictionless rollout, the
+#: sub-batch 5.0× (measured 2026-12-15).
 REDO_ROWS_DIVISOR = 16
-_BATCHED_FIELDS = ("q", "dq", "ctrl", "u", "reason", "fail_time")
 
 
 def _batch_rows(tree, idx):
@@ -412,10 +417,11 @@ def redo_rows(loop: Loop, s: SimState, trial: SimState, take, rows: int) -> SimS
     idx = jnp.nonzero(take, size=rows, fill_value=B)[0]
     safe = jnp.minimum(idx, B - 1)
     sub_loop = loop.replace(controller=_batch_rows(loop.controller, safe), scenario=_batch_rows(loop.scenario, safe))
-    sub = s.replace(**{f: _batch_rows(getattr(s, f), safe) for f in _BATCHED_FIELDS})
+    batched = [f.name for f in dataclasses.fields(SimState) if getattr(STATE_AXES, f.name) is not None]
+    sub = s.replace(**{f: _batch_rows(getattr(s, f), safe) for f in batched})
     fine = over_batch(partial(period, refined=True), sub_loop, sub, out_axes=STATE_AXES)
     put = lambda full, part: full.at[..., idx].set(part, mode="drop")
-    return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(fine, f)) for f in _BATCHED_FIELDS})
+    return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(fine, f)) for f in batched})
 
 
 def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimState:

@@ -73,13 +73,12 @@ def test_closed_loop_friction_converges_to_stiff_reference(case, convergence):
     """Continuous closed loop with the paper's friction over 5 s (estimator and
     filter running; both cases creep and stick on the trolley and hoist),
     against Radau: max error over the whole seconds at dt = 1, 0.5, 0.25 ms.
-    Measured (2026-12-15, knee passages in 8 substeps): damped 0.8 kg
-    2.3e-6, 7.2e-7, 4.6e-8 (order 2.83); paper gains 1 kg 4.7e-6, 1.6e-6,
-    1.6e-7 (2.46).  Without the substeps (one ARS(3,4,3) step everywhere):
-    2.9e-5, 7.7e-6, 2.6e-6 (1.75) and 6.8e-5, 1.9e-5, 4.9e-6 (1.89): the
-    unresolved breakaways (docs/model.md §6).  The split scheme this replaced
-    had
-    3.5e-2 at 1 ms."""
+    Measured (2026-12-15, knee passages redone in 8·(1 ms/dt) substeps):
+    damped 0.8 kg 2.3e-6, 1.3e-7, 4.6e-9 (order 4.49); paper gains 1 kg
+    4.8e-6, 3.6e-7, 8.6e-9 (4.56).  Without the substeps (one ARS(3,4,3)
+    step everywhere): 2.9e-5, 7.7e-6, 2.6e-6 (1.75) and 6.8e-5, 1.9e-5,
+    4.9e-6 (1.89): the unresolved breakaways (docs/model.md §6).  The split
+    scheme this replaced had 3.5e-2 at 1 ms."""
     errs, order = convergence(case)
     assert errs[0] <= 1e-4
     assert order >= ORDER_FLOOR[case]
@@ -105,6 +104,9 @@ def test_knee_passage_flags_breakaways_and_stops_only():
              "slew (not stiff)": (rest, np.array([0.05, 0.0, 0.0, 0.0, 0.0]), False)}
     for name, (a, b, want) in cases.items():
         assert bool(fr_mod.knee_passage(fr, jnp.asarray(a), jnp.asarray(b))) is want, name
+    # a rate: a change of 0.1 in f₂v is a passage in a 0.25 ms step, not in a 1 ms one
+    a, b = jnp.asarray(hoist(-1.9)), jnp.asarray(hoist(-2.0))
+    assert bool(fr_mod.knee_passage(fr, a, b, 2.5e-4)) and not bool(fr_mod.knee_passage(fr, a, b, 1e-3))
 
 
 def test_passage_substeps_grow_as_one_over_dt():

@@ -97,16 +97,21 @@ NEWTON_ITERATIONS = 3
 #: through the knee's curved part, |f₂v| in 1–4.  Either, taken in one step,
 #: leaves a velocity error that does not fall with dt.  So a step in which an
 #: axis's f₂v, clipped to ±``PASSAGE_CLIP`` (beyond it tanh is 1 to 1e-4),
-#: changes by more than ``PASSAGE_THRESHOLD`` (``knee_passage``), and the
-#: step after it (the passage's tail), is redone as ``passage_substeps(h)``
-#: equal substeps: ``PASSAGE_SUBSTEPS`` = 8 at h = ``PASSAGE_REFERENCE_DT`` =
+#: changes faster than ``PASSAGE_THRESHOLD`` per ``PASSAGE_REFERENCE_DT``
+#: (0.25 per ms: by 0.25 in a 1 ms step, 0.0625 in a 0.25 ms one;
+#: ``knee_passage``), and the step after it (the passage's tail), is redone
+#: as ``passage_substeps(h)`` equal substeps: ``PASSAGE_SUBSTEPS`` = 8 at
 #: 1 ms, 16 at 0.5 ms, 32 at 0.25 ms.  A fixed count leaves a passage error
 #: that falls as the substep, first order in h; growing as 1/h, the substep
-#: is h²/(8 ms) and the error second order (tolerance proportionality).
-#: Measured 2026-12-15 on the 20 cases of ``benchmarks/friction_convergence.py``
-#: (order ≥ 1.8 of 20): 20 with these settings; 19 flagging by a change of
-#: tanh(f₂v) > 0.1 (the slow breakaways missed); 13 with 8 substeps at every
-#: dt; 8 without substeps.
+#: is h²/(8 ms) and the error second order (tolerance proportionality).  A
+#: rate, not a change per step, so that a smaller dt redoes the same stretch
+#: of the trajectory, not less of it.
+#: Measured 2026-12-15 with ``benchmarks/friction_convergence.py --random 40``
+#: (48 cases; cases 1–12 were used to choose, 13–40 held out), order ≥ 1.8:
+#: 48 of 48, the lowest 2.23.  On the first 20 cases: 20 of 20 with a change
+#: by 0.25 per step whatever dt (but 27 of the 28 held-out cases); 19 flagging
+#: by a change of tanh(f₂v) > 0.1 (the slow breakaways missed); 13 with 8
+#: substeps at every dt; 8 without substeps.
 #: Sampled mode does not redo steps: there the batch's plant steps run in
 #: lock-step under a held input (and its cost target is met as is).
 PASSAGE_SUBSTEPS = 8
@@ -121,15 +126,17 @@ def passage_substeps(h: float) -> int:
     return max(1, math.ceil(PASSAGE_SUBSTEPS * PASSAGE_REFERENCE_DT / h - 1e-9))
 
 
-def knee_passage(fr, dq_before, dq_after):
+def knee_passage(fr, dq_before, dq_after, h=PASSAGE_REFERENCE_DT):
     """Whether an actuated axis moves through its friction's knee between two
-    velocities: any |c(f₂ v_after) − c(f₂ v_before)| > ``PASSAGE_THRESHOLD``
-    on the three actuated rows, c the clip to ±``PASSAGE_CLIP``
-    (``dq_*`` (5,) or (5, ...), rows first).  The slew's f₂ = 1 s/rad makes it
-    never stiff and in practice never flagged."""
+    velocities a step of ``h`` (s) apart: any |c(f₂ v_after) − c(f₂ v_before)|
+    > ``PASSAGE_THRESHOLD`` · h / ``PASSAGE_REFERENCE_DT`` on the three
+    actuated rows, c the clip to ±``PASSAGE_CLIP`` (``dq_*`` (5,) or (5, ...),
+    rows first).  The slew's f₂ = 1 s/rad makes it never stiff and in
+    practice never flagged."""
     clip = lambda i, v: jnp.clip(fr.f2[i] * v[i], -PASSAGE_CLIP, PASSAGE_CLIP)
     change = [jnp.abs(clip(i, dq_after) - clip(i, dq_before)) for i in range(3)]
-    return (change[0] > PASSAGE_THRESHOLD) | (change[1] > PASSAGE_THRESHOLD) | (change[2] > PASSAGE_THRESHOLD)
+    limit = PASSAGE_THRESHOLD * h / PASSAGE_REFERENCE_DT
+    return (change[0] > limit) | (change[1] > limit) | (change[2] > limit)
 
 
 def _tableau():

@@ -382,7 +382,7 @@ def passes_knee(loop: Loop, before, trial: SimState):
     step after step, so comparing it with a redone step's accurate velocity
     flagged every step of a creep after a passage (30 of 500 in the cost
     benchmark, which made continuous friction batches cost 3.7×)."""
-    return knee_passage(loop.scenario.plant.friction, before, trial.dq)
+    return knee_passage(loop.scenario.plant.friction, before, trial.dq, loop.cfg.dt)
 
 
 def take_refined(take, trial: SimState, fine: SimState) -> SimState:

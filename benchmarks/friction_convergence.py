@@ -14,7 +14,10 @@ seeded draws (seed i: the paper's gains for odd i, the damped ones for even i;
 cargo 0.5–3 kg, start slew ±0.3 rad, trolley 0–0.3 m, length 0.3–0.6 m;
 target slew ±1.2 rad, trolley 0.1–0.7 m, length 0.3–0.65 m).
 
-    python -m benchmarks.friction_convergence --random 12 --out DIR/friction_convergence.json
+    python -m benchmarks.friction_convergence --random 40 --out DIR/friction_convergence.json
+
+(Seeds 1–12 were used to choose the knee-passage settings of
+``cranejax.sim.friction``; 13–40 were first run after they were fixed.)
 """
 
 from __future__ import annotations

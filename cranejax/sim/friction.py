@@ -66,11 +66,13 @@ Every operation is elementwise on batch rows and differentiable by JAX as
 written (gradients match finite differences, tests).
 
 Knee passages: a breakaway or a stop crosses tanh's knee faster than a step;
-in continuous mode such a step is redone in ``PASSAGE_SUBSTEPS`` substeps
+in continuous mode such a step is redone in ``passage_substeps(h)`` substeps
 (``knee_passage``; the rollout's ``_rollout_tile`` does it).
 """
 
 from __future__ import annotations
+
+import math
 
 import jax
 import jax.numpy as jnp
@@ -87,29 +89,54 @@ from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, acceleration
 #: errors of 4 at dt = 1, 0.5, 0.25 ms to 3 digits (test cases, both).
 NEWTON_ITERATIONS = 3
 
-#: Continuous mode: a step in which an actuated axis passes the knee of its
-#: friction, |Δ tanh(f₂ v)| > ``PASSAGE_THRESHOLD`` between the step's start
-#: and end, is redone as ``PASSAGE_SUBSTEPS`` equal substeps (``knee_passage``).
-#: A breakaway or a stop crosses the knee |v| ≲ 3/f₂ in τ ≈ (3/f₂)/|v̇|: 30 µs
-#: (hoist) to 0.4 ms (trolley) in the test cases, shorter than any step of
-#: 0.25–1 ms, and an unresolved passage leaves an error that does not fall with
-#: dt (docs/model.md §6).  8 and 0.1: the most cases reaching the observed
-#: order 1.8 in ``benchmarks/friction_convergence.py`` (13 of 20, against 8 of
-#: 20 without the substeps) among 8/16/32/64/256 substeps, thresholds
-#: 0.005–0.1 and a geometrically graded first substep (measured 2026-12-15).
+#: Continuous mode: knee passages (docs/model.md §6).  A breakaway or a stop
+#: takes an axis through the knee of tanh, |f₂v| ≲ 3, where friction goes
+#: from its creep value to ±f₁, in τ ≈ (3/f₂)/|v̇|: 30 µs (hoist) to 0.4 ms
+#: (trolley) from rest in the test cases, shorter than any step of 0.25–1 ms;
+#: a slow breakaway (the net force creeping past f₁) takes several steps
+#: through the knee's curved part, |f₂v| in 1–4.  Either, taken in one step,
+#: leaves a velocity error that does not fall with dt.  So a step in which an
+#: axis's f₂v, clipped to ±``PASSAGE_CLIP`` (beyond it tanh is 1 to 1e-4),
+#: changes faster than ``PASSAGE_THRESHOLD`` per ``PASSAGE_REFERENCE_DT``
+#: (0.25 per ms: by 0.25 in a 1 ms step, 0.0625 in a 0.25 ms one;
+#: ``knee_passage``), and the step after it (the passage's tail), is redone
+#: as ``passage_substeps(h)`` equal substeps: ``PASSAGE_SUBSTEPS`` = 8 at
+#: 1 ms, 16 at 0.5 ms, 32 at 0.25 ms.  A fixed count leaves a passage error
+#: that falls as the substep, first order in h; growing as 1/h, the substep
+#: is h²/(8 ms) and the error second order (tolerance proportionality).  A
+#: rate, not a change per step, so that a smaller dt redoes the same stretch
+#: of the trajectory, not less of it.
+#: Measured 2026-12-15 with ``benchmarks/friction_convergence.py --random 40``
+#: (48 cases; cases 1–12 were used to choose, 13–40 held out), order ≥ 1.8:
+#: 48 of 48, the lowest 2.23.  On the first 20 cases: 20 of 20 with a change
+#: by 0.25 per step whatever dt (but 27 of the 28 held-out cases); 19 flagging
+#: by a change of tanh(f₂v) > 0.1 (the slow breakaways missed); 13 with 8
+#: substeps at every dt; 8 without substeps.
 #: Sampled mode does not redo steps: there the batch's plant steps run in
-#: lock-step, and in a batch of 1024 some scenario passes a knee in most steps,
-#: so the redo would cost its 8× nearly always.
+#: lock-step under a held input (and its cost target is met as is).
 PASSAGE_SUBSTEPS = 8
-PASSAGE_THRESHOLD = 0.1
+PASSAGE_REFERENCE_DT = 1e-3
+PASSAGE_THRESHOLD = 0.25
+PASSAGE_CLIP = 5.0
 
 
-def knee_passage(fr, dq_start, dq_end):
-    """Whether an actuated axis passes its friction's knee over a step:
-    any |tanh(f₂ v_end) − tanh(f₂ v_start)| > ``PASSAGE_THRESHOLD`` on the
-    three actuated velocities (``dq_*`` (5,) or (5, ...) rows first)."""
-    change = [jnp.abs(jnp.tanh(fr.f2[i] * dq_end[i]) - jnp.tanh(fr.f2[i] * dq_start[i])) for i in range(3)]
-    return (change[0] > PASSAGE_THRESHOLD) | (change[1] > PASSAGE_THRESHOLD) | (change[2] > PASSAGE_THRESHOLD)
+def passage_substeps(h: float) -> int:
+    """Substeps of a redone knee-passage step of length ``h`` (s, static):
+    ⌈``PASSAGE_SUBSTEPS`` · ``PASSAGE_REFERENCE_DT`` / h⌉, at least 1."""
+    return max(1, math.ceil(PASSAGE_SUBSTEPS * PASSAGE_REFERENCE_DT / h - 1e-9))
+
+
+def knee_passage(fr, dq_before, dq_after, h=PASSAGE_REFERENCE_DT):
+    """Whether an actuated axis moves through its friction's knee between two
+    velocities a step of ``h`` (s) apart: any |c(f₂ v_after) − c(f₂ v_before)|
+    > ``PASSAGE_THRESHOLD`` · h / ``PASSAGE_REFERENCE_DT`` on the three
+    actuated rows, c the clip to ±``PASSAGE_CLIP`` (``dq_*`` (5,) or (5, ...),
+    rows first).  The slew's f₂ = 1 s/rad makes it never stiff and in
+    practice never flagged."""
+    clip = lambda i, v: jnp.clip(fr.f2[i] * v[i], -PASSAGE_CLIP, PASSAGE_CLIP)
+    change = [jnp.abs(clip(i, dq_after) - clip(i, dq_before)) for i in range(3)]
+    limit = PASSAGE_THRESHOLD * h / PASSAGE_REFERENCE_DT
+    return (change[0] > limit) | (change[1] > limit) | (change[2] > limit)
 
 
 def _tableau():

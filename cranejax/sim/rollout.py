@@ -538,12 +538,12 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
             passed = jax.vmap(passes_knee, in_axes=(loop_axes(loop), -1, STATE_AXES))(loop, before, trial)
             take = passed | after
             n = jnp.sum(take)
-            branches = [lambda: trial, lambda: redo_all(s, trial, take)]
+            branches = [lambda: trial]
             if rows >= 1:
-                branches.insert(1, lambda: redo_rows(loop, s, trial, take, rows))
-                which = jnp.where(n == 0, 0, jnp.where(n <= rows, 1, 2))
-            else:
-                which = jnp.where(n == 0, 0, 1)
+                branches.append(lambda: redo_rows(loop, s, trial, take, rows))
+            if rows < B:
+                branches.append(lambda: redo_all(s, trial, take))
+            which = jnp.where(n == 0, 0, jnp.where((n <= rows) | (len(branches) == 2), 1, 2))
             trial, before, after = jax.lax.switch(which, branches), trial.dq, passed
         return (trial, before, after), None
 

@@ -528,13 +528,15 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
 
     @partial(jax.checkpoint, policy=jax.checkpoint_policies.save_only_these_names("freeze"))
     def tick(carry, _):
-        # before: the previous single step's velocities; after: whether it passed a knee
-        s, before, after = carry
+        # in continuous friction runs the carry also holds the knee test's
+        # state: the previous single step's velocities and whether it passed a knee
+        s, *knee = carry
         trial = over_batch(period, loop, s, out_axes=STATE_AXES)
         if refine:
             # redo in substeps the scenarios whose step passed a friction knee
             # or follows one (a passage's tail): nothing when none does, those
             # rows alone when few do, else the whole batch
+            before, after = knee
             passed = jax.vmap(passes_knee, in_axes=(loop_axes(loop), -1, STATE_AXES))(loop, before, trial)
             take = passed | after
             n = jnp.sum(take)
@@ -544,16 +546,16 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
             if rows < B:
                 branches.append(lambda: redo_all(s, trial, take))
             which = jnp.where(n == 0, 0, jnp.where((n <= rows) | (len(branches) == 2), 1, 2))
-            trial, before, after = jax.lax.switch(which, branches), trial.dq, passed
-        return (trial, before, after), None
+            trial, knee = jax.lax.switch(which, branches), [trial.dq, passed]
+        return (trial, *knee), None
 
     def chunk(carry, _):
         rec = over_batch(record, loop, carry[0])
         carry, _ = jax.lax.scan(tick, carry, None, length=cfg.n_per_record)
         return carry, rec
 
-    carry0 = (state0, state0.dq, jnp.zeros_like(state0.reason, dtype=bool))
-    (s, _, _), recs = jax.lax.scan(chunk, carry0, None, length=cfg.n_records)
+    carry0 = (state0, state0.dq, jnp.zeros_like(state0.reason, dtype=bool)) if refine else (state0,)
+    (s, *_), recs = jax.lax.scan(chunk, carry0, None, length=cfg.n_records)
     last = over_batch(record, loop, s)
     # (T, ..., B) -> (B, T, ...)
     recs = jax.tree.map(lambda r, l: jnp.moveaxis(jnp.concatenate([r, l[None]], axis=0), -1, 0), recs, last)

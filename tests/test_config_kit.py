@@ -107,7 +107,12 @@ def test_load_toml(tmp_path):
     cases = {
         str(tmp_path / "missing.toml"): "No such file or directory",
         str(tmp_path): "is a directory, not a file",
+        "/dev/zero": "not a regular file",
     }
+    huge = tmp_path / "huge.toml"
+    with open(huge, "wb") as fh:
+        fh.truncate(kit.MAX_FILE_BYTES + 1)
+    cases[str(huge)] = "larger than 16 MiB"
     latin = tmp_path / "latin1.toml"
     latin.write_bytes("[a]\nb = 'café'\n".encode("latin-1"))
     cases[str(latin)] = "not UTF-8 text (byte 12 is 0xe9)"
@@ -205,3 +210,21 @@ def test_a_loaded_scenario_set_is_checked_against_the_vocabulary_ranges():
         with pytest.raises(rb.ConfigError) as e:
             bad.validate()
         assert str(e.value) == message
+
+
+def test_read_json_refuses_devices_huge_files_and_bad_json(tmp_path):
+    """A controller or gains file path that is a device (``/dev/zero`` read
+    forever before), a file over the cap, or not JSON fails in one line."""
+    huge = tmp_path / "huge.json"
+    with open(huge, "wb") as fh:
+        fh.truncate(kit.MAX_FILE_BYTES + 1)
+    bad = tmp_path / "bad.json"
+    bad.write_text("{")
+    for path, why in (("/dev/zero", "not a regular file"), (str(huge), "larger than 16 MiB"),
+                      (str(bad), "not valid JSON"), ("", "got an empty string")):
+        with pytest.raises(kit.ConfigError) as e:
+            kit.read_json(path)
+        assert why in str(e.value) and "\n" not in str(e.value)
+    ok = tmp_path / "ok.json"
+    ok.write_text('{"a": NaN}')
+    assert math.isnan(kit.read_json(ok)["a"])

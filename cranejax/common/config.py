@@ -30,6 +30,7 @@ from __future__ import annotations
 import copy
 import difflib
 import math
+import json
 import os
 import tomllib
 
@@ -189,21 +190,54 @@ def named(prefix: str, fn, *args, **kwargs):
 
 
 # ------------------------------------------------------------------ files
+#: The largest config, plant or controller file read (bytes).  A config is a
+#: few kB; the cap keeps a device such as /dev/zero, or a wrong path to a data
+#: file, from being read into memory without end.
+MAX_FILE_BYTES = 16 * 2**20
+
+
 def read_text(path, flag: str = "--config") -> str:
-    """The UTF-8 text of ``path``; a missing file, a directory, unreadable or
-    non-UTF-8 bytes raise ``ConfigError`` starting with ``FLAG PATH:``."""
+    """The UTF-8 text of ``path``; a missing file, a directory, a device or
+    pipe (anything but a regular file), a file over ``MAX_FILE_BYTES``,
+    unreadable or non-UTF-8 bytes raise ``ConfigError`` starting with
+    ``FLAG PATH:``."""
     where = f"{flag} {os.fspath(path)}"
     if os.path.isdir(path):
         raise ConfigError(f"{where}: is a directory, not a file")
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise ConfigError(f"{where}: not a regular file (a device, pipe or socket)")
     try:
         with open(path, "rb") as fh:
-            data = fh.read()
+            data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
         raise ConfigError(f"{where}: {exc.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{where}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a config file")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"{where}: not UTF-8 text (byte {exc.start} is {data[exc.start]:#04x})") from None
+
+
+def read_json(path, what: str = "controller file"):
+    """The parsed JSON of the file at ``path`` (NaN and Infinity allowed, so
+    that the caller's validation names the key).  An empty path, anything
+    but a regular file, a file over ``MAX_FILE_BYTES`` or invalid JSON raise
+    ``ConfigError`` naming the file (``what`` names it when the path is
+    empty); a file that cannot be opened raises ``OSError``."""
+    name = os.fspath(path)
+    if not name:
+        raise ConfigError(f"{what}: expected the path of a JSON file, got an empty string")
+    if os.path.exists(name) and not os.path.isfile(name):
+        raise ConfigError(f"{name}: not a regular file (a device, pipe, socket or directory)")
+    with open(name, "rb") as fh:
+        data = fh.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{name}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a JSON settings file")
+    try:
+        return json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{name}: not valid JSON ({exc})") from None
 
 
 def load_toml(path, flag: str = "--config") -> tuple[dict, str]:

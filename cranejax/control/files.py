@@ -44,7 +44,7 @@ import os
 import numpy as np
 
 from ..common import jsonio
-from ..common.config import ConfigError
+from ..common.config import ConfigError, read_json
 from ..plant.params import Friction
 from .gains import Gains
 
@@ -209,17 +209,11 @@ def controller_from_dict(data, source: str | None = None):
 
 
 def read(path) -> dict:
-    """The parsed JSON object of a controller (or old gains) file.  An empty
-    path or invalid JSON raise ``ConfigError`` naming the file; a file that
-    cannot be read raises ``OSError``."""
-    name = os.fspath(path)
-    if not name:
-        raise ConfigError("controller file: expected the path of a controller or gains JSON file, got an empty string")
-    with open(path) as fh:
-        try:
-            return json.load(fh)
-        except json.JSONDecodeError as exc:
-            raise ConfigError(f"{name}: not valid JSON ({exc})") from None
+    """The parsed JSON object of a controller (or old gains) file
+    (``cranejax.common.config.read_json``: an empty path, a device or invalid
+    JSON raise ``ConfigError`` naming the file; a file that cannot be opened
+    raises ``OSError``)."""
+    return read_json(path, "controller file")
 
 
 def save_controller(controller, path) -> None:

@@ -11,7 +11,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..common.config import ConfigError
+from ..common.config import ConfigError, read_json
 from ..common import jsonio
 from ..common.pytree import pytree_dataclass
 from ..common.validate import check_positive, check_shape
@@ -117,13 +117,7 @@ class Gains:
         """Read a gains JSON file (``from_dict`` rules; missing fields default
         to the paper's gains).  Errors start with the file name as given."""
         name = os.fspath(path)
-        if not name:
-            raise ConfigError("gains file: expected the path of a gains JSON file, got an empty string")
-        with open(path) as fh:
-            try:
-                data = json.load(fh)
-            except json.JSONDecodeError as exc:
-                raise ConfigError(f"{name}: not valid JSON ({exc})") from None
+        data = read_json(path, "gains file")
         return cls.from_dict(data, source=name)
 
 

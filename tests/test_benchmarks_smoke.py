@@ -15,6 +15,8 @@ import pytest
 
 from cranejax.common import jsonio
 
+pytestmark = pytest.mark.bench
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 

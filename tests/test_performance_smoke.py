@@ -24,6 +24,8 @@ from cranejax.common import jsonio
 from cranejax.internal import accelerations, accelerations_vjp, fusion, rk4
 from cranejax.internal import rotate as _rotate, smooth_step as _smooth_step, trig as _trig
 
+pytestmark = pytest.mark.bench
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 F64 = jnp.float64
 DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})

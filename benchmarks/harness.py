@@ -84,7 +84,10 @@ def _numpy_reference(duration_s: float) -> np.ndarray:
 
 
 def time_case(impl, batch: int, dtype: str, s: Settings) -> dict:
-    """Time one (impl, batch, dtype); returns its record (``skipped`` on Skip/errors)."""
+    """Time one (impl, batch, dtype); returns its record: ``skipped`` with a
+    reason when the implementation raised ``Skip`` (not installed, too large),
+    ``error`` with the exception when it failed otherwise (the run goes on;
+    the smoke tests fail on any ``error`` record)."""
     dur = s.duration_s(batch)
     n_steps = n_periods(dur) * SUBSTEPS
     rec = {"impl": impl.name, "dtype": dtype, "batch": batch, "n_steps": n_steps,
@@ -107,7 +110,7 @@ def time_case(impl, batch: int, dtype: str, s: Settings) -> dict:
     except Skip as exc:
         return {**rec, "skipped": True, "reason": str(exc)}
     except Exception as exc:
-        return {**rec, "skipped": True, "reason": f"error: {type(exc).__name__}: {exc}"}
+        return {**rec, "error": f"{type(exc).__name__}: {exc}"}
     rates = [batch * n_steps / w for w in walls]
     rec.update(setup_s=t1 - t0, compile_s=max(0.0, (t2 - t1) - statistics.median(walls)),
                first_call_s=t2 - t1, wall_s=walls, repeats=len(walls),

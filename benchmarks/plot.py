@@ -14,7 +14,7 @@ def throughput(records: list, path) -> None:
 
     lines = defaultdict(list)
     for r in records:
-        if not r.get("skipped"):
+        if "median_steps_per_s" in r:  # timed (not skipped, no error)
             lines[(r["impl"], r["dtype"])].append(r)
     fig, ax = plt.subplots(figsize=(8, 5.5))
     for (impl, dtype), rs in sorted(lines.items()):

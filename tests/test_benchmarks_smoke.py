@@ -49,6 +49,7 @@ def test_machine_info(bench):
 def test_records_have_required_keys(bench):
     recs = bench["records"]
     assert recs
+    assert not [r for r in recs if "error" in r], [r for r in recs if "error" in r]
     for r in recs:
         assert RECORD_KEYS <= set(r), r
         if r.get("skipped"):
@@ -60,7 +61,7 @@ def test_records_have_required_keys(bench):
             assert r["finite_fraction"] == 1.0
     timed = {r["impl"] for r in recs if not r.get("skipped")}
     assert {"reference_jax", "numpy", "scipy_solve_ivp"} <= timed
-    assert any(r["impl"] == "cranejax" for r in recs)   # present, timed or skipped
+    assert "cranejax" in timed   # the simulator itself is never skipped
 
 
 @pytest.mark.slow

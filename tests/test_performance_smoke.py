@@ -262,5 +262,12 @@ def test_grad_breakdown_probes_change_only_the_plant_adjoint():
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     assert res["probe_changed_gradient"] == {"no_adjoint": True, "no_residuals": True}
     assert set(res["median_s"]) == {"forward", "gradient", "no_adjoint", "no_residuals"}
-    assert all(t > 0 for t in res["median_s"].values())
-    assert abs(sum(res["parts_s"].values()) - res["median_s"]["gradient"]) < 1e-9
+    # each part is the difference of the two programs its name says (the
+    # docstring of benchmarks/grad_breakdown): swapping no_adjoint and
+    # no_residuals in a formula, or reading min_s for median_s, fails here
+    m, parts = res["median_s"], res["parts_s"]
+    assert parts == {"primal": m["forward"], "bookkeeping": m["no_residuals"] - m["forward"],
+                     "remat_and_residuals": m["no_adjoint"] - m["no_residuals"],
+                     "plant_adjoint": m["gradient"] - m["no_adjoint"]}
+    assert all(res["min_s"][k] <= m[k] for k in m)
+    assert res["ratio_gradient_over_forward"] == m["gradient"] / m["forward"]

@@ -19,38 +19,48 @@ Public API (see README.md)::
     simulate, Trajectory, FAIL_REASONS             closed-loop rollouts
     TimeSettings                                   validated time settings
     use_all_cores                                  every usable core as a JAX CPU device (call first)
+    enable_cache                                   the persistent compilation cache (docs/startup.md)
     experiments                                    the paper's presets
     metrics, rest_point, lyapunov                  analysis
     RAD_PER_DEG, DEG_PER_RAD                       degree/radian factors (cranejax.common.units)
+
+Every name is imported on first use (``import cranejax`` alone does not start
+JAX); ``from cranejax import simulate`` and ``dir(cranejax)`` work as usual.
 """
 
-from .common.units import RAD_PER_DEG, DEG_PER_RAD
-from .plant.params import CraneParams, Friction, PAPER_FRICTION
-from .plant.batching import mass_matrix, bias_forces, forward_dynamics
-from .plant.lagrangian import (
-    kinetic_energy,
-    potential_energy,
-    total_energy,
-    cargo_position,
-    lagrangian_mass_matrix,
-    lagrangian_bias_forces,
-    lagrangian_forward_dynamics,
-)
-from .control.gains import Gains, PAPER_GAINS
-from .control.base import Controller, Measurement, rk4_advance
-from .control.adaptive import AdaptiveController, AdaptiveState
-from .control.swing import SwingFeedbackController, EnhancedCouplingController
-from .control.scheduled import ScheduledController
-from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
-from .control.build import LAWS, build_controller
-from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
-from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
-from .sim.rollout import FAIL_REASONS, Trajectory, simulate
-from .sim.timing import TimeSettings
-from .common.devices import use_all_cores
-from .analysis.equilibrium import rest_point, lyapunov
-from .analysis import metrics
-from . import experiments
+from typing import TYPE_CHECKING
+
+from .common import lazy
+
+if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
+    from .common.units import RAD_PER_DEG, DEG_PER_RAD
+    from .plant.params import CraneParams, Friction, PAPER_FRICTION
+    from .plant.batching import mass_matrix, bias_forces, forward_dynamics
+    from .plant.lagrangian import (
+        kinetic_energy,
+        potential_energy,
+        total_energy,
+        cargo_position,
+        lagrangian_mass_matrix,
+        lagrangian_bias_forces,
+        lagrangian_forward_dynamics,
+    )
+    from .control.gains import Gains, PAPER_GAINS
+    from .control.base import Controller, Measurement, rk4_advance
+    from .control.adaptive import AdaptiveController, AdaptiveState
+    from .control.swing import SwingFeedbackController, EnhancedCouplingController
+    from .control.scheduled import ScheduledController
+    from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
+    from .control.build import LAWS, build_controller
+    from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
+    from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
+    from .sim.rollout import FAIL_REASONS, Trajectory, simulate
+    from .sim.timing import TimeSettings
+    from .common.devices import use_all_cores
+    from .analysis.equilibrium import rest_point, lyapunov
+    from .analysis import metrics
+    from . import experiments
+    from .common.cache import enable_cache
 
 __all__ = [
     "CraneParams", "Friction", "PAPER_FRICTION",
@@ -63,5 +73,8 @@ __all__ = [
     "controller_to_dict", "controller_from_dict", "save_controller", "load_controller",
     "Scenario", "scenario", "scenarios_from_arrays", "stack_scenarios", "index_scenarios",
     "Trajectory", "simulate", "TimeSettings", "FAIL_REASONS", "rest_point", "lyapunov", "metrics", "experiments",
-    "RAD_PER_DEG", "DEG_PER_RAD", "use_all_cores",
+    "RAD_PER_DEG", "DEG_PER_RAD", "use_all_cores", "enable_cache",
 ]
+
+__getattr__, __dir__ = lazy.facade(__name__, __file__)
+del TYPE_CHECKING, lazy

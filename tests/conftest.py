@@ -4,6 +4,9 @@ fast float32 path pass dtype=jnp.float32 to simulate explicitly)."""
 import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# the CLIs called in-process and in subprocesses compile everything (no user cache read or written),
+# except where a test sets its own cache folder (tests/test_startup.py)
+os.environ.setdefault("CRANEJAX_CACHE", "0")
 
 import jax  # noqa: E402
 

@@ -19,21 +19,26 @@ The command line is ``cranejax tune --config FILE.toml --out DIR [--resume]``
 (``tuning.cli``); see configs/tune_exp1.toml and docs/tuning.md.
 """
 
-from .constraints import ParamSpace, entry_names, expand
-from .costs import (
-    AGGREGATES,
-    DEFAULT_WEIGHTS,
-    TERMS,
-    CostSettings,
-    Objective,
-    aggregate,
-    cost_terms,
-)
-from .problem import loss
-from .scenarios import ScenarioDistribution
-from .optimize import Tuner, guarded_update, make_optimizer, read_history
-from .cma_baseline import population_objective, run_cma
-from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
+from typing import TYPE_CHECKING
+
+from cranejax.common import lazy
+
+if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
+    from .constraints import ParamSpace, entry_names, expand
+    from .costs import (
+        AGGREGATES,
+        DEFAULT_WEIGHTS,
+        TERMS,
+        CostSettings,
+        Objective,
+        aggregate,
+        cost_terms,
+    )
+    from .problem import loss
+    from .scenarios import ScenarioDistribution
+    from .optimize import Tuner, guarded_update, make_optimizer, read_history
+    from .cma_baseline import population_objective, run_cma
+    from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
 
 __all__ = [
     "ParamSpace", "entry_names", "expand",
@@ -41,3 +46,6 @@ __all__ = [
     "loss", "ScenarioDistribution", "Tuner", "guarded_update", "make_optimizer", "read_history",
     "population_objective", "run_cma", "baseline_controllers", "evaluate_controllers", "markdown_table",
 ]
+
+__getattr__, __dir__ = lazy.facade(__name__, __file__)
+del TYPE_CHECKING, lazy

@@ -41,6 +41,11 @@ from importlib.metadata import entry_points
 BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
 
 
+CACHE_HELP = ("compiled programs are cached in $XDG_CACHE_HOME/cranejax (else ~/.cache/cranejax), so that a second "
+              "run starts fast: CRANEJAX_CACHE_DIR moves it, CRANEJAX_CACHE=0 turns it off, CRANEJAX_CACHE_MAX_MB "
+              "caps it (default 2048); see docs/startup.md")
+
+
 class UsageError(Exception):
     """A bad argument value found after parsing; reported with exit code 2."""
 
@@ -55,6 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="cranejax",
         description="Simulate, tune and stress-test the adaptive output-feedback tower-crane controller "
         "of Wu, Sun, Chen and Fang (and its LQR baseline).",
+        epilog=CACHE_HELP,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
@@ -99,6 +105,7 @@ def main(argv=None) -> int:
     args = None
     try:
         args = build_parser().parse_args(argv)
+        _start_cache()
         if hasattr(args, "devices"):  # the command runs bigger (cranejax.cli.scale): set up before JAX starts
             from . import scale
 
@@ -115,6 +122,19 @@ def main(argv=None) -> int:
             raise
         print(f"{_prog(args)}: error: {msg}", file=sys.stderr)
         return 2
+
+
+def _start_cache() -> None:
+    """The persistent compilation cache (``cranejax.common.cache``), set up
+    before JAX starts; a folder that cannot be made costs a warning, not the run."""
+    from ..common import cache
+
+    try:
+        cache.enable_cache()
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
+    except OSError as exc:
+        print(f"cranejax: warning: no compilation cache ({exc}); compiling everything", file=sys.stderr)
 
 
 def _prog(args) -> str:

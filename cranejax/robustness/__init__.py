@@ -18,14 +18,19 @@ one scenario vocabulary of cranejax: tuning's ``[scenarios]`` uses the same
 names, parser and sampler (``tuning.ScenarioDistribution``).
 """
 
-from ._factors import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ConfigError, Distribution,
-                       generate_columns, parse_distribution, parse_factors, table_size)
-from ._config import METRICS, DEFAULT_CRITERIA, StudyConfig, ControllerSpec, load_config, parse_config, build_controller
-from ._scenario_set import ScenarioSet, GroupKey, resolution_vector
-from ._summary import batch_metrics, success, describe, percentile
-from ._runner import (StudyError, make_scenario_set, run_study, load_results, assemble, plan, auto_batch_size,
-                      envelope_times)
-from ._figures import plot_swing_envelopes, plot_cdfs, plot_heatmap, heatmap_table
+from typing import TYPE_CHECKING
+
+from cranejax.common import lazy
+
+if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
+    from ._factors import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ConfigError, Distribution,
+                           generate_columns, parse_distribution, parse_factors, table_size)
+    from ._config import METRICS, DEFAULT_CRITERIA, StudyConfig, ControllerSpec, load_config, parse_config, build_controller
+    from ._scenario_set import ScenarioSet, GroupKey, resolution_vector
+    from ._summary import batch_metrics, success, describe, percentile
+    from ._runner import (StudyError, make_scenario_set, run_study, load_results, assemble, plan, auto_batch_size,
+                          envelope_times)
+    from ._figures import plot_swing_envelopes, plot_cdfs, plot_heatmap, heatmap_table
 
 __all__ = [
     "FACTORS", "MAX_SCENARIOS", "OLD_NAMES", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns",
@@ -37,3 +42,6 @@ __all__ = [
     "envelope_times",
     "plot_swing_envelopes", "plot_cdfs", "plot_heatmap", "heatmap_table",
 ]
+
+__getattr__, __dir__ = lazy.facade(__name__, __file__)
+del TYPE_CHECKING, lazy

@@ -1,0 +1,58 @@
+"""Count JAX compilations through ``jax.monitoring`` (a test helper).
+
+``/jax/core/compile/backend_compile_duration`` is recorded once per XLA
+program JAX builds or loads, ``/jax/compilation_cache/cache_hits`` once per
+program loaded from the persistent cache: programs - hits = programs really
+compiled.  ``python tests/compile_events.py OUT.json ARGS...`` runs
+``cranejax ARGS...`` in this process and writes the counts, with every
+warning and every log line of level WARNING or above (JAX reports rejected
+cache entries that way: JAX issue #38445), to OUT.json.
+"""
+
+from __future__ import annotations
+
+import collections
+
+import jax.monitoring
+
+COUNTS = collections.Counter()
+PROGRAM, HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
+
+
+def _on_event(event, **kwargs):
+    COUNTS[event] += 1
+
+
+def _on_duration(event, duration, **kwargs):
+    COUNTS[event] += 1
+
+
+jax.monitoring.register_event_listener(_on_event)
+jax.monitoring.register_event_duration_secs_listener(_on_duration)
+
+
+def snapshot() -> dict:
+    """{"programs": built or loaded so far, "hits": loaded from the cache}."""
+    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT]}
+
+
+if __name__ == "__main__":
+    import json
+    import logging
+    import sys
+    import warnings
+
+    records = []
+
+    class _Keep(logging.Handler):
+        def emit(self, record):
+            records.append(f"{record.levelname} {record.name}: {record.getMessage()}")
+
+    logging.captureWarnings(True)  # warnings.warn -> the py.warnings logger
+    warnings.simplefilter("always")
+    logging.getLogger().addHandler(_Keep(logging.WARNING))
+    from cranejax.cli import main
+
+    code = main(sys.argv[2:])
+    with open(sys.argv[1], "w") as fh:
+        json.dump(dict(snapshot(), code=code, log=records), fh)

@@ -1,0 +1,157 @@
+"""Start-up (issue 19): lazy imports, the persistent compilation cache.
+
+Everything here runs in subprocesses: what a fresh ``cranejax`` process
+imports, and whether a second process loads (not compiles) its programs."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+HEAVY = ("jax", "matplotlib", "scipy", "cma", "optax")
+
+
+def _python(code_or_args, env=None, **kw):
+    base = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    base.pop("CRANEJAX_CACHE", None)
+    base.update(env or {})
+    args = ["-c", code_or_args] if isinstance(code_or_args, str) else code_or_args
+    return subprocess.run([sys.executable, *args], env=base, capture_output=True, text=True, cwd=ROOT, **kw)
+
+
+LAZY = r"""
+import json, sys
+from cranejax.cli import main
+out = {}
+for argv in (["--help"], ["simulate", "--help"], ["robustness", "--help"], ["tune", "--help"],
+             ["simulate", "--experiment", "9"], ["robustness", "--batch-size", "x"], ["bogus"]):
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = exc.code
+    out[" ".join(argv)] = [code, [m for m in HEAVY if m in sys.modules]]
+import cranejax, cranejax.robustness, tuning
+out["import"] = [0, [m for m in HEAVY if m in sys.modules]]
+print(json.dumps(out))
+"""
+
+
+def test_help_and_parser_errors_import_no_jax():
+    """--help of every command, argparse errors and the bare package
+    imports load none of jax, matplotlib, scipy, cma, optax."""
+    r = _python(f"HEAVY = {HEAVY!r}\n" + LAZY)
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout.strip().splitlines()[-1])
+    for case, (code, heavy) in res.items():
+        assert heavy == [], f"{case!r} imported {heavy}"
+        assert code == (2 if case in ("simulate --experiment 9", "robustness --batch-size x", "bogus") else 0), case
+
+
+def test_help_names_the_cache():
+    r = _python(["-m", "cranejax", "--help"])
+    assert r.returncode == 0 and "CRANEJAX_CACHE=0" in " ".join(r.stdout.split()), r.stdout
+
+
+def test_public_names_resolve_lazily():
+    """Every name of ``__all__`` resolves, ``dir`` lists them, and names
+    outside the facade raise AttributeError."""
+    code = """
+import sys, cranejax as cj, cranejax.robustness as rb, tuning
+assert "jax" not in sys.modules
+for pkg in (cj, rb, tuning):
+    missing = [n for n in pkg.__all__ if n not in dir(pkg)]
+    assert not missing, missing
+    for n in pkg.__all__:
+        getattr(pkg, n)
+from cranejax import simulate, metrics, experiments, PAPER_GAINS
+assert metrics.__name__ == "cranejax.analysis.metrics" and experiments.__name__ == "cranejax.experiments"
+assert simulate is cj.sim.rollout.simulate
+try:
+    cj.no_such_name
+except AttributeError as exc:
+    assert "no_such_name" in str(exc)
+else:
+    raise AssertionError("no AttributeError")
+print("ok")
+"""
+    r = _python(code)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+def test_enable_cache_before_jax_sets_jax_settings(tmp_path):
+    """Before JAX starts, enable_cache only sets JAX's variables (no JAX
+    import); JAX then reads them.  CRANEJAX_CACHE=0 turns it off."""
+    code = f"""
+import sys
+from cranejax.common import cache
+folder = cache.enable_cache()
+assert "jax" not in sys.modules
+import jax
+assert jax.config.jax_compilation_cache_dir == folder == {str(tmp_path / 'c')!r}, (folder, jax.config.jax_compilation_cache_dir)
+assert jax.config.jax_persistent_cache_min_compile_time_secs == 0
+print("ok")
+"""
+    r = _python(code, env={"CRANEJAX_CACHE_DIR": str(tmp_path / "c")})
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+    r = _python("from cranejax.common import cache; print(cache.enable_cache())", env={"CRANEJAX_CACHE": "0"})
+    assert r.stdout.strip() == "None", r.stderr
+    r = _python("from cranejax.common import cache; print(cache.cache_dir())",
+                env={"XDG_CACHE_HOME": str(tmp_path / "xdg"), "CRANEJAX_CACHE_DIR": ""})
+    assert r.stdout.strip() == str(tmp_path / "xdg" / "cranejax"), r.stderr
+
+
+def test_bad_cache_cap_is_a_one_line_error(tmp_path):
+    r = _python(["-m", "cranejax", "simulate", "--out", str(tmp_path / "o")],
+                env={"CRANEJAX_CACHE_DIR": str(tmp_path / "c"), "CRANEJAX_CACHE_MAX_MB": "-3"})
+    assert r.returncode == 2 and "CRANEJAX_CACHE_MAX_MB" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_prune_keeps_the_recent_entries(tmp_path):
+    from cranejax.common import cache
+
+    for i in range(8):
+        p = tmp_path / f"k{i}-cache"
+        p.write_bytes(b"x" * 1000)
+        os.utime(p, (1000 + i, 1000 + i))
+    assert cache.prune(str(tmp_path), 10_000) == 0
+    assert cache.prune(str(tmp_path), 4000) == 5  # 8000 bytes down to <= 3000
+    assert cache.entries(str(tmp_path)) == ["k5-cache", "k6-cache", "k7-cache"]
+
+
+@pytest.mark.slow
+def test_second_process_loads_every_program_bit_identical(tmp_path):
+    """Three processes of ``cranejax simulate``: without the cache, with an
+    empty cache (compiles, writes entries), with the filled cache (loads every
+    program: no compilation, no new entry, no warning or error line, e.g.
+    a rejected entry as in JAX issue #38445).  The three outputs are the same
+    bytes."""
+    from cranejax.common import cache
+
+    folder = str(tmp_path / "cache")
+    runs = {}
+    entries = {}
+    for label, env in (("off", {"CRANEJAX_CACHE": "0"}), ("cold", {"CRANEJAX_CACHE_DIR": folder}),
+                       ("warm", {"CRANEJAX_CACHE_DIR": folder})):
+        entries[label] = cache.entries(folder)
+        out = tmp_path / label
+        r = _python([os.path.join(ROOT, "tests", "compile_events.py"), str(tmp_path / f"{label}.json"), "simulate",
+                     "--experiment", "3b", "--controller", "both", "--duration", "9", "--no-plots",
+                     "--out", str(out)], env=env)
+        assert r.returncode == 0, r.stderr
+        runs[label] = json.loads((tmp_path / f"{label}.json").read_text())
+        assert runs[label]["log"] == [], f"{label}: {runs[label]['log']}"
+    off, cold, warm = runs["off"], runs["cold"], runs["warm"]
+    # cold: the process compiles (a later identical program may load what its first copy wrote)
+    assert off["hits"] == 0 and cold["hits"] < cold["programs"] == off["programs"] > 0, (off, cold)
+    assert entries["cold"] == [] and len(cache.entries(folder)) > 0
+    assert warm["programs"] == cold["programs"] and warm["hits"] == warm["programs"], warm  # nothing compiled
+    assert entries["warm"] == cache.entries(folder)  # nothing new written
+    for name in ("trajectory.csv", "trajectory_lqr.csv", "metrics.json"):
+        data = {k: (tmp_path / k / name).read_bytes() for k in runs}
+        assert data["off"] == data["cold"] == data["warm"], name

@@ -65,7 +65,8 @@ UNTIL_FIRST_LINE = {"tune": "history.jsonl"}
 def baseline_tree(rev: str, parent: str) -> str:
     """Check out ``rev`` into ``parent/tree`` (``git worktree add --detach``)."""
     path = os.path.join(parent, "tree")
-    res = subprocess.run(["git", "-C", ROOT, "worktree", "add", "--detach", path, rev], capture_output=True, text=True)
+    res = subprocess.run(["git", "-C", ROOT, "worktree", "add", "--detach", path, rev], check=False,
+                         capture_output=True, text=True)
     if res.returncode != 0:
         why = (res.stderr.strip().splitlines() or ["git worktree add failed"])[-1]
         sys.exit(f"startup.py: error: --baseline-rev {rev}: not a revision of this repository ({why})")
@@ -84,6 +85,14 @@ def _env(tree: str, cache: str | None) -> dict:
     return env
 
 
+def _has_line(path: str) -> bool:
+    try:
+        with open(path) as fh:
+            return fh.readline().endswith("\n")
+    except FileNotFoundError:
+        return False
+
+
 def run_case(case: str, tree: str, cache: str | None, scratch: str) -> dict:
     """One run of ``case`` from ``tree`` (cache folder ``cache``, None: off):
     {wall_s, cpu_s, returncode}."""
@@ -97,7 +106,7 @@ def run_case(case: str, tree: str, cache: str | None, scratch: str) -> dict:
     if case in UNTIL_FIRST_LINE:
         path = os.path.join(out, UNTIL_FIRST_LINE[case])
         while proc.poll() is None:
-            if os.path.isfile(path) and open(path).readline().endswith("\n"):
+            if _has_line(path):
                 break
             time.sleep(0.05)
         wall = time.perf_counter() - t0
@@ -163,6 +172,15 @@ def main(argv=None) -> int:
     base = None if args.baseline_rev.lower() == "none" else baseline_tree(args.baseline_rev, scratch)
     load0 = os.getloadavg()
     runs = []
+
+    def save():  # after every case, so that an interrupted run keeps what it measured
+        body = {"benchmark": "startup", "command": "python -m benchmarks.startup " + " ".join(argv or sys.argv[1:]),
+                "baseline_rev": args.baseline_rev, "machine": machine_info(),
+                "load_avg_before": load0, "load_avg_after": os.getloadavg(),
+                "summary": summarise(runs), "runs": runs}
+        write_json(args.out, body)
+        return body
+
     try:
         for case in cases:
             for rep in range(args.repeats):
@@ -178,15 +196,13 @@ def main(argv=None) -> int:
                     print(f"{case:17s} {tree:8s} {state:7s} wall {r['wall_s']:7.2f} s  cpu {r['cpu_s']:7.2f} s"
                           f"{'' if r['returncode'] == 0 else '  FAILED'}", flush=True)
                 shutil.rmtree(cache, ignore_errors=True)
+            save()
     finally:
         if base is not None:
-            subprocess.run(["git", "-C", ROOT, "worktree", "remove", "--force", base], capture_output=True, text=True)
+            subprocess.run(["git", "-C", ROOT, "worktree", "remove", "--force", base], check=False,
+                           capture_output=True, text=True)
         shutil.rmtree(scratch, ignore_errors=True)
-    body = {"benchmark": "startup", "command": "python -m benchmarks.startup " + " ".join(argv or sys.argv[1:]),
-            "baseline_rev": args.baseline_rev, "machine": machine_info(),
-            "load_avg_before": load0, "load_avg_after": os.getloadavg(),
-            "summary": summarise(runs), "runs": runs}
-    write_json(args.out, body)
+    body = save()
     for case, s in body["summary"].items():
         r = s["ratio_new_over_baseline"]
         print(f"{case:17s} new/baseline cpu: cold {r['cold_cpu']}, warm {r['warm_cpu']}; "

@@ -21,7 +21,7 @@ def _python(code_or_args, env=None, **kw):
     base.pop("CRANEJAX_CACHE", None)
     base.update(env or {})
     args = ["-c", code_or_args] if isinstance(code_or_args, str) else code_or_args
-    return subprocess.run([sys.executable, *args], env=base, capture_output=True, text=True, cwd=ROOT, **kw)
+    return subprocess.run([sys.executable, *args], check=False, env=base, capture_output=True, text=True, cwd=ROOT, **kw)
 
 
 LAZY = r"""

@@ -16,6 +16,7 @@ import collections
 import jax.monitoring
 
 COUNTS = collections.Counter()
+NAMES = collections.Counter()  # programs built or loaded, by the name of the jitted function
 PROGRAM, HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
 
 
@@ -25,6 +26,8 @@ def _on_event(event, **kwargs):
 
 def _on_duration(event, duration, **kwargs):
     COUNTS[event] += 1
+    if event == PROGRAM:
+        NAMES[kwargs.get("fun_name")] += 1
 
 
 jax.monitoring.register_event_listener(_on_event)
@@ -32,8 +35,9 @@ jax.monitoring.register_event_duration_secs_listener(_on_duration)
 
 
 def snapshot() -> dict:
-    """{"programs": built or loaded so far, "hits": loaded from the cache}."""
-    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT]}
+    """{"programs": built or loaded so far, "hits": loaded from the cache,
+    "names": {jitted function: programs}}."""
+    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT], "names": dict(NAMES)}
 
 
 if __name__ == "__main__":

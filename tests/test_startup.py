@@ -1,4 +1,4 @@
-"""Start-up (issue 19): lazy imports, the persistent compilation cache.
+"""Start-up: lazy imports, the persistent compilation cache.
 
 Everything here runs in subprocesses: what a fresh ``cranejax`` process
 imports, and whether a second process loads (not compiles) its programs."""
@@ -155,3 +155,53 @@ def test_second_process_loads_every_program_bit_identical(tmp_path):
     for name in ("trajectory.csv", "trajectory_lqr.csv", "metrics.json"):
         data = {k: (tmp_path / k / name).read_bytes() for k in runs}
         assert data["off"] == data["cold"] == data["warm"], name
+
+
+STUDY = """
+[study]
+name = "programs"
+seed = 0
+samples_per_cell = 3
+
+[simulation]
+duration = 0.5
+
+[controllers.paper]
+type = "proposed"
+
+[controllers.damped]
+type = "proposed"
+gains = "{gains}"
+
+[controllers.lqr]
+type = "lqr"
+
+[factors]
+m_c = {{ grid = [0.8, 1.2] }}
+start_theta1_deg = {{ uniform = [-5, 5] }}
+{extra}
+"""
+
+
+def _rollout_programs(tmp_path, extra=""):
+    """Rollout programs a small study (paper, damped, LQR) builds in a
+    fresh process without the cache (``tests/compile_events.py``)."""
+    cfg = tmp_path / "study.toml"
+    cfg.write_text(STUDY.format(gains=os.path.join(ROOT, "docs", "damped_gains.json"), extra=extra))
+    r = _python([os.path.join(ROOT, "tests", "compile_events.py"), str(tmp_path / "n.json"), "robustness",
+                 "--config", str(cfg), "--quiet", "--no-figures", "--devices", "1", "--out", str(tmp_path / "out")],
+                env={"CRANEJAX_CACHE": "0"})
+    assert r.returncode == 0, r.stderr
+    names = json.loads((tmp_path / "n.json").read_text())["names"]
+    return sum(n for name, n in names.items() if "rollout" in name), names
+
+
+@pytest.mark.slow
+def test_controllers_of_one_structure_share_a_program(tmp_path):
+    """The paper's and the damped gains (one law, other numbers) run in one
+    compiled rollout; the LQR in a second: 2 rollout programs for 3
+    controllers on one device.  (With several devices the runner runs
+    batches side by side, one device each, and a program is compiled once
+    per device that runs it.)"""
+    n, names = _rollout_programs(tmp_path)
+    assert n == 2, names

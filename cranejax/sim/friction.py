@@ -73,6 +73,7 @@ in continuous mode such a step is redone in ``passage_substeps(h)`` substeps
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -231,6 +232,103 @@ def _sweep(fr, n, b, c, a, forces=False):
     return [a[i] - delta[i] for i in range(2)] + [a[2]]
 
 
+def _newton(fr, n, b, c, a, iterations):
+    """The Newton sweeps from the starting iterate ``a``: the actuated
+    velocities a and the forces f of the last sweep's linearisation, with
+    a = b − c N f exactly (module docstring)."""
+    for _ in range(iterations - 1):
+        a = _sweep(fr, n, b, c, a)
+    # the last sweep returns the forces; the velocities follow from them
+    f = _sweep(fr, n, b, c, a, forces=True)
+    return [b[i] - c * _nf_row(n, f, i) for i in range(3)], f
+
+
+def _converged_stage(fr, n, b, c, start, iterations):
+    """(a, f): the actuated stage velocities and friction forces of the
+    implicit stage a = b − c N f(a) (3 rows each), from the Newton sweeps
+    started at ``start``.  Differentiated by the implicit function theorem
+    (``_converged_stage_jvp``), never through the sweeps."""
+    return _newton(fr, n, b, c, start, iterations)
+
+
+_converged_stage = jax.custom_jvp(_converged_stage, nondiff_argnums=(5,))
+
+
+def _is_zero(t):
+    return type(t) is jax.custom_derivatives.SymbolicZero
+
+
+def _add(*terms):
+    """Sum of the terms that are not symbolic zeros (None if all are)."""
+    terms = [t for t in terms if t is not None and not _is_zero(t)]
+    return sum(terms[1:], terms[0]) if terms else None
+
+
+def _force_parameter_tangent(fr, dfr, a):
+    """ḟ_θ = ∂f/∂(f₁, f₂, f₃) · (ḟ₁, ḟ₂, ḟ₃) at the velocities ``a`` (3 rows):
+    tanh(f₂a) ḟ₁ + f₁ a sech²(f₂a) ḟ₂ + |a| a ḟ₃ per axis (None when no
+    friction parameter has a tangent)."""
+    if all(_is_zero(t) for t in (dfr.f1, dfr.f2, dfr.f3)):
+        return None
+    out = []
+    for i in range(3):
+        t = jnp.tanh(fr.f2[i] * a[i])
+        out.append(_add(None if _is_zero(dfr.f1) else t * dfr.f1[i],
+                        None if _is_zero(dfr.f2) else fr.f1[i] * a[i] * (1.0 - t * t) * dfr.f2[i],
+                        None if _is_zero(dfr.f3) else jnp.abs(a[i]) * a[i] * dfr.f3[i]))
+    return out
+
+
+def _nf_rows(n, f):
+    """The three rows of N f for ``n`` = (N₀₀, N₀₂, N₁₁, N₁₂, N₂₂), whose
+    entries may be symbolic zeros (None if all are)."""
+    n00, n02, n11, n12, n22 = (None if _is_zero(x) else x for x in n)
+    mul = lambda x, y: None if x is None else x * y
+    rows = [_add(mul(n00, f[0]), mul(n02, f[2])), _add(mul(n11, f[1]), mul(n12, f[2])),
+            _add(mul(n02, f[0]), mul(n12, f[1]), mul(n22, f[2]))]
+    return None if all(r is None for r in rows) else rows
+
+
+@partial(_converged_stage.defjvp, symbolic_zeros=True)
+def _converged_stage_jvp(iterations, primals, tangents):
+    """The tangent of the exact root of r(a) = a − b + c N f(a; θ) = 0 at the
+    returned a (implicit function theorem):
+
+        (I + c N D) ȧ = ḃ − ċ N f − c Ṅ f − c N ḟ_θ,   ḟ = D ȧ + ḟ_θ,
+
+    D = diag f'(a) (> 0), ḟ_θ the tangent of f through its parameters
+    (``_force_parameter_tangent``).  With N₀₁ = 0 the 3×3 solve is a block
+    elimination: the slew and trolley rows in terms of the hoist's, then the
+    hoist row's Schur complement, whose pivots are ≥ 1 (N is symmetric
+    positive definite and D ≥ 0).  Linear in the tangents, so JAX transposes
+    it for reverse mode; terms whose tangent is a symbolic zero are left out;
+    the starting iterate's tangent is ignored (the root does not depend on it)."""
+    fr, n, b, c, start = primals
+    dfr, dn, db, dc, _ = tangents
+    a, f = _converged_stage(fr, n, b, c, start, iterations)
+    _, d = force_and_slope(fr, a)
+    f_theta = _force_parameter_tangent(fr, dfr, a)
+    nf = None if _is_zero(dc) else [dc * x for x in _nf_rows(n, f)]
+    dnf = None if all(_is_zero(x) for x in dn) else _nf_rows(dn, f)
+    nft = None if f_theta is None else _nf_rows(n, [jnp.zeros_like(a[i]) if t is None else t
+                                                    for i, t in enumerate(f_theta)])
+    inner = [_add(None if dnf is None else dnf[i], None if nft is None else nft[i]) for i in range(3)]
+    r = []
+    for i in range(3):
+        r.append(_add(None if _is_zero(db[i]) else db[i], None if nf is None else -nf[i],
+                      None if inner[i] is None else -c * inner[i]))
+    r = [jnp.zeros_like(a[i]) if x is None else x for i, x in enumerate(r)]
+    n00, n02, n11, n12, n22 = n
+    cd = [c * di for di in d]
+    p0, p1 = 1.0 + n00 * cd[0], 1.0 + n11 * cd[1]
+    w0, w1 = n02 * cd[0] / p0, n12 * cd[1] / p1  # row 2's multipliers of rows 0 and 1
+    pivot = 1.0 + cd[2] * (n22 - w0 * n02 - w1 * n12)
+    da2 = (r[2] - w0 * r[0] - w1 * r[1]) / pivot
+    da = [(r[0] - n02 * cd[2] * da2) / p0, (r[1] - n12 * cd[2] * da2) / p1, da2]
+    df = [d[i] * da[i] if f_theta is None or f_theta[i] is None else d[i] * da[i] + f_theta[i] for i in range(3)]
+    return (a, f), (da, df)
+
+
 def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambda t: t, iterations=NEWTON_ITERATIONS):
     """The velocities v (5 rows) with v = z − c M(q)⁻¹ P f(Pᵀv): one implicit
     friction stage of length c (s) from the explicit velocities ``z``, by
@@ -240,7 +338,14 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
     Returns v, Φ = (v − z)/c (the friction's accelerations, 5 rows) and f(Pᵀv)
     (linearised from the last iterate as the Newton step is, so that the
     actuated rows of v = z − c M⁻¹P f hold exactly for the returned f).
-    ``barrier`` materialises N and the starting guess."""
+    ``barrier`` materialises N and the starting guess.
+
+    Derivatives (forward and reverse) are those of the exact root, by the
+    implicit function theorem (``_converged_stage_jvp``): the starting guess
+    and the sweeps are not differentiated (the guess under ``stop_gradient``),
+    so a gradient costs one 3×3 elimination per stage instead of the sweeps'
+    derivatives.  They differ from the derivatives of the sweeps as written by
+    the order of the Newton residual."""
     fr = params.friction
     n = actuated_inverse_mass(params, q, trig)
     b = z[:3]
@@ -255,12 +360,8 @@ def solve_friction(params, q, trig, z, c, guess, guess_force=None, barrier=lambd
         res = jnp.abs(g - b[i] + kappa * fg)
         a.append(jnp.where(res <= 0.5 * kappa * fr.f1[i], g, coulomb))
     # materialise N's five distinct entries once (N is symmetric, N₀₁ = 0)
-    n, a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), a))
-    for _ in range(iterations - 1):
-        a = _sweep(fr, n, b, c, a)
-    # the last sweep returns the forces; the velocities follow from them
-    f = _sweep(fr, n, b, c, a, forces=True)
-    a = [b[i] - c * _nf_row(n, f, i) for i in range(3)]
+    n, a = barrier(((n[0][0], n[0][2], n[1][1], n[1][2], n[2][2]), jax.lax.stop_gradient(a)))
+    a, f = _converged_stage(fr, n, b, c, a, iterations)
     # the swing velocities from the same forces: M⁻¹P (c f) has the rows
     # b − a (slew, trolley) and c f₂/m_c (hoist force per cargo mass)
     resp = _swing_response(params, q, trig, b[0] - a[0], b[1] - a[1], c * f[2] * (1.0 / params.m_c))
@@ -322,7 +423,8 @@ def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
         v, _, f = solve_friction(params, z[0], trig(z[0]), z[1], c, prev[1][:3], last[0], barrier)
         # one barrier for the stage's velocities and forces; Φ = (v − z)/c is
         # cheap enough to recompute in each consumer
-        v, last[0] = barrier((v, f))
+        # (f only seeds the next stage's starting guess: no derivative)
+        v, last[0] = barrier((v, jax.lax.stop_gradient(f)))
         return (z[0], v), tuple((vi - zi) / c for vi, zi in zip(v, z[1]))
 
     return imex_step(explicit, implicit, (tuple(q), tuple(dq)), h)

@@ -16,7 +16,10 @@ A count is deterministic (no timing): it says how much work the gradient
 does against the forward, which the timed ratio of ``core_speed`` then
 reflects through the machine's noise.
 
-    python -m benchmarks.hlo_ops --batch 1024 --duration 0.1 --out DIR/hlo_ops.json
+    python -m benchmarks.hlo_ops --batch 1024 --duration 0.1 [--friction] --out DIR/hlo_ops.json
+
+``--friction`` counts the same objective on the plant with the paper's
+friction (the IMEX step of ``cranejax.sim.friction``).
 """
 
 from __future__ import annotations
@@ -115,7 +118,7 @@ def executed(text: str) -> tuple[int, int]:
     return run(entry)
 
 
-def measure(batch: int, duration: float) -> dict:
+def measure(batch: int, duration: float, friction: bool = False) -> dict:
     import jax
     import jax.numpy as jnp
 
@@ -124,13 +127,18 @@ def measure(batch: int, duration: float) -> dict:
     from cranejax.internal import sharding
 
     sc = _batch(batch)
+    if friction:  # the same scenarios on the plant with the paper's friction
+        import numpy as np
+
+        sc = cj.stack_scenarios([cj.scenario(plant=cj.CraneParams(m_c=float(m), friction=cj.PAPER_FRICTION))
+                                 for m in np.linspace(0.5, 2.0, batch)])
     gains = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), cj.PAPER_GAINS)
     f, g = _objective(cj.simulate, sc, duration)
     tiles = max(1, -(-batch // (sharding.tile_size(batch) or batch)))
     per = round(duration / DT) * tiles  # plant steps executed per scenario-element
     fo, fk = executed(f.lower(gains).compile().as_text())
     go, gk = executed(g.lower(gains).compile().as_text())
-    return {"batch": batch, "duration_s": duration, "tiles": tiles, "backend": jax.default_backend(),
+    return {"batch": batch, "duration_s": duration, "friction": friction, "tiles": tiles, "backend": jax.default_backend(),
             "forward_ops_per_step": fo / per, "gradient_ops_per_step": go / per, "ops_ratio": go / fo,
             "forward_kernels_per_step": fk / per, "gradient_kernels_per_step": gk / per}
 
@@ -139,9 +147,10 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch", type=int, default=1024, help="scenarios")
     ap.add_argument("--duration", type=float, default=0.1, help="simulated time, s (the count is per step)")
+    ap.add_argument("--friction", action="store_true", help="the plant with cranejax.PAPER_FRICTION")
     ap.add_argument("--out", help="JSON output path")
     a = ap.parse_args(argv)
-    res = measure(a.batch, a.duration)
+    res = measure(a.batch, a.duration, a.friction)
     print(f"B={res['batch']}: forward {res['forward_ops_per_step']:.0f} ops and {res['forward_kernels_per_step']:.0f} "
           f"kernels per step; gradient {res['gradient_ops_per_step']:.0f} ops and "
           f"{res['gradient_kernels_per_step']:.0f} kernels per step; ops ratio {res['ops_ratio']:.2f}")

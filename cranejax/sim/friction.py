@@ -62,8 +62,12 @@ value it cannot fuse into all its consumers (a shared division or tanh, or a
 cheap value also used through one), so the rows are written to share as
 little as possible: no 3×3 solve, the swing rows from b − a instead of a
 second division by S and m_t (``benchmarks/friction_cost.py`` measures it).
-Every operation is elementwise on batch rows and differentiable by JAX as
-written (gradients match finite differences, tests).
+Every operation is elementwise on batch rows.  Derivatives: the converged
+stage is differentiated by the implicit function theorem (a ``jax.custom_jvp``,
+``_converged_stage_jvp``: one 3×3 block elimination with the residual's
+Jacobian I + c N diag f'(a) per stage, linear in the tangents so that JAX
+transposes it for reverse mode); the sweeps, brackets and starting guess are
+never differentiated (tests: ``tests/test_friction_grad.py``).
 
 Knee passages: a breakaway or a stop crosses tanh's knee faster than a step;
 in continuous mode such a step is redone in ``passage_substeps(h)`` substeps

@@ -24,7 +24,8 @@ Performance (issue 4; ``benchmarks/core_speed.py`` measures it).
   already computed and the stage cores, and whose backward rule is the
   discrete adjoint of RK4 with the hand-written ``accelerations_vjp``.  Both
   equal ``jax.vjp`` of the plain code to rounding (tests).  The friction path
-  (``friction.py``) is differentiated by JAX as written.
+  (``friction.py``) is differentiated by JAX, except its implicit stages,
+  whose derivative is the implicit function theorem's (``friction.py``).
 - Loops: the plant steps of one control period run as a ``lax.scan``
   (measured faster than unrolling them, and much quicker to compile).
 """
@@ -273,7 +274,7 @@ def plant_step_rows(params, q, dq, u, h, token=None):
     ``params.friction`` is set.  ``token`` (``_fusion.runtime_token``) turns
     the fusion barriers on; None leaves them off.  The frictionless step has a
     hand-written adjoint (``_smooth_step``); with friction JAX differentiates
-    the code as written."""
+    the step, each implicit stage by the implicit function theorem."""
     barrier = _fusion.make(token, token is not None)
     if params.friction is None:
         step = _swapped[-1] if _swapped else _smooth_step

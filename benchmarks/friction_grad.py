@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -174,7 +175,7 @@ def worker(name: str, batch: int, duration: float, repeats: int) -> dict:
         jax.block_until_ready(fn(arg))
         best = min(best, time.perf_counter() - t0)
     leaves = [float(abs(x).max()) for x in jax.tree.leaves(out)]
-    finite = all(x == x and x != float("inf") for x in leaves)
+    finite = all(math.isfinite(x) for x in leaves)
     return {"variant": name, "kind": kind, "friction": friction, **size, "first_call_s": first,
             "second_call_s": second, "best_call_s": best, "peak_rss_gb": _peak_rss_gb(), "finite": finite,
             "max_abs_output": max(leaves), "backend": jax.default_backend()}
@@ -188,7 +189,7 @@ def run_variant(name: str, tree: str, args) -> dict:
            "--repeats", str(args.repeats)]
     t0 = time.perf_counter()
     try:
-        res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout)
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout, check=False)
     except subprocess.TimeoutExpired:
         return {"variant": name, "timed_out": True, "timeout_s": args.timeout}
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
@@ -218,7 +219,7 @@ def export_tree(rev: str, parent: str) -> str:
     """Revision ``rev`` of this repository's files in ``parent``/tree (git archive)."""
     path = os.path.join(parent, "tree")
     os.makedirs(path)
-    arch = subprocess.run(["git", "-C", ROOT, "archive", "--format=tar", rev], capture_output=True)
+    arch = subprocess.run(["git", "-C", ROOT, "archive", "--format=tar", rev], capture_output=True, check=False)
     if arch.returncode != 0:
         print(f"friction_grad.py: error: --baseline-rev {rev}: not a revision of this repository", file=sys.stderr)
         raise SystemExit(2)
@@ -242,8 +243,7 @@ def main(argv=None) -> int:
     if a.worker:
         if a.tree:
             sys.path.insert(0, a.tree)
-        kind, _, scale = VARIANTS[a.worker]
-        small = scale == "small"
+        small = VARIANTS[a.worker][2] == "small"
         print(json.dumps(worker(a.worker, 2 if small else a.tuning_batch, 1.0 if small else a.tuning_duration,
                                 a.repeats)))
         return 0

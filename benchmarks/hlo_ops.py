@@ -33,7 +33,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
-from benchmarks import write_json  # noqa: E402  (after the path set-up above)
+from benchmarks import write_json
 
 ARITH = {"add", "subtract", "multiply", "divide", "negate", "sine", "cosine", "tanh", "abs", "sqrt", "rsqrt",
          "exponential", "log", "power", "maximum", "minimum", "select", "compare"}
@@ -49,7 +49,7 @@ def _computations(text: str):
             comps[cur] = []
         elif cur and line.startswith("  "):
             comps[cur].append(line)
-    entry = re.search(r"^ENTRY %?([\w.\-]+)", text, re.M).group(1)
+    entry = re.search(r"^ENTRY %?([\w.\-]+)", text, re.MULTILINE).group(1)
     return comps, entry
 
 

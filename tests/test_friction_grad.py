@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 import cranejax as cj
-from cranejax.internal import friction as fr_mod, plant_step
+from cranejax.internal import friction as fr_mod
+from cranejax.internal import plant_step
 
 jax.config.update("jax_enable_x64", True)
 F64 = jnp.float64

@@ -83,7 +83,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..plant.dynamics import _cargo_rows, _trig, acceleration_core, accelerations_from_core
+from ..plant.dynamics import (
+    _cargo_rows,
+    _trig,
+    acceleration_core,
+    accelerations_from_core,
+)
 
 #: Gauss–Seidel–Newton sweeps of each friction solve (the last one returns
 #: the forces).  Every step is bracketed (``_bracketed_step``); without the

@@ -162,6 +162,7 @@ class Features(NamedTuple):
     kick: bool = True  # some kick_time < inf
     barriers: bool = False  # fusion barriers in the plant steps (XLA:CPU, see ``_fusion``)
     tile: int = 0  # scenarios per cache-sized tile of the batch (``_sharding.tile_size``), 0: whole
+    delay: int = 0  # the measurement buffer's length: the batch's largest ``Scenario.delay`` (0: no buffer)
 
 
 def _concrete(x):
@@ -180,12 +181,19 @@ def features_of(sc: Scenario, per_device_batch: int | None = None) -> Features:
     res, umax, kick = (_concrete(x) for x in (sc.sensor_resolution, sc.u_max, sc.kick_time))
     n = 1 if per_device_batch is None else per_device_batch
     tile = _sharding.tile_size(n)
+    delay = 0
+    if sc.delay is not None:
+        d = _concrete(sc.delay)
+        if d is None:
+            raise ValueError("Scenario.delay must be concrete (it sizes the measurement buffer), not traced")
+        delay = int(np.max(d, initial=0))
     return Features(
         quantise=res is None or bool(np.any(res != 0)),
         saturate=umax is None or bool(np.any(umax < np.inf)),
         kick=kick is None or bool(np.any(kick < np.inf)),
         barriers=_fusion.enabled() and (tile or n) >= _fusion.MIN_BATCH,
         tile=tile,
+        delay=delay,
     )
 
 
@@ -236,6 +244,12 @@ class SimState:
     k: int32 scalar, the index of the next control period, shared by the batch.
     reason: int32, the ``FAIL_REASONS`` code so far (0: not failed).
     fail_time: s, the end of the period in which it failed (inf: none).
+    buf: with a measurement delay (``Features.delay`` = D > 0), the last D
+      measurements, newest first (a ``Measurement`` with leaves (D, 5)); else
+      None (the carry is then exactly the delay-free one).
+    ua: with actuator dynamics (``Scenario.actuator_lag`` given), the applied
+      input (3,) at the end of the last period (``u`` is then the command);
+      else None.
     """
 
     q: jnp.ndarray
@@ -245,10 +259,12 @@ class SimState:
     k: jnp.ndarray
     reason: jnp.ndarray
     fail_time: jnp.ndarray
+    buf: object = None
+    ua: jnp.ndarray | None = None
 
 
 #: ``vmap`` axes of a ``SimState`` inside the loop: the batch minor, ``k`` shared.
-STATE_AXES = SimState(q=-1, dq=-1, ctrl=-1, u=-1, k=None, reason=-1, fail_time=-1)
+STATE_AXES = SimState(q=-1, dq=-1, ctrl=-1, u=-1, k=None, reason=-1, fail_time=-1, buf=-1, ua=-1)
 
 
 @pytree_dataclass
@@ -284,8 +300,14 @@ def init_state(loop: Loop) -> SimState:
     sc = loop.scenario
     cs0 = loop.controller.init(sc.q0, sc.target)
     code = failure_code(sc, sc.q0, sc.dq0, cs0)
-    return SimState(q=sc.q0, dq=sc.dq0, ctrl=cs0, u=jnp.zeros_like(sc.q0[:3]), k=jnp.zeros((), jnp.int32),
-                    reason=code, fail_time=jnp.where(code == 0, jnp.inf, 0.0).astype(sc.q0.dtype))
+    s = SimState(q=sc.q0, dq=sc.dq0, ctrl=cs0, u=jnp.zeros_like(sc.q0[:3]), k=jnp.zeros((), jnp.int32),
+                 reason=code, fail_time=jnp.where(code == 0, jnp.inf, 0.0).astype(sc.q0.dtype))
+    if loop.feats.delay:  # before t = 0 the sensors read what they read at t = 0
+        m0 = measure(loop, s)
+        s = s.replace(buf=jax.tree.map(lambda x: jnp.broadcast_to(x, (loop.feats.delay,) + x.shape), m0))
+    if sc.actuator_lag is not None:  # set to the first command at k = 0 (``control``)
+        s = s.replace(ua=jnp.zeros_like(sc.q0[:3]))
+    return s
 
 
 def _time(loop: Loop, k):
@@ -293,8 +315,21 @@ def _time(loop: Loop, k):
 
 
 def measure(loop: Loop, s: SimState) -> Measurement:
-    """The controller's ``Measurement`` of ``s`` at its control instant."""
+    """The sensors' ``Measurement`` of ``s`` at its control instant."""
     return measurement(loop.scenario, s.q, s.dq, s.k, type(loop.controller).reads_velocity, loop.feats.quantise)
+
+
+def delayed_measure(loop: Loop, s: SimState):
+    """(what the controller reads at instant k, the new buffer): the sample
+    of instant max(k − delay, 0), from ``s.buf`` and this instant's
+    measurement; without a buffer (``Features.delay`` 0) this instant's
+    measurement and None."""
+    now = measure(loop, s)
+    if not loop.feats.delay:
+        return now, None
+    stack = jax.tree.map(lambda n, b: jnp.concatenate([n[None], b], axis=0), now, s.buf)
+    d = jnp.clip(loop.scenario.delay, 0, loop.feats.delay)
+    return jax.tree.map(lambda x: x[d], stack), jax.tree.map(lambda x: x[:-1], stack)
 
 
 def _applied(loop: Loop, cs, meas):
@@ -326,20 +361,74 @@ def control(loop: Loop, s: SimState) -> SimState:
     """Sampled control: measure, compute the input to hold (saturated), and
     advance the controller's state over the period with that measurement held
     (``Controller.advance``: exact for the adaptive laws)."""
-    meas = measure(loop, s)
+    meas, buf = delayed_measure(loop, s)
     target = loop.scenario.target
     u = _applied(loop, s.ctrl, meas)
     cs = loop.controller.advance(s.ctrl, meas, target, loop.cfg.period)
-    return s.replace(u=u, ctrl=cs)
+    s = s.replace(u=u, ctrl=cs, buf=buf)
+    if s.ua is not None:  # the drives start out applying the first command
+        s = s.replace(ua=jnp.where(s.k == 0, u, s.ua))
+    return s
 
 
 def plant_steps(loop: Loop, s: SimState) -> SimState:
     """The plant over one sampled period: ``cfg.n_sub`` steps of ``cfg.dt``
-    with ``s.u`` held (``integrate.plant_steps_rows``)."""
+    with ``s.u`` held (``integrate.plant_steps_rows``); with actuator
+    dynamics, ``lagged_plant_steps``."""
+    if s.ua is not None:
+        return lagged_plant_steps(loop, s)
     cfg = loop.cfg
     q, dq = plant_steps_rows(loop.scenario.plant, _rows(s.q, 5), _rows(s.dq, 5), _rows(s.u, 3), cfg.dt, cfg.n_sub,
                              loop.token)
     return s.replace(q=jnp.stack(q), dq=jnp.stack(dq))
+
+
+def actuator_output(sc: Scenario, u_cmd, ua):
+    """The applied input (3,): u_a on lagged axes, the command elsewhere."""
+    return jnp.where(sc.actuator_lag > 0, ua, u_cmd)
+
+
+def actuator_response(sc: Scenario, u_cmd, ua0, t):
+    """The applied input u_a(t) (3,) at time ``t`` (s) after the start of a
+    period with the command ``u_cmd`` held, from u_a(0) = ``ua0``: the exact
+    solution of u̇_a = clip((u_cmd − u_a)/τ, −r, r) per axis.  While
+    |u_cmd − u_a| > r·τ the input ramps at the rate limit r, until
+    t₁ = (|e₀| − r·τ)/r; then the error decays as e^{−(t − t₁)/τ}.  On an axis
+    without lag (τ = 0) the applied input is the command."""
+    tau, r = sc.actuator_lag, sc.rate_limit
+    lagged = tau > 0
+    tau_ = jnp.where(lagged, tau, 1.0)
+    finite = jnp.isfinite(r)
+    r_ = jnp.where(finite, r, 1.0)
+    e0 = u_cmd - ua0
+    sgn, mag = jnp.sign(e0), jnp.abs(e0)
+    t1 = jnp.where(finite, jnp.maximum((mag - r_ * tau_) / r_, 0.0), 0.0)
+    e1 = sgn * jnp.where(finite, jnp.minimum(mag, r_ * tau_), mag)
+    ramp = ua0 + sgn * r_ * t
+    decay = u_cmd - e1 * jnp.exp(-jnp.maximum(t - t1, 0.0) / tau_)
+    return jnp.where(lagged, jnp.where(t < t1, ramp, decay), u_cmd)
+
+
+def lagged_plant_steps(loop: Loop, s: SimState) -> SimState:
+    """The plant over one sampled period with actuator dynamics: the
+    command ``s.u`` held, the applied input the exact ``actuator_response``
+    evaluated at every RK4 stage's time (the time since the period's start
+    is integrated with the state, exactly), ``cfg.n_sub`` steps of
+    ``cfg.dt``: RK4 without friction, the IMEX step of ``friction.py`` with
+    it (as ``continuous_step``, without the knee substeps)."""
+    sc, cfg = loop.scenario, loop.cfg
+
+    def f(y):
+        q, dq, t = y
+        ua = actuator_response(sc, s.u, s.ua, t)
+        return dq, forward_dynamics(sc.plant, q, dq, ua), jnp.ones_like(t)
+
+    if sc.plant.friction is None:
+        step = lambda y: rk4(f, y, cfg.dt)
+    else:
+        step = lambda y: tuple(closed_loop_step(f, sc.plant, y, cfg.dt))
+    q, dq, _ = jax.lax.fori_loop(0, cfg.n_sub, lambda _, y: step(y), (s.q, s.dq, jnp.zeros_like(s.q[0])))
+    return s.replace(q=q, dq=dq, ua=actuator_response(sc, s.u, s.ua, jnp.asarray(cfg.period, s.q.dtype)))
 
 
 def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
@@ -450,8 +539,11 @@ def period(loop: Loop, s: SimState, refined: bool = False) -> SimState:
 
 def record(loop: Loop, s: SimState):
     """The recorded sample of ``s``: (q, dq, u applied now, m̂_c, controller state)."""
-    meas = measure(loop, s)
-    return s.q, s.dq, _applied(loop, s.ctrl, meas), loop.controller.mass_estimate(s.ctrl, meas, loop.scenario.target), s.ctrl
+    meas, _ = delayed_measure(loop, s)
+    u = _applied(loop, s.ctrl, meas)
+    if s.ua is not None:
+        u = actuator_output(loop.scenario, u, jnp.where(s.k == 0, u, s.ua))
+    return s.q, s.dq, u, loop.controller.mass_estimate(s.ctrl, meas, loop.scenario.target), s.ctrl
 
 
 def _cast(tree, dtype):
@@ -620,6 +712,12 @@ def simulate(
         raise TypeError(f"scenarios must be a cranejax.Scenario (see cranejax.scenario), got {type(scenarios).__name__}")
     if continuous and scenarios.sensor_noise_std is not None:
         raise ValueError("sensor_noise_std needs sampled control (continuous=False)")
+    for name in ("delay", "actuator_lag", "rate_limit"):
+        if continuous and getattr(scenarios, name) is not None:
+            raise ValueError(f"{name} needs sampled control (continuous=False)")
+    lag = _concrete(scenarios.actuator_lag) if scenarios.actuator_lag is not None else None
+    if lag is not None and np.any((lag > 0) & (lag < cfg.dt)):
+        raise ValueError(f"actuator_lag must be 0 (none) or >= dt = {cfg.dt} s (the RK4 step), got {lag.tolist()}")
     ndim = np.ndim(scenarios.q0)
     if ndim not in (1, 2):
         raise ValueError(f"scenario q0 must have shape (5,) or (B, 5), got {np.shape(scenarios.q0)}")

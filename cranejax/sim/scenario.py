@@ -40,6 +40,14 @@ class Scenario:
     sensor_noise_std: additive Gaussian measurement noise per coordinate,
       shape (5,), or None for noise-free sensors (no random numbers drawn).
     seed: integer seed of the measurement noise.
+    delay: int32, measurement delay in whole control periods (the controller
+      at instant k reads the sample taken at instant max(k − delay, 0)), or
+      None for none (the default).  Sampled control only.
+    actuator_lag: first-order lag τ per actuator (τs, Fx, Fl), shape (3,), s
+      (0: none on that axis), or None for ideal actuators (the default).  The
+      applied input follows u̇_a = clip((u_cmd − u_a)/τ, −r, r).
+    rate_limit: |u̇_a| ≤ r per actuator, shape (3,) (N·m/s, N/s, N/s; inf:
+      none), or None.  A finite r needs τ > 0 on its axis.  Sampled control only.
     """
 
     plant: CraneParams
@@ -52,6 +60,9 @@ class Scenario:
     sensor_resolution: jnp.ndarray
     sensor_noise_std: jnp.ndarray | None
     seed: jnp.ndarray
+    delay: jnp.ndarray | None = None
+    actuator_lag: jnp.ndarray | None = None
+    rate_limit: jnp.ndarray | None = None
 
     @property
     def batch_shape(self) -> tuple:
@@ -60,7 +71,8 @@ class Scenario:
 
 #: per-scenario shape of each array argument of ``scenario`` / ``scenarios_from_arrays``
 SHAPES = {"m_c": (), "start": (5,), "start_velocity": (5,), "target": (3,), "kick_time": (), "kick_dq": (5,),
-          "u_max": (3,), "sensor_resolution": (5,), "sensor_noise_std": (5,), "seed": ()}
+          "u_max": (3,), "sensor_resolution": (5,), "sensor_noise_std": (5,), "seed": (),
+          "delay": (), "actuator_lag": (3,), "rate_limit": (3,)}
 
 
 def scenario(
@@ -76,6 +88,9 @@ def scenario(
     sensor_resolution=(0.0,) * 5,
     sensor_noise_std=None,
     seed: int = 0,
+    delay: int | None = None,
+    actuator_lag=None,
+    rate_limit=None,
 ) -> Scenario:
     """Build and validate one scenario (defaults: the paper's Exp. 1).
 
@@ -88,7 +103,8 @@ def scenario(
     if m_c is not None:
         plant = plant.replace(m_c=m_c)
     return _validated(plant, start, start_velocity, target, float(kick_time), kick_dq, u_max, sensor_resolution,
-                      sensor_noise_std, seed, batched=False)
+                      sensor_noise_std, seed, batched=False, delay=delay, actuator_lag=actuator_lag,
+                      rate_limit=rate_limit)
 
 
 def scenarios_from_arrays(
@@ -104,6 +120,9 @@ def scenarios_from_arrays(
     sensor_resolution=(0.0,) * 5,
     sensor_noise_std=None,
     seed=0,
+    delay=None,
+    actuator_lag=None,
+    rate_limit=None,
     batch: int | None = None,
 ) -> Scenario:
     """A batch of B scenarios built from arrays and validated in one
@@ -127,8 +146,9 @@ def scenarios_from_arrays(
     plant = CraneParams() if plant is None else plant
     given = dict(m_c=m_c, start=start, start_velocity=start_velocity, target=target, kick_time=kick_time,
                  kick_dq=kick_dq, u_max=u_max, sensor_resolution=sensor_resolution,
-                 sensor_noise_std=sensor_noise_std, seed=seed)
-    arrays = {k: np.asarray(v, dtype=np.int32 if k == "seed" else float) for k, v in given.items() if v is not None}
+                 sensor_noise_std=sensor_noise_std, seed=seed, delay=delay, actuator_lag=actuator_lag,
+                 rate_limit=rate_limit)
+    arrays = {k: _as_array(k, v) for k, v in given.items() if v is not None}
     leaves = {f"plant.{n}": np.asarray(v, dtype=float) for n, v in _plant_leaves(plant).items()}
     sizes = {}
     for k, a in {**arrays, **leaves}.items():
@@ -156,7 +176,19 @@ def scenarios_from_arrays(
                         friction=Friction(**fr) if fr else None)
     return _validated(plant, arrays["start"], arrays["start_velocity"], arrays["target"], arrays["kick_time"],
                       arrays["kick_dq"], arrays["u_max"], arrays["sensor_resolution"], arrays.get("sensor_noise_std"),
-                      arrays["seed"], batched=True)
+                      arrays["seed"], batched=True, delay=arrays.get("delay"), actuator_lag=arrays.get("actuator_lag"),
+                      rate_limit=arrays.get("rate_limit"))
+
+
+def _as_array(key, v):
+    """``v`` as a float64 array (``seed``, ``delay``: int32; a non-integer
+    delay is an error)."""
+    if key == "delay":
+        a = np.asarray(v, dtype=float)
+        check((a == np.round(a)) & (a >= 0), lambda d: f"delay must be a whole number of control periods >= 0, "
+              f"got {d.tolist()}", a)
+        return a.astype(np.int32)
+    return np.asarray(v, dtype=np.int32 if key == "seed" else float)
 
 
 def _plant_leaves(plant: CraneParams) -> dict:
@@ -167,7 +199,7 @@ def _plant_leaves(plant: CraneParams) -> dict:
 
 
 def _validated(plant, start, start_velocity, target, kick_time, kick_dq, u_max, sensor_resolution, sensor_noise_std,
-               seed, batched: bool) -> Scenario:
+               seed, batched: bool, delay=None, actuator_lag=None, rate_limit=None) -> Scenario:
     """The one set of scenario checks (``scenario``: one scenario;
     ``scenarios_from_arrays``: a batch, ``batched``), then the Scenario."""
     b = batched
@@ -198,6 +230,20 @@ def _validated(plant, start, start_velocity, target, kick_time, kick_dq, u_max, 
         sensor_noise_std = np.asarray(sensor_noise_std, dtype=float)
         check_shape("sensor_noise_std", sensor_noise_std, (5,))
         check_nonnegative("sensor_noise_std", sensor_noise_std, batched=b)
+    if delay is not None:
+        delay = _as_array("delay", delay)
+        check_shape("delay", delay, ())
+    if actuator_lag is not None or rate_limit is not None:
+        actuator_lag = np.zeros(3) if actuator_lag is None else np.asarray(actuator_lag, dtype=float)
+        rate_limit = np.full(3, np.inf) if rate_limit is None else np.asarray(rate_limit, dtype=float)
+        check_shape("actuator_lag", actuator_lag, (3,))
+        check_nonnegative("actuator_lag", actuator_lag, "s", batched=b)
+        check_shape("rate_limit", rate_limit, (3,))
+        check(rate_limit > 0, lambda r: f"rate_limit must be > 0 (allowed range (0, inf]), got {r.tolist()}",
+              rate_limit, batched=b)
+        check((actuator_lag > 0) | np.isinf(rate_limit),
+              lambda t, r: f"rate_limit {r.tolist()} needs actuator_lag > 0 s on the same axis, got {t.tolist()}",
+              actuator_lag, rate_limit, batched=b)
     # NumPy float64 leaves: exact under --x64, cast to the run's dtype by simulate
     return Scenario(
         plant=plant,
@@ -210,6 +256,9 @@ def _validated(plant, start, start_velocity, target, kick_time, kick_dq, u_max, 
         sensor_resolution=res,
         sensor_noise_std=sensor_noise_std,
         seed=np.asarray(seed, dtype=np.int32),
+        delay=delay,
+        actuator_lag=actuator_lag,
+        rate_limit=rate_limit,
     )
 
 

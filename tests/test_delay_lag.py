@@ -6,10 +6,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
+from test_simulate import (
+    FAST_FILTER,
+    _gains_arrays,
+    _independent_law,
+    _independent_plant,
+)
 
 import cranejax as cj
 from cranejax.control.base import Measurement
-from test_simulate import FAST_FILTER, _gains_arrays, _independent_law, _independent_plant
 
 F64 = jnp.float64
 

@@ -44,10 +44,13 @@ def add_parser(sub) -> None:
     p.add_argument("--start", type=float, nargs=5, metavar=("THETA_S_DEG", "X_M", "L_M", "THETA1_DEG", "THETA2_DEG"),
                    help="initial positions, at rest (angles in deg)")
     p.add_argument("--duration", type=float, metavar="S", help="simulated time, s (default: the preset's 30 s)")
-    p.add_argument("--dt", type=float, default=1e-3, metavar="S", help="RK4 step, s (default 0.001)")
+    p.add_argument("--plant", metavar="FILE.toml", help="a plant file (docs/plant.md: masses, g, cable bounds, friction, "
+                   "sensors, actuators, control period; e.g. configs/plants/tower_40m.toml); flags given with it "
+                   "override its values, and its cargo mass is the true one unless --mass")
+    p.add_argument("--dt", type=float, metavar="S", help="RK4 step, s (default 0.001, or the plant file's)")
     mode = p.add_mutually_exclusive_group()
-    mode.add_argument("--control-period", type=float, default=5e-3, metavar="S",
-                      help="zero-order-hold control period, s, a multiple of --dt (default 0.005)")
+    mode.add_argument("--control-period", type=float, metavar="S",
+                      help="zero-order-hold control period, s, a multiple of --dt (default 0.005, or the plant file's)")
     mode.add_argument("--continuous", action="store_true", help="continuous-time control (no sampling)")
     p.add_argument("--record-every", type=float, metavar="S",
                    help="recording interval, s (default 0.01, or the control period if 0.01 is not a multiple of it)")
@@ -84,6 +87,7 @@ def _usage(msg):
 
 
 def _check_args(args, l_min=0.01, l_max=1.0):
+    """Check the flags; cable lengths against the plant's bounds (l_min, l_max), m."""
     if args.mass is not None and not (math.isfinite(args.mass) and args.mass > 0):
         raise _usage(f"--mass must be a finite number > 0 kg, got {args.mass}")
     for name, vals in (("--target", args.target), ("--start", args.start)):
@@ -92,7 +96,8 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         if not all(math.isfinite(v) for v in vals):
             raise _usage(f"{name} values must be finite, got {vals}")
         if not (l_min < vals[2] < l_max):
-            raise _usage(f"{name} L_M must lie in ({l_min}, {l_max}) m (the cable bounds), got {vals[2]}")
+            raise _usage(f"{name} L_M must lie in ({l_min:g}, {l_max:g}) m (the cable bounds"
+                         f"{', of --plant ' + args.plant if getattr(args, 'plant', None) else ''}), got {vals[2]}")
     if args.start is not None and not all(-90 < a < 90 for a in args.start[3:]):
         raise _usage(f"--start THETA1_DEG THETA2_DEG must lie in (-90, 90) deg, got {args.start[3:]}")
     if args.gains is not None and not args.gains.strip():
@@ -101,6 +106,8 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         v = getattr(args, name)
         if v is not None and not (math.isfinite(v) and v > 0):
             raise _usage(f"--{name.replace('_', '-')} must be a finite number > 0, got {v}")
+    if getattr(args, "plant", None) is not None and args.friction:
+        raise _usage(f"--friction: not allowed with --plant {args.plant} (its [friction] table sets the friction)")
     if args.u_max is not None and not all(v > 0 for v in args.u_max):
         raise _usage(f"--u-max values must be > 0, got {args.u_max}")
     if args.sensor_resolution is not None and not all(math.isfinite(v) and v >= 0 for v in args.sensor_resolution):
@@ -177,17 +184,39 @@ def resolve_controller_flags(args) -> None:
             setattr(args, k, default)
 
 
+def load_plant_flag(args):
+    """``args.plant_desc``: the ``PlantDescription`` of ``--plant`` (None
+    without it); then the unset --dt and --control-period take its values
+    (else 0.001 s and 0.005 s)."""
+    from ..plant.description import load_plant
+
+    args.plant_desc = None
+    if getattr(args, "plant", None) is not None:
+        try:
+            args.plant_desc = load_plant(args.plant)
+        except ValueError as exc:
+            raise _usage(str(exc)) from None
+    d = args.plant_desc
+    if args.dt is None:
+        args.dt = d.dt if d is not None else 1e-3
+    if args.control_period is None:
+        args.control_period = d.control_period if d is not None else 5e-3
+
+
 def _build(args):
     import cranejax as cj
     from cranejax import experiments as ex
 
     exp = ex.get_experiment(args.experiment)
-    plant = cj.CraneParams(friction=cj.PAPER_FRICTION if args.friction else None)
+    d = args.plant_desc
+    plant = cj.CraneParams(friction=cj.PAPER_FRICTION if args.friction else None) if d is None else d.params
     if args.m_t is not None:
         plant = plant.replace(m_t=args.m_t)
     if args.J is not None:
         plant = plant.replace(J=args.J)
     overrides = {}
+    if d is not None:  # the file's crane; the flags below override it
+        overrides.update({k: v for k, v in d.scenario_kwargs().items() if k != "plant"}, m_c=float(d.params.m_c))
     if args.kick is not None:
         t_k, d1, d2 = args.kick
         overrides.update(kick_time=t_k, kick_dq=(0.0, 0.0, 0.0, d1 * RAD_PER_DEG, d2 * RAD_PER_DEG))
@@ -209,20 +238,31 @@ def _build(args):
         from ..control.files import law_of
 
         names = [law_of(args.file_controller)]
-    runs = {}
+    # the barrier's bounds and g of the adaptive laws are the plant's (unchanged without --plant)
+    bounds = {} if d is None else {"l_min": plant.l_min, "l_max": plant.l_max, "g": plant.g}
+    runs, args.lqr_design = {}, None
     for name in names:
         try:
             sc = ex.make_scenario(exp, "lqr" if name == "lqr" else "proposed", plant, **overrides)
         except ValueError as exc:
-            raise _usage(str(exc)) from None
+            hint = "" if d is None or args.start is not None and args.target is not None else \
+                " (the preset's move; give --start and --target for this plant)"
+            raise _usage(f"{exc}{hint}") from None
         if args.file_controller is not None:
             ctrl = args.file_controller
+            if bounds and all(hasattr(ctrl, k) for k in bounds):
+                ctrl = ctrl.replace(**bounds)
         elif name == "proposed":
             ctrl = cj.build_controller("proposed", gains=args.file_gains, estimator=args.estimator,
                                        filter_init=args.filter_init, mcp0=args.mcp0,
-                                       friction_feedforward=args.friction_feedforward)
-        else:
-            ctrl = cj.build_controller("lqr", design_target=exp.target)
+                                       friction_feedforward=args.friction_feedforward, **bounds)
+        else:  # designed on the user's plant (nominal cargo: 1 kg, or the plant file's) about the user's target
+            design = plant.replace(m_c=cj.CraneParams().m_c if d is None else d.params.m_c, friction=None)
+            target = tuple(float(v) for v in np.asarray(sc.target))
+            ctrl = cj.build_controller("lqr", design_target=target, params=design)
+            from ..control.lqr import design_point
+
+            args.lqr_design = design_point(design, target, ctrl)
         runs[name] = (ctrl, sc)
     return exp, runs
 
@@ -283,7 +323,9 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
 
 
 def run(args) -> int:
-    _check_args(args)
+    load_plant_flag(args)
+    d = args.plant_desc
+    _check_args(args, *((0.01, 1.0) if d is None else (float(d.params.l_min), float(d.params.l_max))))
     resolve_controller_flags(args)
     _check_magnitudes(args)
     check_out_dir(args.out)
@@ -310,6 +352,8 @@ def run(args) -> int:
         make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
+        if name == "lqr" and args.lqr_design is not None:
+            metrics[name]["lqr_design"] = args.lqr_design
         m, flags = metrics[name], metrics[name]["flags"]
         if flags["failed"]:
             print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "
@@ -321,7 +365,8 @@ def run(args) -> int:
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
     body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
                                 "x64": args.x64, "experiment": args.experiment, "friction": args.friction,
-                                "controller": args.controller, "estimator": args.estimator})
+                                "controller": args.controller, "estimator": args.estimator,
+                                "plant_file": args.plant})
     if args.file_controller is not None:  # the file's law and options, not the flags' defaults
         body["settings"].update(controller=names_first(runs), controller_file=args.gains,
                                 estimator=getattr(args.file_controller, "estimator", None))

@@ -83,6 +83,27 @@ def lqr_gains(params: CraneParams = CraneParams(), target=(np.pi / 4, 0.5, 0.5))
     return np.concatenate(k)
 
 
+def design_point(params: CraneParams, target, controller=None) -> dict:
+    """The LQR's design point as plain data (for ``metrics.json``): the
+    nominal plant (m_t kg, J kg·m², m_c kg, g m/s²), the linearisation point
+    (q = (θsd, x_d, l_d, 0, 0) rad/m, q̇ = 0, u = (0, 0, −m_c g)), Q and R of
+    each subsystem (state order as in the module docstring) and the gains
+    k1..k10 (``controller.k`` when given, else ``lqr_gains``)."""
+    t = [float(v) for v in np.asarray(target, dtype=float)]
+    k = lqr_gains(params, t) if controller is None else np.asarray(controller.k)
+    return {
+        "plant": {"m_t_kg": float(params.m_t), "J_kg_m2": float(params.J), "m_c_nominal_kg": float(params.m_c),
+                  "g_m_s2": float(params.g)},
+        "linearisation_point": {"q": t + [0.0, 0.0], "dq": [0.0] * 5,
+                                "u": [0.0, 0.0, -float(params.m_c) * float(params.g)]},
+        "Q": {"slew (e_θs, θ̇s, θ2, θ̇2)": np.diag(Q_SWING).tolist(),
+              "trolley (e_x, ẋ, θ1, θ̇1)": np.diag(Q_SWING).tolist(),
+              "cable (e_l, l̇)": np.diag(Q_CABLE).tolist()},
+        "R": {"slew": R_LQR, "trolley": R_LQR, "cable": R_LQR},
+        "gains_k1_k10": [float(v) for v in k],
+    }
+
+
 @pytree_dataclass
 class LQRState:
     """The LQR is static: an empty-ish state (a dummy scalar)."""

@@ -169,3 +169,15 @@ def test_tower_crane_simulates_without_failure(tmp_path):
     diff = np.abs(runs["f32"][:, 1:6] - runs["f64"][:, 1:6]).max(axis=0)
     print("float32 − float64, max over 60 s (θs rad, x m, l m, θ1 rad, θ2 rad):", diff)
     assert diff[1] < 0.05 and diff[2] < 0.05 and diff[3] < 2e-3
+
+
+def test_tune_config_accepts_sensors_as_robustness_does():
+    """[sensors] in a tune config sets the resolutions that [scenarios] quantization multiplies."""
+    from tuning import config as tcfg
+
+    cfg = tcfg.validate({"sensors": {"x_mm": 1.0}, "scenarios": {"batch_size": 2, "quantization": 2.0}})
+    res = np.asarray(tcfg.scenario_distribution(cfg).sample(2, 0).sensor_resolution)
+    np.testing.assert_allclose(res[:, 1], 2e-3, rtol=1e-6)  # 2 × 1 mm
+    np.testing.assert_allclose(res[:, 2], 2 * 0.006e-3, rtol=1e-6)  # l: Table II's 0.006 mm kept
+    with pytest.raises(ConfigError, match=r"^sensors\.x_mm: must be >= 0"):
+        tcfg.validate({"sensors": {"x_mm": -1.0}})

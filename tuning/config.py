@@ -14,6 +14,8 @@ Sections::
                 target_*, kick_*, friction, m_t, J, u_max_*, quantization,
                 noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
                 kick_rate, ...) are refused with the name of their replacement.
+  [sensors]     theta_s_deg, x_mm, l_mm, swing_deg: the resolutions that
+                quantization and noise multiply (as a robustness study's; Table II)
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
   [controller]  law (a tunable ``cranejax.LAWS`` name: "proposed" (default; alias
                 "paper"), "swing_feedback", "enhanced_coupling", "scheduled"),
@@ -47,7 +49,7 @@ import numpy as np
 
 from cranejax.common.config import (REQUIRED, ConfigError, boolean, check_keys, choice, either, load_toml, named,
                                     number, section, sections, string, vector)
-from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES
+from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
 from .costs import AGGREGATES, FAILED_MODES, TERMS
@@ -171,6 +173,8 @@ SCHEMA = {
         # factor specs in the scenario vocabulary, checked by scenario_distribution (None: the default)
         **{name: (lambda key, v: v, copy.deepcopy(TUNING_DEFAULTS.get(name))) for name in SCENARIO_FACTORS},
     },
+    # the resolutions that [scenarios] quantization and noise multiply, as a robustness study's [sensors]
+    "sensors": {k: (number(0.0), v) for k, v in TABLE_II_RESOLUTION.items()},
     "simulation": {
         "duration": (_POS, 12.0),
         "dt": (_POS, 1e-3),
@@ -340,7 +344,8 @@ def scenario_distribution(cfg):
     s, sim = cfg["scenarios"], cfg["simulation"]
     check_keys("scenarios.", s, SCHEMA["scenarios"], renamed=OLD_NAMES)  # also a stored config.json on --resume
     specs = {n: v for n, v in s.items() if n in SCENARIO_FACTORS and v is not None}
-    return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"], **specs)
+    return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"],
+                                sensor_base=cfg.get("sensors"), **specs)
 
 
 def _start_file(cfg):

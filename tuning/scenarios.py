@@ -23,7 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from cranejax.common.config import ConfigError, number
-from cranejax.robustness import FACTORS, MAX_SCENARIOS, OLD_NAMES, ScenarioSet, generate_columns, parse_factors
+from cranejax.robustness import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ScenarioSet, generate_columns,
+                                 parse_factors)
 
 from cranejax.common.units import RAD_PER_DEG
 
@@ -53,7 +54,9 @@ class ScenarioDistribution:
     old tuning key the name of its replacement.
     """
 
-    def __init__(self, key: str = "scenarios", **specs):
+    def __init__(self, key: str = "scenarios", sensor_base: dict | None = None, **specs):
+        #: the resolutions ``quantization`` and ``noise`` multiply (a study's [sensors]; default Table II)
+        self.sensor_base = dict(TABLE_II_RESOLUTION if sensor_base is None else sensor_base)
         specs = {**TUNING_DEFAULTS, **specs}
         period = specs.pop("control_period", 0.005)
         self.factors = parse_factors(key, specs, SCENARIO_FACTORS, KINDS, renamed=OLD_NAMES)
@@ -80,7 +83,7 @@ class ScenarioDistribution:
         """The factor table of ``n`` scenarios drawn from ``seed`` (an int or a
         sequence of ints, e.g. [run seed, iteration])."""
         n = number(1, MAX_SCENARIOS, integer=True)("batch size", n)
-        return ScenarioSet(*generate_columns(self.factors, seed, n))
+        return ScenarioSet(*generate_columns(self.factors, seed, n), sensor_base=self.sensor_base)
 
     def sample(self, n: int, seed) -> "cranejax.Scenario":  # noqa: F821
         """A batch of ``n`` scenarios (jax arrays, leading axis n) drawn from ``seed``."""

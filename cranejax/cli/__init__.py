@@ -2,7 +2,7 @@
 
 Subcommands are registered by modules exposing ``add_parser(subparsers)``,
 which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
-``simulate`` (``cranejax.cli.simulate``) and ``robustness``
+``simulate`` (``cranejax.cli.simulate``), ``export`` (``cranejax.export.cli``) and ``robustness``
 (``cranejax.robustness``).  Other packages add commands through the
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
@@ -38,7 +38,7 @@ import sys
 from importlib.metadata import entry_points
 
 
-BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
+BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli", "cranejax.export.cli")
 
 
 class UsageError(Exception):

@@ -18,6 +18,21 @@ replay exactly that controller with no further flags::
 nested lists); ``options`` every other dataclass field of the class (for the
 scheduled law also ``l_center``, ``l_scale``, ``m_center``, ``m_scale``).  The
 LQR is a law too: params ``{"k": [10]}``, options ``m_nominal`` (kg), ``g``.
+
+An optional ``tuned_for`` object records what the controller was tuned on
+(``cranejax tune`` writes it; files without it load as before)::
+
+    "tuned_for": {"plant": {"m_t": 8.0, "J": 6.8, "friction": false, ...},
+                  "envelope": {"m_c": [0.5, 3.0], "start_l": [0.3, 0.4], "target_l": [0.45, 0.55],
+                               "friction": false, "quantization": 1.0, "noise": 0.0,
+                               "control_period": 0.005, ...},
+                  "source": "configs/tune_exp1_swing.toml"}
+
+``plant`` holds numbers and booleans; ``envelope`` a [low, high] pair of
+numbers (the range the training scenarios were drawn from), a number or a
+boolean per scenario factor, in the units of the factor names of
+``cranejax robustness``.  ``tuned_for(data)`` reads it; ``cranejax simulate``
+warns when a run leaves it (``cranejax.control.envelope``).
 Nothing is per law: the fields, their shapes and ``PARAMS`` are read from the
 registry entry's ``template`` (``cranejax.control.build.Law``).  Floats are
 written with ``repr`` precision, so a float64 controller round-trips exactly.
@@ -50,7 +65,7 @@ from .gains import Gains
 
 #: The ``format`` value of the files this module writes and reads.
 FORMAT = "cranejax.controller/1"
-TOP_KEYS = ("format", "law", "options", "params")
+TOP_KEYS = ("format", "law", "options", "params", "tuned_for")
 #: The fields of a ``Friction`` model, each (3,) (slew, trolley, hoist).
 FRICTION_FIELDS = tuple(f.name for f in dataclasses.fields(Friction))
 
@@ -189,6 +204,8 @@ def controller_from_dict(data, source: str | None = None):
     if entry is None or entry.template is None:
         saveable = sorted(n for n, e in laws.items() if e.template is not None)
         raise ConfigError(f"{at}law: must be one of {saveable}, got {_show(law) if 'law' in data else 'nothing'}")
+    if "tuned_for" in data:
+        tuned_for(data, source)  # checked here, so a bad record fails at load time
     template = entry.template()
     params, options = _split(template)
     kwargs = {}
@@ -222,10 +239,50 @@ def read(path) -> dict:
             raise ConfigError(f"{name}: not valid JSON ({exc})") from None
 
 
-def save_controller(controller, path) -> None:
+def save_controller(controller, path, tuned_for: dict | None = None) -> None:
     """Write ``controller`` to ``path`` as a strict-JSON controller file
-    (atomic, ``cranejax.common.jsonio.write``)."""
-    jsonio.write(path, controller_to_dict(controller))
+    (atomic, ``cranejax.common.jsonio.write``), with the ``tuned_for``
+    record when given (see the module docstring)."""
+    data = controller_to_dict(controller)
+    if tuned_for is not None:
+        data["tuned_for"] = check_tuned_for(tuned_for, "tuned_for")
+    jsonio.write(path, data)
+
+
+def _record_value(key, v):
+    if isinstance(v, bool) or _is_number(v) or v is None or isinstance(v, str):
+        return v
+    if isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_number(x) for x in v):
+        return [float(v[0]), float(v[1])]
+    if isinstance(v, dict):
+        return {str(k): _record_value(f"{key}.{k}", x) for k, x in v.items()}
+    raise ConfigError(f"{key} must be a number, a boolean, a string, a [low, high] pair or an object, got {_show(v)}")
+
+
+def check_tuned_for(record, key: str = "tuned_for") -> dict:
+    """A ``tuned_for`` record checked and normalised (see the module docstring); ConfigError naming the key."""
+    if not isinstance(record, dict):
+        raise ConfigError(f"{key} must be an object with plant, envelope (and source), got {_show(record)}")
+    _check_keys(key, record, ("plant", "envelope", "source"))
+    out = {}
+    for section in ("plant", "envelope"):
+        part = record.get(section, {})
+        if not isinstance(part, dict):
+            raise ConfigError(f"{key}.{section} must be an object, got {_show(part)}")
+        out[section] = {str(k): _record_value(f"{key}.{section}.{k}", v) for k, v in part.items()}
+    if "source" in record:
+        if not isinstance(record["source"], str):
+            raise ConfigError(f"{key}.source must be a string, got {_show(record['source'])}")
+        out["source"] = record["source"]
+    return out
+
+
+def tuned_for(data, source: str | None = None) -> dict | None:
+    """The checked ``tuned_for`` record of a controller file's object, or
+    None when the file has none (old files, hand-built controllers)."""
+    if not is_self_describing(data) or "tuned_for" not in data:
+        return None
+    return check_tuned_for(data["tuned_for"], f"{source}: tuned_for" if source else "tuned_for")
 
 
 def load_controller(path):

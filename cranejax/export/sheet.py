@@ -1,0 +1,99 @@
+"""The one-page data sheet (Markdown) of an exported controller: law, gains
+with units, control period, limits, and what it was tuned for."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .spec import Spec
+
+#: Units of each exported value, (θs, x, l) for per-axis gains.
+UNITS = {
+    "kp": ("N·m/rad", "N/m", "N/m"), "kv1": ("N·m/rad", "N/m", "N/m"), "kv2": ("N·m/rad", "N/m", "N/m"),
+    "phi": ("filter damping, 1/s·m_v",) * 3, "mv": ("filter mass (unit-agnostic)",) * 3,
+    "km1": "m²/(s²·kg)", "kl": "N·m (barrier gain)",
+    "g_c": "m/s²", "l_min": "m", "l_max": "m", "mcp0": "kg", "lam": ("rad/rad (θ2 into θs)", "m/rad (θ1 into x)"),
+    "k_swing": ("N·m/rad (θ2 into τs)", "N/rad (θ1 into Fx)"), "m_nominal": "kg", "k": ("see below",) * 10,
+    "l_center": "m", "l_scale": "m", "m_center": "kg", "m_scale": "kg",
+    "ff_f1": ("N·m", "N", "N"), "ff_f2": ("s/rad", "s/m", "s/m"), "ff_f3": ("N·m·s²/rad²", "N·s²/m²", "N·s²/m²"),
+}
+DESCRIPTION = {
+    "proposed": "the paper's adaptive output-feedback law (virtual spring-mass filter, eq. 6; "
+                "control eqs. 10–12; mass estimate eq. 14; cable barrier eq. 15)",
+    "swing_feedback": "the paper's law plus swing-angle feedback τs += k_swing[0]·θ2, Fx += k_swing[1]·θ1",
+    "enhanced_coupling": "the paper's law on composite signals θs + lam[0]·θ2, x + lam[1]·θ1",
+    "scheduled": "swing feedback with its 17 gains scheduled on (l, m̂_c): g = g₀·exp(W·φ(l, m̂_c))",
+    "lqr": "the full-state LQR of the paper's Section IV (reads velocities)",
+}
+LQR_NAMES = ("k1 e_θs (N·m/rad)", "k2 θ̇s (N·m·s/rad)", "k3 θ2 (N·m/rad)", "k4 θ̇2 (N·m·s/rad)", "k5 e_x (N/m)",
+             "k6 ẋ (N·s/m)", "k7 θ1 (N/rad)", "k8 θ̇1 (N·s/rad)", "k9 e_l (N/m)", "k10 l̇ (N·s/m)")
+
+
+def _fmt(x) -> str:
+    return format(float(x), ".10g")
+
+
+def _rows(spec: Spec):
+    for name, value in spec.values.items():
+        if name in ("zoh", "schedule"):
+            continue
+        a = np.asarray(value, dtype=float)
+        if spec.family == "lqr" and name == "k":
+            for label, v in zip(LQR_NAMES, a):
+                yield label, _fmt(v), ""
+            continue
+        unit = UNITS.get(name, "")
+        if name == "km2":
+            unit = "kg/(m·s) (integral estimator)" if spec.flags.get("estimator") == "integral" else "kg/m"
+        if a.ndim == 0:
+            yield name, _fmt(a), unit
+        else:
+            units = unit if isinstance(unit, tuple) else (unit,) * a.shape[0]
+            yield name, ", ".join(_fmt(v) for v in a), "; ".join(dict.fromkeys(units))
+
+
+def _tuned(tuned_for) -> list:
+    if not tuned_for:
+        return ["Not recorded: this controller file says nothing about the plant or the scenarios it was "
+                "tuned on (files written before the record existed, or built by hand)."]
+    out = []
+    for section in ("plant", "envelope"):
+        part = tuned_for.get(section)
+        if not part:
+            continue
+        out += [f"**{section}**", "", "| key | value |", "|---|---|"]
+        out += [f"| {k} | {v} |" for k, v in part.items()]
+        out.append("")
+    if tuned_for.get("source"):
+        out.append(f"Source: {tuned_for['source']}")
+    return out
+
+
+def sheet(spec: Spec, name: str, tuned_for=None) -> str:
+    lines = [f"# {name}: controller data sheet", "",
+             f"Law: **{spec.law}**, {DESCRIPTION.get(spec.law, '')}.", "",
+             f"Control period T_s = {_fmt(spec.period)} s: call `{name}_step` (C) or `step` (Python) once per "
+             "period with the newest sample and hold the returned u = (τs N·m, Fx N, Fl N) until the next.", "",
+             "Measurement: (θs rad, x m, l m, θ1 rad, θ2 rad)" +
+             (", then (θ̇s, ẋ, l̇, θ̇1, θ̇2) in rad/s and m/s." if spec.family == "lqr" else
+              "; positions only (the law reads no velocity)."), "",
+             "Limits |u| ≤ u_max = (" + ", ".join(_fmt(v) for v in spec.u_max) + ") (N·m, N, N; inf: no clamp)", ""]
+    if spec.family == "adaptive":
+        lines += [f"Estimator: {spec.flags['estimator']}; filter start: {spec.flags['filter_init']}; "
+                  f"friction feed-forward: {'on' if spec.flags['friction_ff'] else 'off'}; "
+                  f"gain schedule: {'on (17 × 8 weights in the code)' if spec.flags['scheduled'] else 'off'}.", ""]
+    lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
+    lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
+    if "zoh" in spec.values:
+        lines += ["", "Exact zero-order-hold filter transition over T_s per axis (c11, c12, c21, c22): " +
+                  "; ".join(", ".join(_fmt(v) for v in row) for row in spec.values["zoh"].reshape(3, 4)) + "."]
+    lines += ["", "## Tuned for", ""] + _tuned(tuned_for)
+    lines += ["", "The exported code was checked against cranejax's own controller on recorded closed-loop "
+              "measurement sequences (see cranejax's docs/export.md)."]
+    return "\n".join(lines) + "\n"
+
+
+def write(spec: Spec, name: str, out, tuned_for=None) -> list:
+    path = out / f"{name}.md"
+    path.write_text(sheet(spec, name, tuned_for))
+    return [path]

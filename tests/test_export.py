@@ -1,0 +1,202 @@
+"""``cranejax export``: the C99 and Python code match cranejax's controller.
+
+The exported ``step`` is driven with measurement sequences and compared with
+what cranejax's controller output for the same samples:
+
+- fast tests: random-walk measurement sequences (2 s) against the JAX
+  controller's own ``force``/``advance`` (``jax.lax.scan``), every law;
+- slow tests: the measurement and applied-input sequences of 30 s float64
+  closed-loop runs (quantised, noisy sensors; friction; saturation), every law,
+  recorded by ``cranejax.export.record.closed_loop_sequences``.
+
+Bounds (docs/export.md): double, max |Δu| ≤ 1e-9 N (N·m); float,
+max_k |Δu_k,i| ≤ 1e-4 · max_k |u_k,i| per axis.
+"""
+
+import importlib.util
+import math
+import shutil
+import subprocess
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cranejax
+from cranejax.export import export
+from cranejax.export.record import closed_loop_sequences
+
+CC = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+needs_cc = pytest.mark.skipif(CC is None, reason="no C compiler (cc, gcc or clang) on PATH; .ci/run installs gcc")
+SWING = "docs/tuning/swing_laws"
+TABLE_II = (0.036 * math.pi / 180, 1.3e-5, 6e-6, 0.045 * math.pi / 180, 0.045 * math.pi / 180)
+
+HARNESS = r"""
+#include <stdio.h>
+#include "ctl.h"
+int main(void)
+{
+    ctl_state s; ctl_real q0[5], qd[3], m[CTL_N_MEAS], u[3]; double x; int i;
+    for (i = 0; i < 5; ++i) { if (scanf("%lf", &x) != 1) return 1; q0[i] = (ctl_real)x; }
+    for (i = 0; i < 3; ++i) { if (scanf("%lf", &x) != 1) return 1; qd[i] = (ctl_real)x; }
+    ctl_init(&s, q0, qd);
+    for (;;) {
+        for (i = 0; i < CTL_N_MEAS; ++i) { if (scanf("%lf", &x) != 1) return 0; m[i] = (ctl_real)x; }
+        ctl_step(&s, m, u);
+        printf("%.17g %.17g %.17g\n", (double)u[0], (double)u[1], (double)u[2]);
+    }
+}
+"""
+
+
+def _controllers():
+    """(id, controller, u_max) for every law, with the options varied."""
+    paper_law = cranejax.load_controller(f"{SWING}/paper_law.json")
+    return [
+        ("proposed_paper", cranejax.AdaptiveController(), None),  # paper estimator and filter start
+        ("proposed_tuned_ff", paper_law.replace(friction_feedforward=cranejax.PAPER_FRICTION), None),
+        ("swing_feedback", cranejax.load_controller(f"{SWING}/swing_feedback.json"), (60.0, 40.0, 60.0)),
+        ("enhanced_coupling", cranejax.load_controller(f"{SWING}/enhanced_coupling.json"), None),
+        ("scheduled", cranejax.load_controller(f"{SWING}/scheduled.json"), None),
+        ("lqr", cranejax.LQRController.design(), (60.0, 60.0, 60.0)),
+    ]
+
+
+def _build(tmp, controller, u_max):
+    """Export into ``tmp``; compile the C in double and float; import the Python module."""
+    export(controller, tmp, name="ctl", u_max=u_max)
+    (tmp / "h.c").write_text(HARNESS)
+    exes = {}
+    for real in ("double", "float"):
+        exe = tmp / f"ctl_{real}"
+        subprocess.run([CC, "-std=c99", "-O2", "-Wall", "-Wextra", "-pedantic", "-Werror", f"-DCTL_REAL={real}",
+                        "-o", str(exe), str(tmp / "h.c"), str(tmp / "ctl.c"), "-lm"], check=True, capture_output=True)
+        exes[real] = exe
+    spec = importlib.util.spec_from_file_location(f"ctl_{tmp.name}", tmp / "ctl.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return exes, mod
+
+
+def _run_c(exe, q0, target, meas):
+    rows = [" ".join(repr(float(v)) for v in list(q0) + list(target))]
+    rows += [" ".join(repr(float(v)) for v in row) for row in meas]
+    out = subprocess.run([str(exe)], input="\n".join(rows) + "\n", capture_output=True, text=True, check=True).stdout
+    return np.array([[float(v) for v in line.split()] for line in out.splitlines()])
+
+
+def _run_py(mod, q0, target, meas):
+    state, us = mod.init(list(q0), list(target)), []
+    for row in meas:
+        state, u = mod.step(state, [float(v) for v in row])
+        us.append(u)
+    return np.array(us)
+
+
+def _check(u_ref, exes, mod, q0, target, meas, float_rel=1e-4):
+    assert np.all(np.isfinite(u_ref)) and np.max(np.abs(u_ref)) > 1.0  # a sequence that exercises the law
+    peak = np.max(np.abs(u_ref), axis=0)
+    u_d = _run_c(exes["double"], q0, target, meas)
+    u_f = _run_c(exes["float"], q0, target, meas)
+    u_p = _run_py(mod, q0, target, meas)
+    assert u_d.shape == u_ref.shape == u_p.shape == u_f.shape
+    err = {"c double": np.max(np.abs(u_d - u_ref)), "python": np.max(np.abs(u_p - u_ref)),
+           "c float (rel)": np.max(np.abs(u_f - u_ref) / peak)}
+    assert err["c double"] <= 1e-9, err
+    assert err["python"] <= 1e-9, err
+    assert err["c float (rel)"] <= float_rel, err
+    return err
+
+
+def _reference(controller, q0, target, meas, period, u_max):
+    """cranejax's controller on ``meas`` (N, 5|10): the sampled loop's control stage, in float64."""
+    u_max = jnp.full(3, jnp.inf) if u_max is None else jnp.asarray(u_max, jnp.float64)
+    rv = type(controller).reads_velocity
+
+    def tick(cs, m):
+        meas_ = cranejax.Measurement(q=m[:5], dq=m[5:] if rv else None)
+        u = jnp.clip(controller.force(cs, meas_, target), -u_max, u_max)
+        return controller.advance(cs, meas_, target, period), u
+
+    cs0 = controller.init(jnp.asarray(q0), target)
+    return np.asarray(jax.lax.scan(tick, cs0, jnp.asarray(meas))[1])
+
+
+@pytest.mark.parametrize("case", [c[0] for c in _controllers()])
+@needs_cc
+def test_export_matches_controller_on_random_walks(case, tmp_path):
+    """Every law (and the estimator, filter start, feed-forward and clamp
+    options): C double / Python to 1e-9, C float to 1e-4 relative."""
+    _, controller, u_max = next(c for c in _controllers() if c[0] == case)
+    rng = np.random.default_rng(7)
+    n = 400
+    q0 = np.array([0.0, 0.0, 0.3, 0.05, -0.05])
+    target = np.array([math.pi / 4, 0.5, 0.5])
+    steps = np.cumsum(rng.normal(0, [0.004, 0.002, 0.001, 0.004, 0.004], (n, 5)), axis=0)
+    q = q0 + steps + np.linspace(0, 1, n)[:, None] * np.r_[target, 0, 0] * np.r_[1, 1, 0.4, 0, 0]
+    meas = np.concatenate([q, np.gradient(q, 5e-3, axis=0)], axis=1) if controller.reads_velocity else q
+    u_ref = _reference(controller, q0, jnp.asarray(target), meas, 5e-3, u_max)
+    exes, mod = _build(tmp_path, controller, u_max)
+    _check(u_ref, exes, mod, q0, target, meas, _float_rel(case))
+
+
+def _float_rel(case):
+    """The float bound: 1e-4 relative, but with the friction feed-forward
+    f1·tanh(f2·v) (trolley f1·f2 ≈ 2.9e5 N·s/m) float32's rounding of the
+    virtual velocity v is amplified where v ≈ 0: 1.7e-4 measured on random
+    walks (docs/export.md), so that option is held to 5e-4."""
+    return 5e-4 if case.endswith("_ff") else 1e-4
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", [c[0] for c in _controllers()])
+@needs_cc
+def test_export_matches_closed_loop_30s(case, tmp_path):
+    """30 s float64 closed loops of the simulator (Table II quantisation plus
+    noise; friction for the feed-forward case; saturation where u_max is set):
+    the exported code fed the recorded measurements reproduces the applied u."""
+    _, controller, u_max = next(c for c in _controllers() if c[0] == case)
+    plant = cranejax.CraneParams(friction=cranejax.PAPER_FRICTION) if case in ("proposed_paper", "proposed_tuned_ff") \
+        else cranejax.CraneParams()
+    sc = cranejax.scenario(plant=plant, start=(0.0, 0.0, 0.3, 0.1, -0.12), u_max=u_max or (math.inf,) * 3,
+                           sensor_resolution=TABLE_II, sensor_noise_std=tuple(r / 2 for r in TABLE_II), seed=11)
+    meas, u, q0, target = closed_loop_sequences(controller, sc, duration=30.0)
+    assert meas.shape == (6000, 10 if controller.reads_velocity else 5)
+    exes, mod = _build(tmp_path, controller, u_max)
+    err = _check(u, exes, mod, q0, target, meas, _float_rel(case))
+    print(case, err)
+
+
+def test_export_cli_writes_four_files_and_refuses_bad_input(tmp_path, capsys):
+    from cranejax.cli import main
+
+    out = tmp_path / "rig"
+    assert main(["export", "--gains", f"{SWING}/swing_feedback.json", "--out", str(out), "--name", "trolley"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["trolley.c", "trolley.h", "trolley.md", "trolley.py"]
+    sheet = (out / "trolley.md").read_text()
+    assert "swing_feedback" in sheet and "0.005" in sheet and "k_swing" in sheet
+    assert main(["export", "--gains", f"{SWING}/swing_feedback.json", "--out", str(out), "--name", "9bad"]) == 2
+    assert main(["export", "--gains", f"{SWING}/swing_feedback.json", "--out", str(out), "--control-period", "-1"]) == 2
+    assert main(["export", "--gains", str(tmp_path / "missing.json"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and err[0].startswith("cranejax export: error: --name") and "--control-period" in err[1]
+
+
+def test_zoh_coefficients_are_the_simulators():
+    """The precomputed transition reproduces AdaptiveController.advance exactly
+    (deviation form) for the shipped swing-feedback gains."""
+    from cranejax.export.spec import zoh_matrix
+
+    c = cranejax.load_controller(f"{SWING}/swing_feedback.json")
+    z = zoh_matrix(c.gains, 5e-3)
+    target = jnp.asarray([0.7, 0.4, 0.5])
+    meas = cranejax.Measurement(q=jnp.asarray([0.1, 0.2, 0.45, 0.0, 0.0]))
+    st = c.init(jnp.asarray([0.0, 0.0, 0.3, 0.0, 0.0]), target).replace(qv=jnp.asarray([0.2, -0.1, 0.4]),
+                                                                       xi=jnp.asarray([1.0, 2.0, -3.0]))
+    new = c.advance(st, meas, target, 5e-3)
+    g = c.gains
+    qs = (g.kv1 * meas.q[:3] + g.kv2 * target) / (g.kv1 + g.kv2)
+    dev = np.stack([np.asarray(st.qv - qs), np.asarray(st.xi - g.phi * qs)], -1)
+    got = np.einsum("aij,aj->ai", z, dev) + np.stack([qs, g.phi * qs], -1)
+    np.testing.assert_allclose(got, np.stack([new.qv, new.xi], -1), rtol=0, atol=1e-12)

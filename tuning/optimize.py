@@ -35,7 +35,9 @@ Output folder::
   checkpoint.npz     resume state (atomic)
   best_gains.json    best controller so far, self-describing
                      (``cranejax.save_controller``: law, estimator, filter
-                     options, parameters); ``cranejax simulate --gains`` replays it
+                     options, parameters, and ``tuned_for``: the plant and the
+                     scenario envelope it was tuned on); ``cranejax simulate
+                     --gains`` replays it and warns outside that envelope
   final_gains.json   the controller after the last iteration (same format)
   result.json        summary: best cost/iteration, controller options, the
                      ``cranejax simulate`` command that replays the best controller
@@ -324,8 +326,12 @@ class Tuner:
         return self._finish(st)
 
     def _save(self, z, which):
-        """Write ``to_controller(z)`` to best_gains.json / final_gains.json (atomic)."""
-        cranejax.save_controller(self.space.to_controller(jnp.asarray(np.asarray(z, dtype=float))), self.paths[which])
+        """Write ``to_controller(z)`` to best_gains.json / final_gains.json
+        (atomic), with the plant and envelope it is tuned on (``tuning.tuned_for``)."""
+        from .tuned_for import tuned_for_record
+
+        cranejax.save_controller(self.space.to_controller(jnp.asarray(np.asarray(z, dtype=float))), self.paths[which],
+                                 tuned_for=tuned_for_record(self.cfg))
 
     def _params_row(self, z) -> dict:
         """History fields of z: "gains" (``Gains.to_dict()``) and, for a law

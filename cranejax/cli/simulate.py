@@ -7,6 +7,7 @@ import argparse
 import csv
 import math
 import os
+import sys
 
 import numpy as np
 
@@ -153,12 +154,13 @@ def resolve_controller_flags(args) -> None:
     from ..control import files
     from ..control.gains import PAPER_GAINS, Gains
 
-    args.file_controller, args.file_gains = None, PAPER_GAINS
+    args.file_controller, args.file_gains, args.file_record = None, PAPER_GAINS, None
     if args.gains is not None:
         try:
             data = files.read(args.gains)
             if files.is_self_describing(data):
                 args.file_controller = files.controller_from_dict(data, source=args.gains)
+                args.file_record = files.tuned_for(data, source=args.gains)
             else:
                 args.file_gains = Gains.from_dict(data, source=args.gains)
         except OSError as exc:
@@ -299,6 +301,13 @@ def run(args) -> int:
 
     time = time_settings(args, get_experiment(args.experiment).duration)
     exp, runs = _build(args)
+    if args.file_record is not None:  # one line when the run leaves what the file was tuned for
+        from ..control.envelope import run_factors, warning
+
+        line = warning(args.file_record, run_factors(next(iter(runs.values()))[1],
+                                                     None if args.continuous else args.control_period), args.gains)
+        if line:
+            print(line, file=sys.stderr)
     settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
     trajs, metrics = {}, {}
     for name, (ctrl, sc) in runs.items():

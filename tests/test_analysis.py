@@ -77,9 +77,39 @@ def test_summary_of_a_failed_run_has_no_final_or_settling_values():
     tr = _fake(q, t, (0.0, 0.5, 0.5)).replace(failed=np.asarray(True), fail_time=np.asarray(3.5))
     s = metrics.summary(tr)
     assert set(metrics.AFTER_FAILURE) == {"final_error", "residual_swing", "settling_time", "swing_settling_time",
-                                          "final_m_hat"}
+                                          "final_m_hat", "arrival_time", "sway_settling_after_arrival", "final_sway"}
     for key in metrics.AFTER_FAILURE:
         assert np.all(np.isnan(np.asarray(s[key]))), key
     assert float(s["peak_swing"]) == pytest.approx(1.2) and bool(s["failed"]) and float(s["fail_time"]) == 3.5
     ok = metrics.summary(_fake(q, t, (0.0, 0.5, 0.5)))  # the same record, not flagged: real values
     assert not any(np.any(np.isnan(np.asarray(ok[key]))) for key in metrics.AFTER_FAILURE)
+
+
+def test_acceptance_measure_on_a_known_trajectory():
+    """Arrival = the latest axis settling; sway = √((l sinθ1 cosθ2)² + (l sinθ2)²);
+    the sway time counts from arrival; never arriving or never settling is inf."""
+    t = np.arange(11) * 1.0
+    q = np.zeros((11, 5))
+    q[:, 0] = 0.785
+    q[:, 1] = [0, 0.1, 0.3, 0.45, 0.49, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5]  # x inside 5 mm from t = 4 s (0.49: 10 mm, out)
+    q[:, 1][4] = 0.497  # 3 mm: inside from t = 4 s
+    q[:, 2] = 0.5
+    q[:, 3] = [0, 0.1, 0.1, 0.05, 0.04, 0.02, 0.012, 0.009, 0.002, 0.0, 0.0]
+    q[:, 4] = [0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.006, 0.0, 0.0, 0.0]
+    tr = _fake(q, t, (0.785, 0.5, 0.5))
+    assert float(metrics.arrival_time(tr)) == 4.0
+    sway = np.asarray(metrics.cargo_sway(tr))
+    by_hand = np.hypot(0.5 * np.sin(q[:, 3]) * np.cos(q[:, 4]), 0.5 * np.sin(q[:, 4]))
+    np.testing.assert_allclose(sway, by_hand, rtol=1e-12)
+    assert sway[6] > 0.005 and sway[7] > 0.005 and sway[8] < 0.005  # 6.0 mm, 5.6 mm (θ2 adds), 1 mm
+    assert float(metrics.sway_settling_after_arrival(tr)) == 8.0 - 4.0
+    assert float(metrics.sway_settling_after_arrival(tr, tolerance=0.03)) == 0.0  # already inside at arrival
+    s = metrics.summary(tr)
+    assert float(s["arrival_time"]) == 4.0 and float(s["sway_settling_after_arrival"]) == 4.0
+    assert float(s["final_sway"]) == 0.0
+    never = q.copy()
+    never[:, 1] = 0.4  # the trolley never arrives
+    assert math.isinf(float(metrics.sway_settling_after_arrival(_fake(never, t, (0.785, 0.5, 0.5)))))
+    swinging = q.copy()
+    swinging[-1, 3] = 0.05  # sway out of tolerance at the end: never settles
+    assert math.isinf(float(metrics.sway_settling_after_arrival(_fake(swinging, t, (0.785, 0.5, 0.5)))))

@@ -126,3 +126,20 @@ def test_objective_validation():
     with pytest.raises(ValueError, match="cvar_alpha"):
         C.Objective(aggregate="cvar", cvar_alpha=0.0)
     assert math.isclose(C.Objective().weights["swing_residual"], C.DEFAULT_WEIGHTS["swing_residual"])
+
+
+def test_acceptance_surrogate(scen):
+    """∫ a(t − t_w)·relu(sway − tol)²/tol² dt: the sway of the metric, zero
+    inside the tolerance or before t_w, differentiable in the swing."""
+    s = C.CostSettings(acceptance_window=1.0, sway_tolerance=0.005)
+    sway = 0.5 * math.sin(0.1)  # l sinθ1 cosθ2 with θ2 = 0
+    a = float(jax.nn.sigmoid(5.0)) ** 3  # every axis at its target: (b − 0)/(0.2 b) = 5
+    got = C.acceptance(make_traj(th1=0.1), scen, s)
+    # from t_w = 1 s on, plus the trapezoid half step (10 ms) that ramps up to it
+    np.testing.assert_allclose(got, a * ((sway - 0.005) / 0.005) ** 2 * (T_END - 1.0 + 0.005), rtol=1e-9)
+    np.testing.assert_allclose(C.acceptance(make_traj(th1=0.005), scen, s), 0.0, atol=0)  # 2.5 mm: inside
+    np.testing.assert_allclose(C.acceptance(make_traj(th1=0.1), scen, C.CostSettings()), 0.0, atol=0)  # t_w 5 s > 4 s
+    far = C.acceptance(make_traj(th1=0.1, e=(0.0, 0.2, 0.0)), scen, s)  # the trolley 0.2 m off: not arrived
+    assert float(far[0]) < 1e-6 * float(got[0])
+    g = jax.grad(lambda th: C.acceptance(make_traj(th1=th), scen, s)[0])(0.1)
+    assert float(g) > 0

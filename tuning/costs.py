@@ -22,7 +22,18 @@ effort_peak        max_t max_i |u_i − u_hover,i|  [N, N·m]                   
 saturation         ∫₀ᵀ Σ_i relu(|u_i| − u_limit,i)² dt  [N²·s]                    1e-2
 mass_error         mean over t ≥ t_s of (m̂_c − m_c)²  [kg²]                          0
 cable_margin       ∫₀ᵀ relu(margin − min(l − l_min, l_max − l))² dt  [m²·s]       1e3
+acceptance         ∫₀ᵀ a(t − t_w)·relu(sway − tol)²/tol² dt  [s]                      0
 =================  ==========================================================  ==========
+
+``acceptance`` is the differentiable surrogate of the acceptance measure
+(``cranejax.metrics``: sway within ``sway_tolerance`` in ``acceptance_window``
+t_w after arrival; docs/acceptance.md).  sway = √((l sinθ1 cosθ2)² +
+(l sinθ2)²) is the cargo's horizontal offset from the hook, m;
+a(t) = Π_i σ((b_i − |e_i(t)|)/(0.2 b_i)) a soft "every axis inside its
+settling band b_i" (b_i = max(2 % of the move, 0.5° / 5 mm), as the metric),
+taken t_w earlier (0 before t_w).  It is 0 for a run whose sway is inside the
+tolerance from t_w after arrival on, and grows with the sway beyond it and
+with how early the axes arrived; opt in with a weight (e.g. 1).
 
 (There is no filter-step term: the controller's virtual filter is advanced by
 its exact zero-order-hold discretisation, ``AdaptiveController.advance``,
@@ -56,7 +67,7 @@ import cranejax
 
 TERMS = (
     "swing_ise", "swing_peak", "swing_residual", "position_ise", "final_error", "effort", "effort_peak",
-    "saturation", "mass_error", "cable_margin",
+    "saturation", "mass_error", "cable_margin", "acceptance",
 )
 AGGREGATES = ("mean", "cvar", "worst")
 FAILED_MODES = ("penalize", "mask")
@@ -72,6 +83,7 @@ DEFAULT_WEIGHTS = {
     "saturation": 1e-2,
     "mass_error": 0.0,
     "cable_margin": 1e3,
+    "acceptance": 0.0,
 }
 
 
@@ -84,12 +96,15 @@ class CostSettings:
     u_limit: soft actuator limits (τs N·m, Fx N, Fl N) of ``saturation``
       (|F_l| includes the hover force m_c g).
     cable_margin: m, distance to l_min / l_max below which ``cable_margin`` grows.
+    sway_tolerance: m, acceptance_window: s, of the ``acceptance`` term.
     """
 
     settle_time: float = 10.0
     position_axis_weights: tuple = (1.0, 1.0, 1.0)
     u_limit: tuple = (60.0, 60.0, 80.0)
     cable_margin: float = 0.05
+    sway_tolerance: float = cranejax.metrics.SWAY_TOLERANCE
+    acceptance_window: float = cranejax.metrics.ACCEPTANCE_WINDOW
 
 
 def _trapz(y, t):
@@ -184,6 +199,22 @@ def cable_margin(traj, scenarios, s: CostSettings):
     return _trapz(jax.nn.relu(s.cable_margin - d) ** 2, traj.t)
 
 
+def acceptance(traj, scenarios, s: CostSettings):
+    """The acceptance surrogate (module docstring), s, shape (B,)."""
+    m = cranejax.metrics
+    e = _errors(traj)
+    move = jnp.abs(traj.target - traj.q[..., 0, :3])
+    band = jnp.maximum(m.SETTLE_FRACTION * move, jnp.asarray(m.SETTLE_FLOOR, e.dtype))[..., None, :]
+    arrived = jnp.prod(jax.nn.sigmoid((band - jnp.abs(e)) / (0.2 * band)), axis=-1)  # (B, T)
+    dt = traj.t[1] - traj.t[0]
+    shift = int(round(s.acceptance_window / float(dt)))
+    T = arrived.shape[-1]
+    late = jnp.zeros_like(arrived) if shift >= T else \
+        jnp.concatenate([jnp.zeros_like(arrived[..., :shift]), arrived[..., :T - shift]], axis=-1)
+    over = jax.nn.relu(cranejax.metrics.cargo_sway(traj) - s.sway_tolerance) / s.sway_tolerance
+    return _trapz(late * over * over, traj.t)
+
+
 TERM_FUNCTIONS = {
     "swing_ise": swing_ise,
     "swing_peak": swing_peak,
@@ -195,6 +226,7 @@ TERM_FUNCTIONS = {
     "saturation": saturation,
     "mass_error": mass_error,
     "cable_margin": cable_margin,
+    "acceptance": acceptance,
 }
 
 

@@ -120,9 +120,31 @@ def summarize(traj, scenarios, objective) -> dict:
         "final_error": {ax: {"mean_abs": over_ok(np.mean, fe[:, i]), "max_abs": over_ok(np.max, fe[:, i])}
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
         "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
+        "acceptance": acceptance_stats(s, failed),
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
         "peak_input": dict(zip(INPUTS, peak_inputs(traj))),
     }
+
+
+def acceptance_stats(s, failed) -> dict:
+    """The acceptance measure over a batch (``cranejax.metrics``, docs/acceptance.md):
+    median arrival time and sway time after arrival (over the runs that have
+    them) with the count that never do, and the share of all runs (failed ones
+    count as misses) whose sway settles within ``metrics.ACCEPTANCE_WINDOW``
+    of arrival."""
+    arrive = np.asarray(s["arrival_time"], dtype=float)
+    sway = np.asarray(s["sway_settling_after_arrival"], dtype=float)
+
+    def med(x):
+        ok = np.isfinite(x)
+        return float(np.median(x[ok])) if ok.any() else None
+
+    with np.errstate(invalid="ignore"):
+        accepted = (sway <= metrics.ACCEPTANCE_WINDOW) & ~failed
+    return {"sway_tolerance_m": metrics.SWAY_TOLERANCE, "window_s": metrics.ACCEPTANCE_WINDOW,
+            "arrival_time_s": {"median": med(arrive), "never": int(np.sum(np.isinf(arrive)))},
+            "sway_settling_after_arrival_s": {"median": med(sway), "never": int(np.sum(np.isinf(sway)))},
+            "share_accepted": float(np.mean(accepted))}
 
 
 #: Keys of ``summarize``'s "peak_input" (τs N·m, Fx N, Fl N).
@@ -188,6 +210,9 @@ def markdown_table(results: dict) -> str:
                                                               for k in ("mean_abs", "max_abs"))))
     rows.append(("final abs(m̂_c − m_c), mean / max (kg)",
                  lambda r: " / ".join(_fixed(r["final_m_hat_error_kg"][k], 3) for k in ("mean_abs", "max_abs"))))
+    rows.append(("acceptance: sway ≤ 5 mm within 5 s of arrival / arrival, median (s) [never]",
+                 lambda r: f"{100 * r['acceptance']['share_accepted']:.1f} % / "
+                           f"{_fmt(r['acceptance']['arrival_time_s']['median'], 2)} [{r['acceptance']['arrival_time_s']['never']}]"))
     lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for name, f in rows:
         lines.append(f"| {name} | " + " | ".join(f(results[l]) for l in labels) + " |")

@@ -13,6 +13,27 @@ peak swing (the largest swing up to the failure) stay.  This is the one place
 that rule lives: ``cranejax simulate`` (metrics.json: null), the robustness
 studies (metrics.csv: nan; their percentiles skip failed scenarios) and the
 tuning evaluation (evaluation.md: —) all read it from here.
+
+Acceptance (the crane buyer's test; docs/acceptance.md).  A container-crane
+tender accepts an anti-sway system when, with rated load and 10 m of rope,
+the load's sway settles within ±50 mm in under 5 s after the trolley stops.
+Here:
+
+- ``arrival_time``: when every actuated axis is inside its settling band for
+  good (the latest of ``settling_times``: max(2 % of the move, 0.5° / 5 mm));
+  inf if some axis never arrives;
+- ``cargo_sway``: the cargo's horizontal offset from the hook (the trolley),
+  from the kinematics c − x·e_r = (l sinθ1 cosθ2)·e_r + (l sinθ2)·e_t (+ a
+  vertical part), so sway = √((l sinθ1 cosθ2)² + (l sinθ2)²), m;
+- ``sway_settling_after_arrival``: from the arrival until the sway stays
+  ≤ the tolerance for good, s (0 when it already does at arrival); inf when
+  the run never arrives or the sway never settles; NaN for a failed run.
+
+Default tolerance ``SWAY_TOLERANCE`` = 5 mm: the tender's ±50 mm at 10 m of
+rope scaled by rope length to the rig's 1 m (l_M); by swing angle the same
+tender is 0.29° (asin(0.05/10)), i.e. 2.5 mm at the paper's l_d = 0.5 m.
+The 5 s window is kept unscaled (``ACCEPTANCE_WINDOW``; Froude scaling
+√(1/10) would make it 1.6 s).
 """
 
 from __future__ import annotations
@@ -28,7 +49,12 @@ SETTLE_FLOOR = (0.5 * RAD_PER_DEG, 0.005, 0.005)
 SWING_BAND = 0.5 * RAD_PER_DEG
 #: ``summary`` keys that a failed run does not have (NaN there): they read the
 #: final (frozen) state or the settling of the run.
-AFTER_FAILURE = ("final_error", "residual_swing", "settling_time", "swing_settling_time", "final_m_hat")
+AFTER_FAILURE = ("final_error", "residual_swing", "settling_time", "swing_settling_time", "final_m_hat",
+                 "arrival_time", "sway_settling_after_arrival", "final_sway")
+#: Acceptance: sway tolerance, m (the tender's ±50 mm at 10 m rope, scaled by
+#: rope length to the rig's 1 m), and the window after arrival it must settle in, s.
+SWAY_TOLERANCE = 0.005
+ACCEPTANCE_WINDOW = 5.0
 
 
 def swing(traj):
@@ -83,6 +109,29 @@ def swing_settling_time(traj):
     return _settling(swing(traj), jnp.asarray(SWING_BAND, traj.q.dtype), traj.t)
 
 
+def arrival_time(traj):
+    """When every actuated axis (θs, x, l) is inside its settling band for
+    good: the latest of ``settling_times``, s, shape (...); inf if never."""
+    return jnp.max(settling_times(traj), axis=-1)
+
+
+def cargo_sway(traj):
+    """The cargo's horizontal offset from the hook, m, shape (..., T):
+    √((l sinθ1 cosθ2)² + (l sinθ2)²) (radial and tangential components)."""
+    l, t1, t2 = traj.q[..., 2], traj.q[..., 3], traj.q[..., 4]
+    radial, tangential = l * jnp.sin(t1) * jnp.cos(t2), l * jnp.sin(t2)
+    return jnp.sqrt(radial * radial + tangential * tangential)
+
+
+def sway_settling_after_arrival(traj, tolerance: float = SWAY_TOLERANCE):
+    """Time from ``arrival_time`` until ``cargo_sway`` stays ≤ ``tolerance``
+    (m) for good, s, shape (...): 0 if it already does at arrival, inf if the
+    run never arrives or the sway never settles."""
+    arrive = arrival_time(traj)
+    settle = _settling(cargo_sway(traj), jnp.asarray(tolerance, traj.q.dtype), traj.t)
+    return jnp.where(jnp.isinf(arrive), jnp.inf, jnp.maximum(settle - arrive, 0.0))
+
+
 def not_available_after_failure(metrics: dict, failed) -> dict:
     """``metrics`` (a dict of arrays of shape (...) or (..., k)) with the keys of
     ``AFTER_FAILURE`` set to NaN where ``failed`` (shape (...)) is true."""
@@ -95,11 +144,13 @@ def not_available_after_failure(metrics: dict, failed) -> dict:
     return out
 
 
-def summary(traj, residual_after: float = 5.0) -> dict:
+def summary(traj, residual_after: float = 5.0, sway_tolerance: float = SWAY_TOLERANCE) -> dict:
     """The standard metrics as a dict of arrays (shape (...) or (..., 3)):
     final_error, peak_swing, residual_swing, settling_time (θs, x, l),
-    swing_settling_time, final_m_hat, failed, fail_time.  For a failed
-    scenario the keys of ``AFTER_FAILURE`` are NaN (see the module doc)."""
+    swing_settling_time, final_m_hat, failed, fail_time, and the acceptance
+    measure: arrival_time, sway_settling_after_arrival (for ``sway_tolerance``
+    m), final_sway (m).  For a failed scenario the keys of ``AFTER_FAILURE``
+    are NaN (see the module doc)."""
     return not_available_after_failure({
         "final_error": final_error(traj),
         "peak_swing": peak_swing(traj),
@@ -107,6 +158,9 @@ def summary(traj, residual_after: float = 5.0) -> dict:
         "settling_time": settling_times(traj),
         "swing_settling_time": swing_settling_time(traj),
         "final_m_hat": traj.m_hat[..., -1],
+        "arrival_time": arrival_time(traj),
+        "sway_settling_after_arrival": sway_settling_after_arrival(traj, sway_tolerance),
+        "final_sway": cargo_sway(traj)[..., -1],
         "failed": traj.failed,
         "fail_time": traj.fail_time,
     }, traj.failed)

@@ -69,6 +69,9 @@ def add_parser(sub) -> None:
     p.add_argument("--filter-init", choices=["paper", "plant"],
                    help="virtual filter start: 'paper' (θsv=0, xv=0, lv=l(0)) or 'plant' (q_v = q(0))")
     p.add_argument("--mcp0", type=float, metavar="KG", help="initial preliminary estimate m̂cp(0), kg (default 0)")
+    p.add_argument("--sway-tolerance", type=float, metavar="M",
+                   help="acceptance measure: the cargo sway tolerance, m (default 0.005: a tender's ±50 mm at 10 m "
+                        "rope scaled to the 1 m rig; docs/acceptance.md)")
     p.add_argument("--x64", action="store_true", help="float64 arithmetic (default float32)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder (default out/simulate)")
@@ -108,6 +111,8 @@ def _check_args(args, l_min=0.01, l_max=1.0):
         raise _usage(f"--sensor-resolution values must be finite and >= 0, got {args.sensor_resolution}")
     if args.kick is not None and not all(math.isfinite(v) for v in args.kick):
         raise _usage(f"--kick values must be finite, got {args.kick}")
+    if args.sway_tolerance is not None and not (math.isfinite(args.sway_tolerance) and args.sway_tolerance > 0):
+        raise _usage(f"--sway-tolerance must be a finite number > 0 m, got {args.sway_tolerance}")
     if args.mcp0 is not None and not math.isfinite(args.mcp0):
         raise _usage(f"--mcp0 must be finite, got {args.mcp0}")
 
@@ -248,14 +253,16 @@ def write_csv(path, traj) -> None:
             w.writerow([f"{v:.17g}" for v in row])
 
 
-def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
+def metrics_dict(traj, ctrl, sc, residual_after=5.0, sway_tolerance=None) -> dict:
     """metrics.json content for one run (SI units; *_deg duplicates in degrees).
     Values a failed run does not have (``cranejax.metrics.AFTER_FAILURE``) are
     NaN, written as null; never-settled times are inf, written as "inf"
-    (``cranejax.common.jsonio``)."""
+    (``cranejax.common.jsonio``).  ``acceptance``: the acceptance measure for
+    ``sway_tolerance`` m (default ``cranejax.metrics.SWAY_TOLERANCE``)."""
     import cranejax as cj
 
-    m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after).items()}
+    tol = cj.metrics.SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
+    m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after, tol).items()}
     fe = m["final_error"]
     out = {
         "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
@@ -270,6 +277,11 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
                   # None after a failure: the final state is the frozen last good one
                   "final_swing_above_1deg": None if m["failed"] else
                   bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
+        "acceptance": {"arrival_time_s": m["arrival_time"], "sway_tolerance_m": tol,
+                       "sway_settling_after_arrival_s": m["sway_settling_after_arrival"], "final_sway_m": m["final_sway"],
+                       "window_s": cj.metrics.ACCEPTANCE_WINDOW,
+                       "passed": None if m["failed"] else
+                       bool(m["sway_settling_after_arrival"] <= cj.metrics.ACCEPTANCE_WINDOW)},
     }
     # the rest point of eq. (14)'s estimator; at rest the swing terms vanish, scheduled gains do not
     if (isinstance(ctrl, cj.AdaptiveController) and not isinstance(ctrl, cj.ScheduledController)
@@ -318,7 +330,7 @@ def run(args) -> int:
         trajs[name] = traj
         make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
-        metrics[name] = metrics_dict(traj, ctrl, sc)
+        metrics[name] = metrics_dict(traj, ctrl, sc, sway_tolerance=args.sway_tolerance)
         m, flags = metrics[name], metrics[name]["flags"]
         if flags["failed"]:
             print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "

@@ -11,7 +11,7 @@ with the dotted key, e.g. ``factors.m_c.uniform: ...``)::
                   or gains = "FILE", a controller file (its law and options)
     [factors]     one entry per varied factor (see cranejax.robustness.FACTORS)
     [sensors]     base resolutions that quantization/noise multiply (Table II)
-    [metrics]     residual_after
+    [metrics]     residual_after, sway_tolerance_m
     [criteria]    success thresholds
     [figures]     envelope_every, envelope_percentiles, cdf, [[figures.heatmap]]
 
@@ -56,6 +56,10 @@ METRICS = {
     "max_abs_tau_s": "largest |τs| applied, N·m",
     "max_abs_F_x": "largest |Fx| applied, N",
     "max_abs_F_l": "largest |Fl| applied, N",
+    "arrival_time_s": "when every actuated axis is inside its settling band for good, s (inf: never)",
+    "sway_settling_after_arrival_s": "from arrival until the cargo's horizontal sway about the hook stays within "
+                                     "metrics.sway_tolerance_m for good, s (inf: never arrives or never settles)",
+    "final_sway_m": "the cargo's horizontal sway about the hook at the end, m",
 }
 
 #: Metrics whose sign carries no "better/worse": statistics use |value|.
@@ -70,6 +74,7 @@ DEFAULT_CRITERIA = {
     "max_settling_time_s": math.inf,
     "max_swing_settling_time_s": math.inf,
     "max_abs_m_hat_error_kg": math.inf,
+    "max_sway_settling_after_arrival_s": math.inf,  # the acceptance test: 5.0 (docs/acceptance.md)
 }
 
 DEFAULT_CDF = ["peak_swing_deg", "residual_swing_deg", "swing_settling_time_s", "settling_time_l_s",
@@ -118,7 +123,7 @@ SCHEMA = {
                            "auto"),
             "max_memory_mb": (_POSITIVE, 2048.0)},
     "sensors": {k: (number(0.0), v) for k, v in TABLE_II_RESOLUTION.items()},
-    "metrics": {"residual_after": (number(0.0), None)},
+    "metrics": {"residual_after": (number(0.0), None), "sway_tolerance_m": (number(0.0), None)},
     "criteria": {k: (number(0.0, allow_inf=True), v) for k, v in DEFAULT_CRITERIA.items()},
     "figures": {"envelope_every": (_POSITIVE, None), "envelope_percentiles": (_percentiles, (5.0, 25.0, 50.0, 75.0, 95.0)),
                 "cdf": (vector(None, choice(*[m for m in METRICS if m not in ("success", "failed", "nonfinite")])),
@@ -175,6 +180,7 @@ class StudyConfig:
     factors: dict = field(default_factory=dict)
     sensor_base: dict = field(default_factory=lambda: dict(TABLE_II_RESOLUTION))
     residual_after: float = 5.0
+    sway_tolerance: float = 0.005
     criteria: dict = field(default_factory=lambda: dict(DEFAULT_CRITERIA))
     envelope_every: float | None = None
     envelope_percentiles: tuple = (5.0, 25.0, 50.0, 75.0, 95.0)
@@ -350,6 +356,12 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
         raise ConfigError("study.scenario_file: give either a scenario file or [factors], not both")
 
     cfg.residual_after = sec["metrics"]["residual_after"]
+    from ..analysis.metrics import SWAY_TOLERANCE
+
+    tol = sec["metrics"]["sway_tolerance_m"]
+    cfg.sway_tolerance = SWAY_TOLERANCE if tol is None else tol
+    if not (0 < cfg.sway_tolerance < math.inf):
+        raise ConfigError(f"metrics.sway_tolerance_m: must be a finite number > 0 m, got {cfg.sway_tolerance}")
     if cfg.residual_after is None:  # 5 s, as cranejax simulate; half the run when that is shorter
         cfg.residual_after = 5.0 if cfg.duration > 5.0 else cfg.duration / 2
     elif cfg.residual_after >= cfg.duration:

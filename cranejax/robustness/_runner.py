@@ -129,7 +129,7 @@ def _simulate_batch(cfg, sset, job, controller, env_t):
     time = cfg.time_settings(key.control_period)
     rec = time.record_every
     traj = cj.simulate(controller, scen, time=time, dtype=jnp.float64 if cfg.dtype == "float64" else jnp.float32)
-    m = batch_metrics(traj, sset.columns["m_c"][padded], cfg.residual_after)
+    m = batch_metrics(traj, sset.columns["m_c"][padded], cfg.residual_after, cfg.sway_tolerance)
     q = np.asarray(traj.q, dtype=float)
     swing = np.max(np.abs(q[:, :, 3:5]), axis=-1) * DEG_PER_RAD
     t_rec = np.arange(q.shape[1]) * rec
@@ -477,7 +477,7 @@ def assemble(cfg: StudyConfig, out: str, sset: ScenarioSet, jobs=None, figures: 
         "n_scenarios": len(sset),
         "controllers": {c: {"type": s.type, **s.options} for c, s in cfg.controllers.items()},
         "settings": {"duration_s": cfg.duration, "dt_s": cfg.dt, "record_every_s": recs, "dtype": cfg.dtype,
-                     "residual_swing_after_s": cfg.residual_after},
+                     "residual_swing_after_s": cfg.residual_after, "sway_tolerance_m": cfg.sway_tolerance},
         "groups": [{"label": k.label(), "n": int(len(v))} for k, v in groups.items()],
         "criteria": dict(cfg.criteria, rule=criteria_text(cfg.criteria)),
         "notes": ("success_rate and failure_rate count all scenarios. Metric percentiles are over scenarios that did "

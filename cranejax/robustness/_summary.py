@@ -13,14 +13,16 @@ from ..common.units import DEG_PER_RAD
 FAIL_NONFINITE = 1
 
 
-def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
+def batch_metrics(traj, m_c_true, residual_after: float, sway_tolerance: float | None = None) -> dict:
     """Per-scenario metrics (see ``METRICS``, except ``success``) of a batched
     trajectory, as float64 NumPy arrays of shape (B,).  ``m_c_true`` (B,) kg.
     The final errors, residual swing, settling times and final m̂_c of a failed
-    scenario are NaN (``cranejax.metrics.summary``)."""
+    scenario are NaN (``cranejax.metrics.summary``).  ``sway_tolerance``: m,
+    of the acceptance measure (default ``cranejax.metrics.SWAY_TOLERANCE``)."""
     import cranejax as cj
 
-    s = {k: np.asarray(v, dtype=float) for k, v in cj.metrics.summary(traj, residual_after).items()}
+    tol = cj.metrics.SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
+    s = {k: np.asarray(v, dtype=float) for k, v in cj.metrics.summary(traj, residual_after, tol).items()}
     fe, st = s["final_error"], s["settling_time"]
     u = np.asarray(traj.u, dtype=float)
     # failed runs are frozen at their last finite state, so the records stay
@@ -44,6 +46,9 @@ def batch_metrics(traj, m_c_true, residual_after: float) -> dict:
         "max_abs_tau_s": np.max(np.abs(u[:, :, 0]), axis=1),
         "max_abs_F_x": np.max(np.abs(u[:, :, 1]), axis=1),
         "max_abs_F_l": np.max(np.abs(u[:, :, 2]), axis=1),
+        "arrival_time_s": s["arrival_time"],
+        "sway_settling_after_arrival_s": s["sway_settling_after_arrival"],
+        "final_sway_m": s["final_sway"],
     }
 
 
@@ -61,6 +66,8 @@ def success(m: dict, criteria: dict) -> np.ndarray:
             ok &= m[f"settling_time_{axis}_s"] <= criteria["max_settling_time_s"]
         ok &= m["swing_settling_time_s"] <= criteria["max_swing_settling_time_s"]
         ok &= np.abs(m["m_hat_error_kg"]) <= criteria["max_abs_m_hat_error_kg"]
+        if math.isfinite(criteria.get("max_sway_settling_after_arrival_s", math.inf)):
+            ok &= m["sway_settling_after_arrival_s"] <= criteria["max_sway_settling_after_arrival_s"]
     return ok.astype(float)
 
 
@@ -71,9 +78,10 @@ def criteria_text(criteria: dict) -> str:
         "max_final_error_l_m": "|final e_l| <= {} m", "max_residual_swing_deg": "residual swing <= {} deg",
         "max_peak_swing_deg": "peak swing <= {} deg", "max_settling_time_s": "settling times (θs, x, l) <= {} s",
         "max_swing_settling_time_s": "swing settling time <= {} s", "max_abs_m_hat_error_kg": "|m̂c error| <= {} kg",
+        "max_sway_settling_after_arrival_s": "sway within tolerance <= {} s after arrival",
     }
     for k, fmt in names.items():
-        if math.isfinite(criteria[k]):
+        if math.isfinite(criteria.get(k, math.inf)):
             parts.append(fmt.format(criteria[k]))
     return " and ".join(parts)
 

@@ -309,7 +309,8 @@ def test_batch_metrics_find_the_non_finite_code_and_blank_failed_runs():
     assert m["failed"].tolist() == [0.0, 1.0, 1.0]
     assert m["final_error_l_m"][0] == pytest.approx(-0.1) and m["final_m_hat_kg"][0] == pytest.approx(1.2)
     for key in ("final_error_l_m", "final_error_theta_s_deg", "residual_swing_deg", "settling_time_x_s",
-                "swing_settling_time_s", "final_m_hat_kg", "m_hat_error_kg"):
+                "swing_settling_time_s", "final_m_hat_kg", "m_hat_error_kg", "arrival_time_s",
+                "sway_settling_after_arrival_s", "final_sway_m"):
         assert np.isnan(m[key][1:]).all() and not np.isnan(m[key][0]), key
     assert m["peak_swing_deg"].tolist() == pytest.approx([0.3 * cj.DEG_PER_RAD] * 3)
 

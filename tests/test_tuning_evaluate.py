@@ -64,7 +64,7 @@ def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     row = next(line for line in md.splitlines() if line.startswith("| final error abs(e_x)"))
     assert row.endswith("| — / — |")
     row = evaluate.results_table({"paper": r}).splitlines()[-1]
-    assert row.startswith(f"| paper | {len(i)} of {len(i)} | 0.0 % |") and row.endswith("| — | — | — | — | — | — | — |")
+    assert row.startswith(f"| paper | {len(i)} of {len(i)} | 0.0 % | 0.0 % |") and row.endswith("| — | — | — | — | — | — | — |")
 
 
 def test_results_table_row(paper_run):
@@ -77,7 +77,11 @@ def test_results_table_row(paper_run):
     fe = np.abs(np.asarray(metrics.final_error(tr)))[ok]
     m_err = np.abs(np.asarray(tr.m_hat)[ok, -1] - np.asarray(scen.plant.m_c)[ok])
     cells = [c.strip() for c in evaluate.results_table({"paper": r}).splitlines()[-1].split("|")[1:-1]]
+    sway = np.asarray(metrics.sway_settling_after_arrival(tr))
+    accepted = 100 * np.mean((sway <= 5.0) & ok)  # failed runs are misses
+    assert r["acceptance"]["share_accepted"] == pytest.approx(accepted / 100)
     assert cells == ["paper", f"{(~ok).sum()} of {ok.size}", f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %",
+                     f"{accepted:.1f} %",
                      f"{fe[:, 0].max() * cranejax.DEG_PER_RAD:.3f}", f"{fe[:, 1].max() * 1000:.2f}",
                      f"{fe[:, 2].max() * 1000:.2f}", f"{m_err.max():.3f}"] + [f"{p:.1f}" for p in peak]
 

@@ -240,6 +240,7 @@ def evaluate_run(cfg, gains_path, out_dir) -> dict:
 RESULT_COLUMNS = (
     ("failed", lambda r: f"{r['failed']} of {r['n']}"),
     ("residual swing < 0.5° after 10 s", lambda r: f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"),
+    ("sway ≤ 5 mm within 5 s of arrival", lambda r: f"{100 * r['acceptance']['share_accepted']:.1f} %"),
     ("worst final abs(e_θs) (deg)", lambda r: _fixed(r["final_error"]["theta_s_rad"]["max_abs"], 3, DEG_PER_RAD)),
     ("worst final abs(e_x) (mm)", lambda r: _fixed(r["final_error"]["x_m"]["max_abs"], 2, 1000)),
     ("worst final abs(e_l) (mm)", lambda r: _fixed(r["final_error"]["l_m"]["max_abs"], 2, 1000)),

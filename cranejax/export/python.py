@@ -10,6 +10,8 @@ arithmetic is the C file's, in Python floats (IEEE double).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .spec import Spec
@@ -17,7 +19,7 @@ from .spec import Spec
 
 def _lit(x) -> str:
     x = float(x)
-    if x != x or abs(x) == float("inf"):
+    if math.isinf(x):
         return "math.inf" if x > 0 else "-math.inf"
     return repr(x)
 

@@ -82,6 +82,10 @@ def sheet(spec: Spec, name: str, tuned_for=None) -> str:
         lines += [f"Estimator: {spec.flags['estimator']}; filter start: {spec.flags['filter_init']}; "
                   f"friction feed-forward: {'on' if spec.flags['friction_ff'] else 'off'}; "
                   f"gain schedule: {'on (17 × 8 weights in the code)' if spec.flags['scheduled'] else 'off'}.", ""]
+        if spec.flags["friction_ff"]:
+            lines += ["**Build in double.** The friction feed-forward f1·tanh(f2·v) at the virtual velocity v is "
+                      "ill-conditioned near v = 0 (trolley f1·f2 ≈ 2.9·10⁵ N·s/m): in a stalled run under friction "
+                      "a float build was off by a third of the peak input, the double build by 4·10⁻⁸ N.", ""]
     lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
     lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
     if "zoh" in spec.values:

@@ -37,7 +37,7 @@ and the export tests compare it with the simulator at once.
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

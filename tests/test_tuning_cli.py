@@ -271,6 +271,8 @@ def test_run_writes_history_best_gains_and_result(reference):
     assert result["simulate_command"] == f"cranejax simulate --gains {out / 'best_gains.json'}"  # the file says it all
     assert result["parameters"] == 17
     assert type(best) is cranejax.AdaptiveController and best.estimator == "paper"
+    tuned_for = json.loads((out / "best_gains.json").read_text())["tuned_for"]  # what it was tuned on
+    assert tuned_for["envelope"]["m_c"] == [0.5, 3.0] and tuned_for["plant"]["friction"] is False
     assert float(best.gains.kl) == pytest.approx(0.01)  # frozen
 
 

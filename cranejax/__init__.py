@@ -10,6 +10,7 @@ Public API (see README.md)::
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
     SwingFeedbackController, EnhancedCouplingController, ScheduledController
                                                    swing-aware laws (measured θ1, θ2)
+    FrictionSwingController, IntegralState         swing feedback + Coulomb compensation + integral
     LQRController, lqr_gains, PAPER_LQR_GAINS      the LQR baseline
     build_controller, LAWS                         a controller from options
     save_controller, load_controller,              self-describing controller files (law, options,
@@ -41,6 +42,7 @@ from .control.base import Controller, Measurement, rk4_advance
 from .control.adaptive import AdaptiveController, AdaptiveState
 from .control.swing import SwingFeedbackController, EnhancedCouplingController
 from .control.scheduled import ScheduledController
+from .control.friction_law import FrictionSwingController, IntegralState
 from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
 from .control.build import LAWS, build_controller
 from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
@@ -59,6 +61,7 @@ __all__ = [
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
     "Gains", "PAPER_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
     "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
+    "FrictionSwingController", "IntegralState",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",
     "controller_to_dict", "controller_from_dict", "save_controller", "load_controller",
     "Scenario", "scenario", "scenarios_from_arrays", "stack_scenarios", "index_scenarios",

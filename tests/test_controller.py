@@ -29,6 +29,7 @@ LAWS = {
     "swing_feedback": lambda **o: cj.SwingFeedbackController(k_swing=(2.0, 1.0), **o),
     "enhanced_coupling": lambda **o: cj.EnhancedCouplingController(lam=(-0.5, -0.2), **o),
     "scheduled": lambda **o: cj.ScheduledController(k_swing=(2.0, 1.0), schedule=SCHEDULE, **o),
+    "friction_swing": lambda **o: cj.FrictionSwingController(k_swing=(2.0, 1.0), k_i=(3.0, 20.0), **o),
 }
 ADAPTIVE_LAWS = sorted(LAWS)
 COMBOS = [(law, est, ff) for law in ADAPTIVE_LAWS for est in ("paper", "integral") for ff in (False, True)]

@@ -32,6 +32,10 @@ CONTROLLERS = {
                                                        friction_feedforward=cj.PAPER_FRICTION, estimator="integral"),
     "scheduled": cj.ScheduledController(gains=SANE, k_swing=(2.0, 1.0 / 3), schedule=RNG.normal(size=(17, 8)) / 9,
                                         l_center=0.4 + 1e-9, m_scale=np.pi, filter_init="plant", **ODD),
+    "friction_swing": cj.FrictionSwingController(gains=SANE, k_swing=RNG.normal(size=2) * 7,
+                                                 f_c=RNG.uniform(1, 90, 3), eps=RNG.uniform(1e-3, 3e-2, 3),
+                                                 k_i=RNG.uniform(1, 50, 2), i_limit=RNG.uniform(5, 60, 2),
+                                                 estimator="integral", **ODD),
     "lqr": cj.LQRController(k=RNG.normal(size=10) * 30, m_nominal=1.2345678901234567, g=9.8),
 }
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import os
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -43,6 +44,35 @@ from . import config as cfgmod
 
 RESIDUAL_AFTER = 10.0
 RESIDUAL_BAND_DEG = 0.5
+#: Final-error tolerances of the "target reached" rates: |e_θs| (deg), |e_x| (m), |e_l| (m).
+TARGET_TOLERANCE = {"theta_s_deg": 0.5, "x_m": 0.01, "l_m": 0.01}
+
+#: The harder held-out envelope (``--envelope hard``), beside a config's own (nominal) one: the
+#: paper's friction at 0.5–1.5× (f1 and f3 of every axis), Table II quantisation with Table II
+#: noise, true m_t and J ±20 % (the controllers keep 8 kg and 6.8 kg·m²), cargo 0.3–4 kg,
+#: targets 20–70° / 0.3–0.7 m / 0.35–0.7 m, initial swings ±15°.
+HARD_ENVELOPE = {
+    "friction": True, "friction_scale": {"uniform": [0.5, 1.5]},
+    "quantization": 1.0, "noise": 1.0,
+    "m_t": {"uniform": [6.4, 9.6]}, "J": {"uniform": [5.44, 8.16]},
+    "m_c": {"uniform": [0.3, 4.0]},
+    "start_theta_s_deg": 0.0, "start_x": 0.0, "start_l": {"uniform": [0.3, 0.4]},
+    "start_theta1_deg": {"uniform": [-15.0, 15.0]}, "start_theta2_deg": {"uniform": [-15.0, 15.0]},
+    "target_theta_s_deg": {"uniform": [20.0, 70.0]}, "target_x": {"uniform": [0.3, 0.7]},
+    "target_l": {"uniform": [0.35, 0.7]},
+}
+#: The harder envelope also asks for a one-period input delay.  HOOK, NOT APPLIED: the simulator has
+#: no input delay yet, so ``hard_distribution`` ignores it and every table says "delay: not simulated".
+HARD_ENVELOPE_DELAY_PERIODS = 1
+#: The harder envelope's held-out seed (never a tuning seed: the tune configs use 0 and 1000003).
+HARD_SEED = 20261221
+
+
+def hard_distribution(control_period: float = 0.005):
+    """The ``ScenarioDistribution`` of ``HARD_ENVELOPE`` at ``control_period`` s (delay not simulated)."""
+    from .scenarios import ScenarioDistribution
+
+    return ScenarioDistribution(control_period=control_period, **HARD_ENVELOPE)
 
 
 def heldout_batch(cfg, n=None, seed=None):
@@ -94,6 +124,8 @@ def summarize(traj, scenarios, objective) -> dict:
     m_err = np.abs(np.asarray(s["final_m_hat"]) - np.asarray(scenarios.plant.m_c))
     costs = np.asarray(costs)
     no_pen = costs - objective.failure_penalty * failed
+    tol = np.array([TARGET_TOLERANCE["theta_s_deg"] / DEG_PER_RAD, TARGET_TOLERANCE["x_m"], TARGET_TOLERANCE["l_m"]])
+    within = (fe <= tol[None, :]) & ~failed[:, None]  # NaN (failed) compares False
 
     def med_settled(x):
         ok = np.isfinite(x)
@@ -120,6 +152,8 @@ def summarize(traj, scenarios, objective) -> dict:
         "final_error": {ax: {"mean_abs": over_ok(np.mean, fe[:, i]), "max_abs": over_ok(np.max, fe[:, i])}
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
         "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
+        "share_within_tolerance": {**{ax: float(np.mean(within[:, i])) for i, ax in enumerate(TARGET_TOLERANCE)},
+                                   "all": float(np.mean(within.all(axis=1))), "tolerance": dict(TARGET_TOLERANCE)},
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
         "peak_input": dict(zip(INPUTS, peak_inputs(traj))),
     }
@@ -218,6 +252,10 @@ RESULT_COLUMNS = (
     ("worst final abs(e_θs) (deg)", lambda r: _fixed(r["final_error"]["theta_s_rad"]["max_abs"], 3, DEG_PER_RAD)),
     ("worst final abs(e_x) (mm)", lambda r: _fixed(r["final_error"]["x_m"]["max_abs"], 2, 1000)),
     ("worst final abs(e_l) (mm)", lambda r: _fixed(r["final_error"]["l_m"]["max_abs"], 2, 1000)),
+    ("abs(e_θs) ≤ 0.5°", lambda r: f"{100 * r['share_within_tolerance']['theta_s_deg']:.1f} %"),
+    ("abs(e_x) ≤ 10 mm", lambda r: f"{100 * r['share_within_tolerance']['x_m']:.1f} %"),
+    ("abs(e_l) ≤ 10 mm", lambda r: f"{100 * r['share_within_tolerance']['l_m']:.1f} %"),
+    ("all three", lambda r: f"{100 * r['share_within_tolerance']['all']:.1f} %"),
     ("worst final abs(m̂c − m_c) (kg)", lambda r: _fixed(r["final_m_hat_error_kg"]["max_abs"], 3)),
     ("peak abs(τs) (N·m)", lambda r: _fixed(r["peak_input"]["tau_s_Nm"], 1)),
     ("peak abs(Fx) (N)", lambda r: _fixed(r["peak_input"]["F_x_N"], 1)),
@@ -255,6 +293,10 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=None, help="held-out seed (default: the config's evaluation.seed)")
     p.add_argument("--duration", type=float, default=None, help="s (default: the config's evaluation.duration)")
     p.add_argument("--no-baselines", action="store_true", help="leave out the paper's gains and the LQR")
+    p.add_argument("--envelope", choices=("config", "hard"), default="config",
+                   help="held-out moves from the config's [scenarios] (default) or the harder envelope HARD_ENVELOPE "
+                        f"(friction 0.5–1.5×, Table II sensors + noise, m_t/J ±20 %%, cargo 0.3–4 kg; seed {HARD_SEED}; "
+                        "its one-period delay is not simulated yet)")
     p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
     a = p.parse_args(argv)
     try:
@@ -271,14 +313,27 @@ def main(argv=None) -> int:
             ctrls[label] = cranejax.load_controller(path)
         if not ctrls:
             raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
-        scen = heldout_batch(cfg, a.n, a.seed)
+        if a.envelope == "hard":
+            sim = cfg["simulation"]
+            dist = hard_distribution(0.0 if sim["continuous"] else sim["control_period"])
+            seed = HARD_SEED if a.seed is None else a.seed
+            if seed in (cfg["run"]["seed"], cfg["evaluation"]["seed"]):
+                raise ConfigError(f"--seed: {seed} is a seed of the config (run.seed or evaluation.seed); the harder "
+                                  "envelope needs one never used for tuning or choice")
+            scen = jax.tree.map(jnp.asarray, dist.scenario_set(a.n, seed).to_scenarios(np.arange(a.n)))
+        else:
+            dist, seed = cfgmod.scenario_distribution(cfg), cfg["evaluation"]["seed"] if a.seed is None else a.seed
+            scen = heldout_batch(cfg, a.n, a.seed)
     except (ValueError, OSError) as exc:  # ConfigError is a ValueError
         p.error(str(exc))
     res, trajs = evaluate_controllers(cfg, ctrls, scenarios=scen, return_trajectories=True)
     os.makedirs(a.out, exist_ok=True)
-    setup = {"config": a.config, "n": a.n, "seed": cfg["evaluation"]["seed"] if a.seed is None else a.seed,
+    setup = {"config": a.config, "n": a.n, "seed": seed, "envelope": a.envelope,
              "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
-             "distribution": cfgmod.scenario_distribution(cfg).to_dict(), "controllers": a.controller}
+             "distribution": dist.to_dict(), "controllers": a.controller}
+    if a.envelope == "hard":
+        setup["delay_periods"] = {"asked": HARD_ENVELOPE_DELAY_PERIODS, "simulated": 0,
+                                  "note": "the simulator has no input delay yet (hook: HARD_ENVELOPE_DELAY_PERIODS)"}
     jsonio.write(os.path.join(a.out, "results.json"), {"setup": setup, "results": res})
     table = results_table(res)
     with open(os.path.join(a.out, "results.md"), "w") as fh:

@@ -38,6 +38,7 @@ from ..plant.params import PAPER_FRICTION, CraneParams, Friction
 from .adaptive import AdaptiveController
 from .gains import PAPER_GAINS, Gains
 from .lqr import LQRController
+from .friction_law import FrictionSwingController
 from .scheduled import ScheduledController
 from .swing import EnhancedCouplingController, SwingFeedbackController
 
@@ -150,7 +151,10 @@ for _name, _cls, _what in (
         ("enhanced_coupling", EnhancedCouplingController,
          "the paper's law on composite signals θs + λ·θ2, x + λ·θ1 (lam)"),
         ("scheduled", ScheduledController,
-         "swing feedback with gains scheduled on cable length and mass estimate (schedule)")):
+         "swing feedback with gains scheduled on cable length and mass estimate (schedule)"),
+        ("friction_swing", FrictionSwingController,
+         "swing feedback plus clamped integral action on slew and trolley (k_i, i_limit): reaches the target "
+         "under Coulomb friction")):
     register_law(_name, _adaptive(_cls), _fields(_cls), _what, template=_cls)
 register_law("lqr", _lqr, ("design_target", "params", "nominal_m_c"),
              "the LQR baseline of Section IV, designed on a nominal plant",

@@ -110,6 +110,9 @@ _F = [
            "zero-order-hold control period Ts, a whole multiple of dt; 0 = continuous control", discrete=True,
            low=0.0, low_closed=True),
     Factor("friction", "bool", False, "the paper's identified friction in the plant", kind="bool", discrete=True),
+    Factor("friction_scale", "× paper", 1.0,
+           "scale of the plant's friction levels f1 and f3 (all three axes) where friction is on; f2 kept",
+           low=0.0, low_closed=True),
 ]
 
 #: All factors by name, in the order of the per-scenario CSV columns.

@@ -30,6 +30,16 @@ from ..common.units import RAD_PER_DEG
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 
 
+def scaled_friction(scale):
+    """The paper's friction with f1 and f3 × ``scale`` (scalar or (N,): then (N, 3) leaves); f2 kept."""
+    import cranejax as cj
+
+    s = np.asarray(scale, dtype=float)[..., None]
+    f = cj.PAPER_FRICTION
+    return cj.Friction(f1=np.asarray(f.f1) * s, f2=np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
+                       f3=np.asarray(f.f3) * s)
+
+
 def resolution_vector(base: dict) -> np.ndarray:
     """Table II–style resolutions (theta_s_deg, x_mm, l_mm, swing_deg) → the
     per-coordinate step (θs rad, x m, l m, θ1 rad, θ2 rad), shape (5,)."""
@@ -156,7 +166,7 @@ class ScenarioSet:
         fr = np.unique(c["friction"])
         if len(fr) != 1:
             raise ValueError("to_scenarios needs rows that share friction on/off (use groups())")
-        friction = cj.PAPER_FRICTION if fr[0] else None
+        friction = scaled_friction(c["friction_scale"]) if fr[0] else None
         plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], friction=friction)
         start = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
                           c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
@@ -185,7 +195,8 @@ class ScenarioSet:
         res = resolution_vector(self.sensor_base)
         sp, dr = r["kick_speed_deg_s"] * RAD_PER_DEG, r["kick_direction_deg"] * RAD_PER_DEG
         sc = cj.scenario(
-            plant=cj.CraneParams(m_c=r["m_c"], m_t=r["m_t"], J=r["J"], friction=cj.PAPER_FRICTION if r["friction"] else None),
+            plant=cj.CraneParams(m_c=r["m_c"], m_t=r["m_t"], J=r["J"],
+                                 friction=scaled_friction(r["friction_scale"]) if r["friction"] else None),
             start=(r["start_theta_s_deg"] * RAD_PER_DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * RAD_PER_DEG,
                    r["start_theta2_deg"] * RAD_PER_DEG),
             target=(r["target_theta_s_deg"] * RAD_PER_DEG, r["target_x"], r["target_l"]),

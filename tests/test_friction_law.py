@@ -1,0 +1,109 @@
+"""The friction law ("friction_swing"): its terms, its anti-windup clamp, its stall band,
+and that it reaches the paper's targets under the paper's friction."""
+
+import json
+import math
+import os
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cranejax as cj
+from cranejax.control.friction_law import stall_band, static_stiffness
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+ROBUST = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing.json")
+TARGET = jnp.array([math.pi / 4, 0.5, 0.5])
+OPTS = dict(k_swing=(2.0, 3.0), f_c=(4.0, 40.0, 30.0), eps=(0.01, 0.005, 0.008), k_i=(3.0, 50.0),
+            i_limit=(6.0, 20.0), estimator="integral", filter_init="plant", mcp0=1.5)
+
+
+def _pair(**o):
+    law = cj.build_controller("friction_swing", **{**OPTS, **o})
+    sw = cj.build_controller("swing_feedback", k_swing=OPTS["k_swing"], estimator="integral", filter_init="plant",
+                             mcp0=1.5)
+    return law, sw
+
+
+def test_force_is_swing_feedback_plus_compensation_minus_integral():
+    law, sw = _pair()
+    q = jnp.array([0.7, 0.497, 0.52, 0.03, -0.04])
+    st = law.init(q, TARGET).replace(Ia=jnp.array([0.3, -0.2]), I=jnp.asarray(0.1))
+    base = sw.force(sw.init(q, TARGET).replace(I=jnp.asarray(0.1)), cj.Measurement(q), TARGET)
+    e = np.asarray(q[:3] - TARGET)
+    expected = np.asarray(base) - np.array(OPTS["f_c"]) * np.tanh(e / np.array(OPTS["eps"])) \
+        - np.array([3.0 * 0.3, 50.0 * -0.2, 0.0])
+    np.testing.assert_allclose(np.asarray(law.force(st, cj.Measurement(q), TARGET)), expected, rtol=1e-13, atol=1e-12)
+
+
+def test_sampled_integral_step_is_clamped():
+    law, _ = _pair()
+    lim = np.array(OPTS["i_limit"]) / np.array(OPTS["k_i"])  # (2, 0.4)
+    q = jnp.array([0.9, 0.1, 0.5, 0.0, 0.0])  # e = (0.115, −0.4)
+    st = law.init(q, TARGET).replace(Ia=jnp.array([1.9999, -0.1]))
+    new = law.advance(st, cj.Measurement(q), TARGET, 0.005)
+    e = np.asarray(q[:2] - TARGET[:2])
+    np.testing.assert_allclose(np.asarray(new.Ia), np.clip(np.array([1.9999, -0.1]) + 0.005 * e, -lim, lim))
+    assert float(new.Ia[0]) == pytest.approx(lim[0])  # reached the clamp and stays there
+    again = law.advance(new, cj.Measurement(q), TARGET, 0.005)
+    assert float(again.Ia[0]) == pytest.approx(lim[0])
+    # the rest of the state advances exactly as the swing-feedback law's
+    sw = _pair()[1]
+    ref = sw.advance(sw.init(q, TARGET), cj.Measurement(q), TARGET, 0.005)
+    np.testing.assert_allclose(np.asarray(new.qv), np.asarray(ref.qv), rtol=1e-14)
+
+
+def test_continuous_integration_stops_at_the_clamp_only_outward():
+    law, _ = _pair()
+    lim = np.array(OPTS["i_limit"]) / np.array(OPTS["k_i"])
+    q = jnp.array([0.9, 0.1, 0.5, 0.0, 0.0])  # e_θs > 0, e_x < 0
+    st = law.init(q, TARGET)
+    at = lambda ia: law.rates(st.replace(Ia=jnp.asarray(ia)), cj.Measurement(q), TARGET).Ia
+    e = np.asarray(q[:2] - TARGET[:2])
+    np.testing.assert_allclose(np.asarray(at([0.0, 0.0])), e)
+    np.testing.assert_allclose(np.asarray(at([lim[0], -lim[1]])), [0.0, 0.0])  # both push outward: stopped
+    np.testing.assert_allclose(np.asarray(at([-lim[0], lim[1]])), e)  # inward: integrates
+
+
+def test_bad_parameters_name_the_field():
+    with pytest.raises(ValueError, match="f_c"):
+        cj.build_controller("friction_swing", f_c=(1.0, -1.0, 1.0))
+    with pytest.raises(ValueError, match="i_limit"):
+        cj.build_controller("friction_swing", i_limit=(1.0,))
+
+
+def test_stall_band_formula_and_the_measured_stall_of_the_papers_law():
+    k = cj.PAPER_GAINS
+    np.testing.assert_allclose(static_stiffness(k), [35 + 60 / 17, 86 + 0.8 / 2.1, 220 + 1 / 2.5])
+    band = stall_band(k, cj.PAPER_FRICTION.f1)
+    assert band[1] == pytest.approx(35.77 / (86 + 0.8 / 2.1))  # 0.414 m
+    # with compensation: f_c tanh(e/ε) + k_s e = f1 at the band's edge
+    b = stall_band(k, [30.0, 30.0, 30.0], f_c=[45.0] * 3, eps=[0.01] * 3)
+    np.testing.assert_allclose(45.0 * np.tanh(b / 0.01) + static_stiffness(k) * b, 30.0, rtol=1e-9)
+    assert np.all(b < 0.01 * math.atanh(30 / 45) + 1e-12)
+    # the findings' run of the paper's law with the paper's friction stopped inside the predicted band
+    with open(os.path.join(ROOT, "docs", "findings", "exp1_sampled_fric", "metrics.json")) as fh:
+        m = json.load(fh)
+    ex = m["proposed"]["final_error"]["x_m"] if "proposed" in m else m["final_error"]["x_m"]
+    assert 0.3 < abs(ex) <= band[1]
+
+
+@pytest.mark.slow
+def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction():
+    """Exp. 1, 2 (m_c 1.5 kg), 3a (initial swings) with the paper's friction, 30 s, sampled:
+    the shipped robust controller ends within 10 mm (x, l) and 0.5° (θs) with the swing below 0.5°."""
+    ctrl = cj.load_controller(ROBUST)
+    fr = cj.PAPER_FRICTION
+    batch = cj.stack_scenarios([
+        cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr)),
+        cj.scenario(plant=cj.CraneParams(m_c=1.5, friction=fr)),
+        cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr),
+                    start=(0.0, 0.0, 0.3, math.radians(13.78), math.radians(-16.99)))])
+    tr = cj.simulate(ctrl, batch, duration=30.0, record_every=0.05)
+    q = np.asarray(tr.q)
+    assert not np.asarray(tr.failed).any()
+    e = np.abs(q[:, -1, :3] - np.array([math.pi / 4, 0.5, 0.5]))
+    assert np.all(e[:, 0] <= math.radians(0.5)) and np.all(e[:, 1:] <= 0.01), e
+    assert np.degrees(np.abs(q[:, -1, 3:])).max() < 0.5

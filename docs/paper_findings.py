@@ -34,6 +34,11 @@ def variants():
     # hand-damped gains (φ and k_v1 raised; see README) on the frictionless plant, 60 s
     yield "exp1_sampled_nofric_damped", ["--experiment", "1", "--duration", "60",
                                          "--gains", os.path.join(here, "damped_gains.json")]
+    # the friction law (swing feedback + Coulomb compensation + clamped integral; docs/friction_laws.md)
+    # with the paper's friction, 30 s sampled
+    robust = os.path.join(here, "tuning", "robust", "friction_swing.json")
+    for exp in ("1", "2", "3a", "3b"):
+        yield f"exp{exp}_sampled_fric_robust", ["--experiment", exp, "--friction", "--gains", robust]
     yield "exp2_sampled_nofric_damped_integral", ["--experiment", "2", "--duration", "60", "--estimator", "integral",
                                                   "--gains", os.path.join(here, "damped_gains_integral.json")]
 
@@ -57,24 +62,43 @@ def row(name, ctrl, m):
             f"{_fmt(st['swing'])} | {_fmt(m['final_m_hat_kg'])} |")
 
 
+def _controllers(m):
+    """(label, metrics) of each controller of a metrics.json (one run of a controller file: flat)."""
+    if "final_error" in m:
+        return [("proposed", m)]
+    return [(c, m[c]) for c in ("proposed", "lqr") if c in m]
+
+
+def _label(name, ctrl):
+    """The table's law column: the controller file's law for the robust runs."""
+    return "friction_swing" if ctrl == "proposed" and name.endswith("_robust") else ctrl
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", default="docs/findings")
+    ap.add_argument("--only", nargs="+", metavar="RUN", default=None,
+                    help="re-run only these runs; the table takes the others from their metrics.json in --out")
     args = ap.parse_args(argv)
     lines = ["| run | law | status | final e_θs (°) | final e_x (m) | final e_l (m) | peak swing (°) | "
              "swing after 5 s (°) | l settles (s) | swing settles (s) | final m̂c (kg) |",
              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, extra in variants():
         out = os.path.join(args.out, name)
-        rc = cli(["simulate", "--controller", "both", "--out", out] + extra)
+        if args.only is not None and name not in args.only:
+            m = jsonio.load(os.path.join(out, "metrics.json"))
+            lines += [row(name, _label(name, ctrl), mc) for ctrl, mc in _controllers(m)]
+            continue
+        both = [] if name.endswith("_robust") else ["--controller", "both"]  # a controller file fixes its law
+        rc = cli(["simulate", *both, "--out", out] + extra)
         if rc != 0:
             raise SystemExit(f"{name}: cranejax simulate exited {rc}")
         m = jsonio.load(os.path.join(out, "metrics.json"))
-        for ctrl in ("proposed", "lqr"):
-            lines.append(row(name, ctrl, m[ctrl]))
+        lines += [row(name, _label(name, ctrl), mc) for ctrl, mc in _controllers(m)]
         drop = ["trajectory.csv", "trajectory_lqr.csv"] + ([] if name.startswith("exp1_") else ["cargo_path_3d.png"])
         for f in drop:  # keep the repository small
-            os.remove(os.path.join(out, f))
+            if os.path.exists(os.path.join(out, f)):
+                os.remove(os.path.join(out, f))
     with open(os.path.join(args.out, "table.md"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     print("\n".join(lines))

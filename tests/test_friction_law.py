@@ -107,3 +107,28 @@ def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction(
     e = np.abs(q[:, -1, :3] - np.array([math.pi / 4, 0.5, 0.5]))
     assert np.all(e[:, 0] <= math.radians(0.5)) and np.all(e[:, 1:] <= 0.01), e
     assert np.degrees(np.abs(q[:, -1, 3:])).max() < 0.5
+
+
+def test_hard_envelope_draws_what_it_says():
+    """The harder held-out envelope: friction 0.5–1.5× (f1 and f3, f2 kept), Table II sensors with
+    noise, m_t and J ±20 %, cargo 0.3–4 kg, targets 20–70° / 0.3–0.7 m / 0.35–0.7 m, swings ±15°."""
+    from tuning.evaluate import HARD_ENVELOPE_DELAY_PERIODS, HARD_SEED, hard_distribution
+
+    n = 64
+    sc = hard_distribution().sample(n, HARD_SEED)
+    f1 = np.asarray(sc.plant.friction.f1)
+    scale = f1 / np.asarray(cj.PAPER_FRICTION.f1)[None, :]
+    assert f1.shape == (n, 3) and np.allclose(scale, scale[:, :1])  # one scale per move, all axes
+    assert 0.5 <= scale.min() and scale.max() <= 1.5 and scale.max() - scale.min() > 0.5
+    np.testing.assert_allclose(np.asarray(sc.plant.friction.f3) / np.asarray(cj.PAPER_FRICTION.f3), scale)
+    np.testing.assert_array_equal(np.asarray(sc.plant.friction.f2), np.broadcast_to(cj.PAPER_FRICTION.f2, (n, 3)))
+    for leaf, lo, hi in ((sc.plant.m_t, 6.4, 9.6), (sc.plant.J, 5.44, 8.16), (sc.plant.m_c, 0.3, 4.0)):
+        v = np.asarray(leaf)
+        assert lo <= v.min() and v.max() <= hi and v.max() - v.min() > 0.5 * (hi - lo)
+    tgt = np.asarray(sc.target)
+    assert np.degrees(tgt[:, 0]).min() >= 20 and np.degrees(tgt[:, 0]).max() <= 70
+    assert tgt[:, 1].min() >= 0.3 and tgt[:, 1].max() <= 0.7 and tgt[:, 2].min() >= 0.35 and tgt[:, 2].max() <= 0.7
+    assert np.degrees(np.abs(np.asarray(sc.q0)[:, 3:])).max() <= 15
+    assert sc.sensor_noise_std is not None and np.all(np.asarray(sc.sensor_noise_std) > 0)
+    assert np.all(np.asarray(sc.sensor_resolution) > 0)
+    assert HARD_ENVELOPE_DELAY_PERIODS == 1  # asked for, not simulated yet (the hook)

@@ -59,7 +59,6 @@ def loop_matrix(controller, m_c, target=(math.pi / 4, 0.5, 0.5)):
     """(10 + n_c) × (10 + n_c) continuous closed loop about the rest point
     (plant state (q, q̇), then the controller state without l(0))."""
     import jax
-    import jax.numpy as jnp
     from jax.flatten_util import ravel_pytree
 
     tgt, q_star, _, c_star, unflat = _rest(controller, m_c, target)

@@ -15,11 +15,11 @@ from cranejax.common import jsonio
 from cranejax.common.io import check_out_dir
 
 HELP = """Tune the parameters of an adaptive output-feedback law ([controller] law: the paper's "proposed"
-(default), or "swing_feedback", "enhanced_coupling", "scheduled") by gradients through batched
+(default), or "swing_feedback", "enhanced_coupling", "scheduled", "friction_swing") by gradients through batched
 closed-loop simulations (cranejax.simulate), as configured in a TOML file: scenario distribution
 (true mass range, targets, initial swings, knocks, friction, sensors), simulation settings (horizon,
 5 ms sampled or continuous control), cost weights and aggregation (mean / CVaR / worst), free and
-frozen parameters (gains, k_swing, lam, schedule) with bounds, optimiser (Adam by default,
+frozen parameters (gains, k_swing, lam, schedule, f_c, eps, k_i, i_limit) with bounds, optimiser (Adam by default,
 clipping, schedule), iterations, batch size, seed, an optional horizon curriculum and a held-out
 evaluation.
 

@@ -16,7 +16,7 @@ Sections::
                 kick_rate, ...) are refused with the name of their replacement.
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
   [controller]  law (a tunable ``cranejax.LAWS`` name: "proposed" (default; alias
-                "paper"), "swing_feedback", "enhanced_coupling", "scheduled"),
+                "paper"), "swing_feedback", "enhanced_coupling", "scheduled", "friction_swing"),
                 estimator, filter_init, mcp0, friction_feedforward (true: the
                 paper's identified friction fed forward, ``PAPER_FRICTION``), init_gains ("sane" (default,
                 ``SANE_GAINS``), "paper", or a gains or controller JSON file,

@@ -132,3 +132,15 @@ def test_hard_envelope_draws_what_it_says():
     assert sc.sensor_noise_std is not None and np.all(np.asarray(sc.sensor_noise_std) > 0)
     assert np.all(np.asarray(sc.sensor_resolution) > 0)
     assert HARD_ENVELOPE_DELAY_PERIODS == 1  # asked for, not simulated yet (the hook)
+
+
+def test_a_scenario_set_saved_before_friction_scale_loads_with_the_papers_friction():
+    import cranejax.robustness as rb
+
+    cols = {n: np.full(3, f.default, dtype=bool if f.kind == "bool" else float) for n, f in rb.FACTORS.items()
+            if n != "friction_scale"}
+    cols["friction"] = np.array([True, True, True])
+    s = rb.ScenarioSet(cols, np.zeros(3, int), np.arange(3))
+    np.testing.assert_array_equal(s.columns["friction_scale"], 1.0)
+    sc = s.to_scenarios(np.arange(3))
+    np.testing.assert_allclose(np.asarray(sc.plant.friction.f1), np.broadcast_to(cj.PAPER_FRICTION.f1, (3, 3)))

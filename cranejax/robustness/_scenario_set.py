@@ -81,6 +81,8 @@ class ScenarioSet:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self):
+        if "friction_scale" not in self.columns:  # a set saved before that factor existed: the paper's friction
+            self.columns = {**self.columns, "friction_scale": np.ones(len(self.cell))}
         missing = [n for n in FACTORS if n not in self.columns]
         if missing:
             raise ValueError(f"scenario set lacks factor column(s) {missing}")

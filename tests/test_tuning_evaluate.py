@@ -64,7 +64,8 @@ def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     row = next(line for line in md.splitlines() if line.startswith("| final error abs(e_x)"))
     assert row.endswith("| — / — |")
     row = evaluate.results_table({"paper": r}).splitlines()[-1]
-    assert row.startswith(f"| paper | {len(i)} of {len(i)} | 0.0 % |") and row.endswith("| — | — | — | — | — | — | — |")
+    assert row.startswith(f"| paper | {len(i)} of {len(i)} | 0.0 % |")
+    assert row.endswith("| — | — | — | 0.0 % | 0.0 % | 0.0 % | 0.0 % | — | — | — | — |")  # a failed move never reaches
 
 
 def test_results_table_row(paper_run):
@@ -76,10 +77,13 @@ def test_results_table_row(paper_run):
     assert [r["peak_input"][k] for k in evaluate.INPUTS] == pytest.approx(peak, rel=1e-6)
     fe = np.abs(np.asarray(metrics.final_error(tr)))[ok]
     m_err = np.abs(np.asarray(tr.m_hat)[ok, -1] - np.asarray(scen.plant.m_c)[ok])
+    within = np.zeros((ok.size, 3), bool)  # |e_θs| ≤ 0.5°, |e_x| ≤ 10 mm, |e_l| ≤ 10 mm; a failed move: no
+    within[ok] = fe <= np.array([np.radians(0.5), 0.01, 0.01])
+    shares = [f"{100 * v:.1f} %" for v in (*within.mean(axis=0), within.all(axis=1).mean())]
     cells = [c.strip() for c in evaluate.results_table({"paper": r}).splitlines()[-1].split("|")[1:-1]]
     assert cells == ["paper", f"{(~ok).sum()} of {ok.size}", f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %",
                      f"{fe[:, 0].max() * cranejax.DEG_PER_RAD:.3f}", f"{fe[:, 1].max() * 1000:.2f}",
-                     f"{fe[:, 2].max() * 1000:.2f}", f"{m_err.max():.3f}"] + [f"{p:.1f}" for p in peak]
+                     f"{fe[:, 2].max() * 1000:.2f}", *shares, f"{m_err.max():.3f}"] + [f"{p:.1f}" for p in peak]
 
 
 def test_cli_bad_input(tmp_path):

@@ -74,7 +74,7 @@ def test_lqr_options():
 
 # ---------------------------------------------------------------------- errors
 @pytest.mark.parametrize("law,options,message", [
-    ("pid", {}, "law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'lqr', 'proposed', 'scheduled', 'swing_feedback']"),
+    ("pid", {}, "law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'friction_swing', 'lqr', 'proposed', 'scheduled', 'swing_feedback']"),
     ("lqr", {"gains": "paper"}, "gains: not an option of the 'lqr' law; allowed: design_target, params, nominal_m_c"),
     ("proposed", {"design_target": (0, 0, 0.5)}, "design_target: not an option of the 'proposed' law; allowed: gains,"),
     ("proposed", {"gains": 3}, "gains: expected a Gains, \"paper\", a mapping of gain fields or a gains JSON path, got 3"),

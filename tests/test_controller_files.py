@@ -153,7 +153,7 @@ BAD = [
     ('{' + F + ', "law": "proposed", "options": {"gravity": 9.8}}',
      "best.json: options.gravity: unknown key; allowed: g, l_min, l_max, mcp0, friction_feedforward"),
     ('{' + F + ', "law": "proposed", "options": []}', "best.json: options must be an object, got []"),
-    ('{' + F + ', "law": "pid"}', "best.json: law: must be one of ['enhanced_coupling', 'lqr', 'proposed'"),
+    ('{' + F + ', "law": "pid"}', "best.json: law: must be one of ['enhanced_coupling', 'friction_swing', 'lqr', 'proposed'"),
     ('{' + F + '}', "best.json: law: must be one of"),
     ('{"format": "cranejax.controller/2", "law": "proposed"}',
      'best.json: format: unsupported "cranejax.controller/2"; expected "cranejax.controller/1"'),

@@ -144,3 +144,21 @@ def test_a_scenario_set_saved_before_friction_scale_loads_with_the_papers_fricti
     np.testing.assert_array_equal(s.columns["friction_scale"], 1.0)
     sc = s.to_scenarios(np.arange(3))
     np.testing.assert_allclose(np.asarray(sc.plant.friction.f1), np.broadcast_to(cj.PAPER_FRICTION.f1, (3, 3)))
+
+
+def test_robust_tune_config_is_valid_and_starts_from_the_robust_file():
+    from tuning import config as cfgmod
+
+    cfg, _ = cfgmod.load(os.path.join(ROOT, "configs", "tune_exp1_robust.toml"))
+    s = cfg["scenarios"]
+    assert s["friction"] is True and s["friction_scale"] == {"uniform": [0.5, 1.5]}
+    assert s["noise"] == 1.0 and s["quantization"] == 1.0
+    assert s["m_t"] == {"uniform": [6.4, 9.6]} and s["J"] == {"uniform": [5.44, 8.16]}
+    assert cfg["evaluation"]["seed"] != cfg["run"]["seed"]
+    c = cfgmod.controller(cfg)
+    start = cj.load_controller(ROBUST)
+    assert type(c) is cj.FrictionSwingController and c.gains.to_dict() == start.gains.to_dict()
+    for name in ("k_swing", "f_c", "eps", "k_i", "i_limit"):
+        np.testing.assert_array_equal(np.asarray(getattr(c, name)), np.asarray(getattr(start, name)))
+    # 18 gains less the frozen kl and km1, + k_swing (2), f_c (3), eps (3), k_i (2), i_limit (2)
+    assert cfgmod.param_space(cfg).size == 16 + 2 + 3 + 3 + 2 + 2

@@ -77,8 +77,8 @@ BAD = [
     ("[controller]\ninit_gains = 'missing.json'\n", "controller.init_gains: no such gains file"),
     ("[controller]\nestimator = 'kalman'\n", "controller.estimator: must be one of"),
     ("[controller]\nlaws = 'scheduled'\n", "controller.laws: unknown key (did you mean 'law'?)"),
-    ("[controller]\nlaw = 'pid'\n", "controller.law: must be one of ['enhanced_coupling', 'proposed', 'scheduled', "
-                                     "'swing_feedback']"),
+    ("[controller]\nlaw = 'pid'\n", "controller.law: must be one of ['enhanced_coupling', 'friction_swing', 'proposed', "
+                                     "'scheduled', 'swing_feedback']"),
     ("[controller]\nlaw = 'lqr'\n", "controller.law: must be one of"),
     ("[cost]\nfilter_radius = 2.0\n", "cost.filter_radius: removed: the controller's filter is now advanced by its "
                                       "exact zero-order-hold update"),

@@ -5,8 +5,11 @@
 Runs ``cranejax simulate --controller both`` (the paper's gains; LQR designed
 on the nominal plant) for Exp. 1, 2, 3a, 3b × {5 ms sampled, continuous} ×
 {frictionless, the paper's friction}, plus Exp. 1 with friction and the
-paper's friction feed-forward, and writes each run's folder (CSV, JSON, PNG)
-and ``table.md`` summarising metrics.json.
+paper's friction feed-forward, Exp. 1–3 with the paper's friction under the
+robust friction law (``docs/tuning/robust/friction_swing.json``, runs
+``*_sampled_fric_robust``), and writes each run's folder (CSV, JSON, PNG)
+and ``table.md`` summarising metrics.json.  ``--only RUN ...`` re-runs only
+those runs and takes the other rows from their metrics.json.
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ Sections::
                 quantization and noise multiply (as a robustness study's; Table II)
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
   [controller]  law (a tunable ``cranejax.LAWS`` name: "proposed" (default; alias
-                "paper"), "swing_feedback", "enhanced_coupling", "scheduled"),
+                "paper"), "swing_feedback", "enhanced_coupling", "scheduled", "friction_swing"),
                 estimator, filter_init, mcp0, friction_feedforward (true: the
                 paper's identified friction fed forward, ``PAPER_FRICTION``), init_gains ("sane" (default,
                 ``SANE_GAINS``), "paper", or a gains or controller JSON file,

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 from importlib.metadata import entry_points
 
@@ -45,9 +46,30 @@ class UsageError(Exception):
     """A bad argument value found after parsing; reported with exit code 2."""
 
 
+#: A negative number in any notation (``-1``, ``-.5``, ``-1e-2``, ``-6E-6``,
+#: ``-inf``): an argument value, never an option.  argparse's own pattern
+#: knows only ``-1`` and ``-0.5``, so ``--start -1e-2 0 0.3 0 0`` read
+#: ``-1e-2`` as an unknown option.  No cranejax option starts with a digit.
+NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$|^-(inf|infinity|nan)$", re.IGNORECASE)
+
+
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = NEGATIVE_NUMBER  # read by argparse's option parsing
+
     def error(self, message):  # one line, exit code 2
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def version() -> str:
+    """The installed cranejax version (package metadata: no JAX import)."""
+    from importlib.metadata import PackageNotFoundError, version as _version
+
+    try:
+        return _version("cranejax")
+    except PackageNotFoundError:  # run from a source tree that is not installed
+        return "unknown (not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -56,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate, tune and stress-test the adaptive output-feedback tower-crane controller "
         "of Wu, Sun, Chen and Fang (and its LQR baseline).",
     )
+    parser.add_argument("--version", action="version", version=f"cranejax {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name in BUILTIN:
@@ -97,8 +120,12 @@ def main(argv=None) -> int:
     errors, 130 for Ctrl-C).  argparse errors and ``--help`` raise
     ``SystemExit`` (code 2 and 0)."""
     args = None
+    if list(sys.argv[1:] if argv is None else argv) == ["--version"]:  # before the commands are imported
+        print(f"cranejax {version()}")
+        return 0
     try:
         args = build_parser().parse_args(argv)
+        args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for the run's records
         if hasattr(args, "devices"):  # the command runs bigger (cranejax.cli.scale): set up before JAX starts
             from . import scale
 

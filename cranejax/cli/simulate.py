@@ -5,20 +5,33 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 import math
 import os
+import shlex
+import time as _time
 
 import numpy as np
 
 from ..common import jsonio
-from ..common.io import check_out_dir, make_out_dir
+from ..common.io import atomic_write_bytes, check_out_dir, make_out_dir
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
+from .explain import CHECK_FAILED, failure_lines
+
+#: flags that are not a setting of the run (not recorded in metrics.json, free with --replay)
+NOT_SETTINGS = {"help", "out", "no_plots", "check", "replay", "devices", "func", "command"}
+#: parser default of every recorded flag (filled by ``add_parser``)
+DEFAULTS: dict = {}
 
 
 HELP = """Simulate the paper's experiment (default Exp. 1) with the proposed adaptive law, the LQR baseline,
 or both overlaid. Options override the preset. Writes to --out: trajectory.csv (one row per recorded
 sample, SI units and radians; with --controller both also trajectory_lqr.csv), metrics.json, and the
 figures time_series.png (Fig. 8 style) and cargo_path_3d.png (Figs. 6-7 style).
+
+A failed run (non-finite state, cable out of its bounds, a swing reaching 90°) is frozen at its last good
+state; the command says which limit was hit, when, and what to try; --check makes it exit with code 1.
+--replay DIR/metrics.json reruns a saved run exactly; 'cranejax plot DIR' redraws its figures.
 
 examples:
   cranejax simulate --out out/exp1
@@ -71,10 +84,17 @@ def add_parser(sub) -> None:
     p.add_argument("--x64", action="store_true", help="float64 arithmetic (default float32)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder (default out/simulate)")
+    p.add_argument("--check", action="store_true",
+                   help=f"exit with code {CHECK_FAILED} when a simulated run failed (outputs are still written; "
+                        "2 stays a bad input)")
+    p.add_argument("--replay", metavar="METRICS.json",
+                   help="rerun the run recorded in a metrics.json (its flags and controller file, as saved): the "
+                        "same trajectory.csv byte for byte; only --out, --no-plots and --check may be given with it")
     from . import scale
 
     scale.add_args(p, processes=False)
     p.set_defaults(func=run)
+    DEFAULTS.update({a.dest: a.default for a in p._actions if a.dest not in NOT_SETTINGS})
 
 
 def _usage(msg):
@@ -156,7 +176,9 @@ def resolve_controller_flags(args) -> None:
     args.file_controller, args.file_gains = None, PAPER_GAINS
     if args.gains is not None:
         try:
-            data = files.read(args.gains)
+            data = getattr(args, "gains_data", None)  # a replay: the file's content as recorded
+            if data is None:
+                data = args.gains_data = files.read(args.gains)
             if files.is_self_describing(data):
                 args.file_controller = files.controller_from_dict(data, source=args.gains)
             else:
@@ -229,7 +251,9 @@ def _build(args):
 
 def write_csv(path, traj) -> None:
     """One row per recorded sample: t, q, dq, u, m_hat (SI units, rad), plus
-    the adaptive law's filter states when present.  17 significant digits."""
+    the adaptive law's filter states when present, and ``failed`` (0, or 1
+    from the failure on, where the run is frozen).  17 significant digits;
+    written atomically with the user's umask."""
     cols = ["t", "theta_s", "x", "l", "theta_1", "theta_2", "dtheta_s", "dx", "dl", "dtheta_1", "dtheta_2",
             "tau_s", "F_x", "F_l", "m_hat"]
     data = [np.asarray(traj.t)[:, None], np.asarray(traj.q), np.asarray(traj.dq), np.asarray(traj.u),
@@ -238,12 +262,15 @@ def write_csv(path, traj) -> None:
     if hasattr(cs, "qv"):
         cols += ["theta_sv", "x_v", "l_v", "xi_theta_s", "xi_x", "xi_l", "int_e_l"]
         data += [np.asarray(cs.qv), np.asarray(cs.xi), np.asarray(cs.I)[:, None]]
+    cols.append("failed")  # 1 from the failure on: those rows hold the frozen last good state
+    data.append((np.asarray(traj.t) >= float(np.asarray(traj.fail_time)))[:, None])
     table = np.concatenate([d.astype(float) for d in data], axis=1)
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(cols)
-        for row in table:
-            w.writerow([f"{v:.17g}" for v in row])
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(cols)
+    for row in table:
+        w.writerow([f"{v:.17g}" for v in row])
+    atomic_write_bytes(path, buf.getvalue().encode())
 
 
 def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
@@ -282,7 +309,84 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0) -> dict:
     return out
 
 
+def scenario_record(sc) -> dict:
+    """The scenario a run actually simulated, in the CLI's units (deg, m,
+    kg, s), for metrics.json, the figures' titles and ``cranejax plot``."""
+    q0, tg = np.asarray(sc.q0, dtype=float), np.asarray(sc.target, dtype=float)
+    p = sc.plant
+    kick_t = float(np.asarray(sc.kick_time))
+    kdq = np.asarray(sc.kick_dq, dtype=float) * DEG_PER_RAD
+    u_max = np.asarray(sc.u_max, dtype=float)
+    res = np.asarray(sc.sensor_resolution, dtype=float)
+    return {
+        "m_c_kg": float(np.asarray(p.m_c)), "m_t_kg": float(np.asarray(p.m_t)), "J_kg_m2": float(np.asarray(p.J)),
+        "g_m_s2": float(np.asarray(p.g)), "l_min_m": float(np.asarray(p.l_min)), "l_max_m": float(np.asarray(p.l_max)),
+        "friction": None if p.friction is None else jax_tree_lists(p.friction),
+        "start": {"theta_s_deg": q0[0] * DEG_PER_RAD, "x_m": q0[1], "l_m": q0[2], "theta1_deg": q0[3] * DEG_PER_RAD,
+                  "theta2_deg": q0[4] * DEG_PER_RAD},
+        "target": {"theta_s_deg": tg[0] * DEG_PER_RAD, "x_m": tg[1], "l_m": tg[2]},
+        "kick": None if not math.isfinite(kick_t) else {"time_s": kick_t, "dtheta1_deg_s": kdq[3], "dtheta2_deg_s": kdq[4]},
+        "u_max": None if not np.any(np.isfinite(u_max)) else {"tau_s_Nm": u_max[0], "F_x_N": u_max[1], "F_l_N": u_max[2]},
+        "sensor_resolution": {"theta_s_deg": res[0] * DEG_PER_RAD, "x_m": res[1], "l_m": res[2],
+                              "theta1_deg": res[3] * DEG_PER_RAD, "theta2_deg": res[4] * DEG_PER_RAD},
+    }
+
+
+def jax_tree_lists(tree) -> dict:
+    """A friction pytree as plain lists (its dataclass fields)."""
+    import dataclasses
+
+    return {f.name: np.asarray(getattr(tree, f.name)).tolist() for f in dataclasses.fields(tree)}
+
+
+def title(settings: dict, scen: dict) -> str:
+    """The figures' title, from the run's recorded settings and scenario."""
+    s, g = scen["start"], scen["target"]
+    parts = [f"$m_c$ = {scen['m_c_kg']:g} kg", f"$\\theta_s$ {s['theta_s_deg']:.3g}→{g['theta_s_deg']:.3g}°",
+             f"$x$ {s['x_m']:.3g}→{g['x_m']:.3g} m", f"$l$ {s['l_m']:.3g}→{g['l_m']:.3g} m"]
+    if s["theta1_deg"] or s["theta2_deg"]:
+        parts.append(f"$\\theta_1(0)$ = {s['theta1_deg']:.3g}°, $\\theta_2(0)$ = {s['theta2_deg']:.3g}°")
+    if scen["kick"]:
+        parts.append(f"kick at {scen['kick']['time_s']:g} s")
+    if scen["m_t_kg"] != 8.0 or scen["J_kg_m2"] != 6.8:
+        parts.append(f"$m_t$ = {scen['m_t_kg']:g} kg, $J$ = {scen['J_kg_m2']:g} kg·m²")
+    t = settings["time"]
+    mode = "continuous control" if t["continuous"] else f"$T_s$ = {t['control_period'] * 1e3:g} ms"
+    extras = [mode] + (["friction"] if scen["friction"] else []) + (["saturated"] if scen["u_max"] else [])
+    return ", ".join(parts) + " (" + ", ".join(extras) + ")"
+
+
+def _apply_replay(args) -> None:
+    """Fill ``args`` from the metrics.json named by ``--replay`` (its recorded
+    flags and controller file content); refuse other run flags with it."""
+    path = args.replay
+    if not str(path).strip():
+        raise _usage("--replay: expected the path of a metrics.json written by cranejax simulate")
+    given = [k for k, d in DEFAULTS.items() if getattr(args, k) != d]
+    if given:
+        raise _usage(f"--{given[0].replace('_', '-')}: not allowed with --replay (the run's settings come from "
+                     f"{path}); only --out, --no-plots and --check are")
+    try:
+        data = jsonio.load(path)
+    except OSError as exc:
+        raise _usage(f"--replay: cannot read {path}: {exc.strerror}") from None
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise _usage(f"--replay {path}: not a metrics.json of cranejax simulate ({exc})") from None
+    flags = data.get("settings", {}).get("flags") if isinstance(data, dict) else None
+    if not isinstance(flags, dict) or set(flags) - set(DEFAULTS):
+        raise _usage(f"--replay {path}: no recorded flags of this version of cranejax simulate "
+                     "(settings.flags); it was not written by it")
+    if os.path.abspath(args.out) == os.path.dirname(os.path.abspath(path)):
+        raise _usage(f"--out {args.out}: is the folder of the replayed run; give another folder to compare")
+    for k, v in flags.items():
+        setattr(args, k, v)
+    args.gains_data = data["settings"].get("controller_file_data")
+
+
 def run(args) -> int:
+    if args.replay is not None:
+        _apply_replay(args)
+    flags = {k: getattr(args, k) for k in DEFAULTS}  # as given, before defaults are resolved
     _check_args(args)
     resolve_controller_flags(args)
     _check_magnitudes(args)
@@ -298,43 +402,87 @@ def run(args) -> int:
     from ..experiments import get_experiment
 
     time = time_settings(args, get_experiment(args.experiment).duration)
-    exp, runs = _build(args)
-    settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
-    trajs, metrics = {}, {}
+    _, runs = _build(args)
+    sim_settings = dict(time.as_kwargs(), dtype=jnp.float64 if args.x64 else jnp.float32)
+    paper_gains = args.file_controller is None and args.gains is None
+    trajs, metrics, n_failed = {}, {}, 0
     for name, (ctrl, sc) in runs.items():
+        t0 = _time.perf_counter()
+        print(f"{name}: compiling and simulating {time.duration:g} s ...", end="", flush=True, file=_stderr())
         try:
-            traj = cj.simulate(ctrl, sc, **settings)
+            traj = cj.simulate(ctrl, sc, **sim_settings)
         except ValueError as exc:
+            print(file=_stderr())
             raise _usage(str(exc)) from None
+        print(f" done in {_time.perf_counter() - t0:.1f} s", flush=True, file=_stderr())
         trajs[name] = traj
         make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
-        write_csv(os.path.join(args.out, "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"), traj)
+        write_csv(os.path.join(args.out, trajectory_file(name, runs)), traj)
         metrics[name] = metrics_dict(traj, ctrl, sc)
-        m, flags = metrics[name], metrics[name]["flags"]
-        if flags["failed"]:
-            print(f"{name}: FAILED at {flags['fail_time_s']:.2f} s ({flags['fail_reason']}); "
-                  f"peak swing {m['peak_swing_deg']:.3g}° up to then")
+        metrics[name]["scenario"] = scenario_record(sc)
+        m, flags_ = metrics[name], metrics[name]["flags"]
+        if flags_["failed"]:
+            n_failed += 1
+            p = sc.plant
+            for line in failure_lines(name, int(np.asarray(traj.fail_reason)), flags_["fail_time_s"],
+                                      np.asarray(traj.q)[-1], float(p.l_min), float(p.l_max),
+                                      peak_swing_deg=m["peak_swing_deg"], paper_gains=paper_gains, friction=args.friction,
+                                      law="lqr" if isinstance(ctrl, cj.LQRController) else name):
+                print(line)
         else:
             print(f"{name}: ok; final errors θs {m['final_error']['theta_s_deg']:.3g}°, x {m['final_error']['x_m']:.3g} m, "
                   f"l {m['final_error']['l_m']:.3g} m; peak swing {m['peak_swing_deg']:.3g}°; "
                   f"m̂c {m['final_m_hat_kg']:.3g} kg")
     body = metrics[names_first(runs)] if len(runs) == 1 else dict(metrics)
-    body = dict(body, settings={**{k: v for k, v in settings.items() if k != "dtype"},
-                                "x64": args.x64, "experiment": args.experiment, "friction": args.friction,
-                                "controller": args.controller, "estimator": args.estimator})
+    settings = {"experiment": args.experiment, "controller": args.controller, "estimator": args.estimator,
+                "filter_init": args.filter_init, "mcp0": args.mcp0, "friction_feedforward": args.friction_feedforward,
+                "friction": args.friction, "x64": args.x64, "time": time.as_kwargs(),
+                "runs": {name: trajectory_file(name, runs) for name in runs}}
+    settings.update({k: v for k, v in time.as_kwargs().items()})  # top level too, as before
     if args.file_controller is not None:  # the file's law and options, not the flags' defaults
-        body["settings"].update(controller=names_first(runs), controller_file=args.gains,
-                                estimator=getattr(args.file_controller, "estimator", None))
+        settings.update(controller=names_first(runs), controller_file=args.gains,
+                        estimator=getattr(args.file_controller, "estimator", None))
+    if args.gains is not None:
+        settings["controller_file_data"] = args.gains_data
+    settings["flags"] = flags
+    settings["command_line"] = shlex.join(["cranejax"] + list(getattr(args, "argv", None) or ["simulate"]))
+    body = dict(body, settings=settings)
     jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
-        from .. import plots
-
-        title = f"{exp.description} ({'continuous' if args.continuous else f'Ts = {args.control_period * 1e3:g} ms'}" \
-                f"{', friction' if args.friction else ''})"
-        plots.plot_time_series(trajs, os.path.join(args.out, "time_series.png"), title)
-        plots.plot_cargo_path_3d(trajs, os.path.join(args.out, "cargo_path_3d.png"), title)
+        draw(args.out, {name: plots_view(trajs[name], metrics[name]["scenario"]) for name in runs}, settings,
+             metrics[names_first(runs)]["scenario"])
     print(f"wrote {args.out}")
-    return 0
+    return CHECK_FAILED if args.check and n_failed else 0
+
+
+def _stderr():
+    import sys
+
+    return sys.stderr
+
+
+def trajectory_file(name, runs) -> str:
+    return "trajectory.csv" if name == names_first(runs) else f"trajectory_{name}.csv"
+
+
+def plots_view(traj, scen: dict):
+    """The figures' view of a run: the trajectory plus its limits and true mass."""
+    from .. import plots
+
+    um = scen["u_max"]
+    return plots.view(traj, u_max=None if um is None else [um["tau_s_Nm"], um["F_x_N"], um["F_l_N"]],
+                      m_c=scen["m_c_kg"])
+
+
+def draw(out, views: dict, settings: dict, scen: dict) -> list:
+    """Write the two figures of a run into ``out`` (also ``cranejax plot``)."""
+    from .. import plots
+
+    t = title(settings, scen)
+    paths = [os.path.join(out, "time_series.png"), os.path.join(out, "cargo_path_3d.png")]
+    plots.plot_time_series(views, paths[0], t)
+    plots.plot_cargo_path_3d(views, paths[1], t)
+    return paths
 
 
 def names_first(runs) -> str:

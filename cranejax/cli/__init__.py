@@ -2,8 +2,8 @@
 
 Subcommands are registered by modules exposing ``add_parser(subparsers)``,
 which adds a parser whose ``func(args) -> int`` runs the command.  Built-in:
-``simulate`` (``cranejax.cli.simulate``) and ``robustness``
-(``cranejax.robustness``).  Other packages add commands through the
+``simulate`` (``cranejax.cli.simulate``), ``robustness``
+(``cranejax.robustness``) and ``plot`` (``cranejax.cli.plot``).  Other packages add commands through the
 ``cranejax.commands`` entry-point group (the ``tuning`` package adds
 ``tune`` this way), so the simulator never imports them.
 
@@ -39,7 +39,7 @@ import sys
 from importlib.metadata import entry_points
 
 
-BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli")
+BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli", "cranejax.cli.plot")
 
 
 class UsageError(Exception):

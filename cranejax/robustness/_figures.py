@@ -30,47 +30,102 @@ def _figure(w, h):
     return fig
 
 
+#: axis label of each metric (math text: $l$ never reads as I)
+METRIC_LABELS = {
+    "success": "success (0/1)", "failed": "failed (0/1)", "fail_time_s": "failure time (s)",
+    "nonfinite": "non-finite (0/1)",
+    "peak_swing_deg": r"peak swing max($|\theta_1|, |\theta_2|$) (deg)",
+    "residual_swing_deg": r"residual swing max($|\theta_1|, |\theta_2|$) (deg)",
+    "swing_settling_time_s": "swing settling time (s)",
+    "settling_time_theta_s_s": r"slew $\theta_s$ settling time (s)",
+    "settling_time_x_s": r"trolley $x$ settling time (s)",
+    "settling_time_l_s": r"cable length $l$ settling time (s)",
+    "final_error_theta_s_deg": r"final slew error $|e_{\theta_s}|$ (deg)",
+    "final_error_x_m": r"final trolley error $|e_x|$ (m)",
+    "final_error_l_m": r"final cable-length error $|e_l|$ (m)",
+    "final_m_hat_kg": r"final mass estimate $\hat m_c$ (kg)",
+    "m_hat_error_kg": r"mass-estimate error $|\hat m_c - m_c|$ (kg)",
+    "max_abs_tau_s": r"peak slew torque $|\tau_s|$ (N·m)",
+    "max_abs_F_x": r"peak trolley force $|F_x|$ (N)",
+    "max_abs_F_l": r"peak hoist force $|F_l|$ (N)",
+}
+FAIL_MARKER = {"marker": "X", "ms": 7, "mec": "k", "mew": 0.6, "ls": "none", "zorder": 5}
+
+
 def _label(metric):
-    unit = {"_deg": "deg", "_s": "s", "_m": "m", "_kg": "kg"}
-    for suf, u in unit.items():
-        if metric.endswith(suf):
-            base = metric[: -len(suf)]
-            name = f"|{base}|" if metric in SIGNED_METRICS else base
-            return f"{name} ({u})"
-    return metric
+    """A readable axis label with unit for a metric name of ``METRICS``."""
+    return METRIC_LABELS.get(metric, metric.replace("_", " "))
+
+
+def _legend_below(fig, handles, labels, ncol=4) -> None:
+    """One figure legend below the axes (the layout engine keeps it off them)."""
+    if handles:
+        fig.legend(handles, labels, loc="outside lower center", ncol=min(ncol, len(labels)), fontsize=8,
+                   frameon=False)
 
 
 def plot_swing_envelopes(t, envelopes: dict, path, percentiles=(5, 25, 50, 75, 95), failed: dict | None = None,
-                         title: str | None = None) -> None:
+                         title: str | None = None, fail_time: dict | None = None) -> None:
     """Write swing envelopes to ``path``.
 
     t: (T,) s; envelopes: controller → (N, T) swing max(|θ1|, |θ2|) in deg;
     percentiles: 3 (band, median, band) or 5 (outer, inner, median, inner,
     outer) increasing values; failed: controller → (N,) bool, counted in the
-    panel titles (failed runs stay in the bands, frozen at their last state).
+    panel titles; fail_time: controller → (N,) s (inf: did not fail).
+
+    The convention of every figure here: a failed run counts as worse than
+    any value from its failure on (+inf), so a percentile curve stops where
+    it reaches failed runs, and each failed run is drawn as a ✕ at its
+    failure time and last good swing.  Without ``fail_time`` failed runs
+    stay in the bands at their frozen last state (as before).
     """
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     names = list(envelopes)
-    fig = _figure(5.2 * len(names), 4.0)
+    fig = _figure(5.2 * len(names), 4.4)
+    fig.set_layout_engine("constrained")
     axes = fig.subplots(1, len(names), sharey=True, squeeze=False)[0]
     pc = list(percentiles)
     mid = pc[len(pc) // 2]
+    t = np.asarray(t, dtype=float)
+    any_failed = False
     for ax, name, color in zip(axes, names, COLORS):
         env = np.asarray(envelopes[name], dtype=float)
-        p = {q: np.percentile(env, q, axis=0) for q in pc}
-        ax.fill_between(t, p[pc[0]], p[pc[-1]], color=color, alpha=0.18, lw=0, label=f"{pc[0]:g}–{pc[-1]:g} %")
+        ft = None if fail_time is None or name not in fail_time else np.asarray(fail_time[name], dtype=float)
+        if ft is not None:
+            after = t[None, :] >= ft[:, None]
+            env_inf = np.where(after, np.inf, env)
+        else:
+            env_inf = env
+        p = {q: np.percentile(env_inf, q, axis=0, method="nearest") for q in pc}
+        fin = {q: np.where(np.isfinite(v), v, np.nan) for q, v in p.items()}
+        ax.fill_between(t, fin[pc[0]], fin[pc[-1]], where=np.isfinite(p[pc[-1]]), color=color, alpha=0.18, lw=0)
         if len(pc) == 5:
-            ax.fill_between(t, p[pc[1]], p[pc[3]], color=color, alpha=0.35, lw=0, label=f"{pc[1]:g}–{pc[3]:g} %")
-        ax.plot(t, p[mid], color=color, lw=1.5, label=f"median" if mid == 50 else f"{mid:g} %")
-        ax.plot(t, env.max(axis=0), color=color, lw=0.6, ls=":", label="max")
+            ax.fill_between(t, fin[pc[1]], fin[pc[3]], where=np.isfinite(p[pc[3]]), color=color, alpha=0.35, lw=0)
+        ax.plot(t, fin[mid], color=color, lw=1.5)
+        ax.plot(t, np.where(np.isfinite(env_inf.max(axis=0)), env.max(axis=0), np.nan), color=color, lw=0.6, ls=":")
+        if ft is not None and np.any(np.isfinite(ft)):
+            any_failed = True
+            k = np.flatnonzero(np.isfinite(ft))
+            last = np.clip(np.searchsorted(t, ft[k], side="left") - 1, 0, len(t) - 1)
+            ax.plot(t[last], env[k, last], color=color, **FAIL_MARKER)
         nf = int(np.sum(failed[name])) if failed is not None and name in failed else 0
         ax.set_title(f"{name}: {env.shape[0]} runs" + (f", {nf} failed" if nf else ""), fontsize=10)
-        ax.set_xlabel("t (s)")
+        ax.set_xlabel("time $t$ (s)")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8, loc="upper right")
-    axes[0].set_ylabel("swing max(|θ1|, |θ2|) (deg)")
+    axes[0].set_ylabel(r"swing max($|\theta_1|, |\theta_2|$) (deg)")
+    grey = "0.45"
+    handles = [Patch(color=grey, alpha=0.25), Patch(color=grey, alpha=0.5)][: 2 if len(pc) == 5 else 1]
+    labels = [f"{pc[0]:g}–{pc[-1]:g} % of runs", f"{pc[1]:g}–{pc[3]:g} %"][: len(handles)]
+    handles += [Line2D([], [], color=grey, lw=1.5), Line2D([], [], color=grey, lw=0.6, ls=":")]
+    labels += ["median" if mid == 50 else f"{mid:g} %", "max"]
+    if any_failed:
+        handles.append(Line2D([], [], color=grey, **FAIL_MARKER))
+        labels.append("a failed run (counted as +inf from then on)")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    _legend_below(fig, handles, labels, ncol=5)
     fig.savefig(path, dpi=110)
 
 
@@ -79,13 +134,18 @@ def plot_cdfs(results: dict, metrics, path, title: str | None = None) -> None:
     controller; ``results``: controller → dict of (N,) arrays.  Signed
     metrics use |value|.  Failed scenarios count as +inf (worse than any
     value), so a curve tops out at the fraction of scenarios that neither
-    failed nor stayed at inf (never settled); the legend gives the rest."""
+    failed nor stayed at inf (never settled); each panel's title gives the
+    rest, and a ✕ at the top of the curve marks where the failed begin."""
+    from matplotlib.lines import Line2D
+
     metrics = list(metrics)
     cols = min(3, len(metrics))
     rows = int(math.ceil(len(metrics) / cols))
-    fig = _figure(4.6 * cols, 3.4 * rows)
+    fig = _figure(4.6 * cols, 3.6 * rows + 0.4)
+    fig.set_layout_engine("constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
     for ax, metric in zip(axes, metrics):
+        rest = []
         for (name, r), color in zip(results.items(), COLORS):
             v = np.asarray(r[metric], dtype=float)
             if metric in SIGNED_METRICS:
@@ -99,21 +159,24 @@ def plot_cdfs(results: dict, metrics, path, title: str | None = None) -> None:
                 continue
             y = np.arange(1, fin.size + 1) / n
             n_inf = n - fin.size
-            lab = name + (f" ({100 * n_inf / n:.0f} % failed or inf)" if n_inf else "")
+            if n_inf:
+                rest.append(f"{name} {100 * n_inf / n:.0f} %")
             if fin.size:
-                ax.step(np.concatenate([[fin[0]], fin]), np.concatenate([[0.0], y]), where="post", color=color, label=lab)
-            else:
-                ax.plot([], [], color=color, label=lab)
-        ax.set_xlabel(_label(metric))
-        ax.set_ylabel("fraction of scenarios ≤ x")
+                ax.step(np.concatenate([[fin[0]], fin]), np.concatenate([[0.0], y]), where="post", color=color)
+                if n_inf:
+                    ax.plot(fin[-1], y[-1], color=color, **FAIL_MARKER)
+        ax.set_xlabel(_label(metric), fontsize=9)
+        ax.set_ylabel("fraction of scenarios ≤ x", fontsize=9)
         ax.set_ylim(0, 1.02)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+        ax.set_title("failed or inf: " + (", ".join(rest) if rest else "none"), fontsize=8)
     for ax in axes[len(metrics):]:
         ax.set_visible(False)
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    handles = [Line2D([], [], color=c) for _, c in zip(results, COLORS)] + \
+        [Line2D([], [], color="0.45", **FAIL_MARKER)]
+    _legend_below(fig, handles, list(results) + ["curve ends: the rest failed or stayed at inf"])
     fig.savefig(path, dpi=110)
 
 
@@ -226,8 +289,14 @@ def _hatch(b, a):
 
 
 def _factor_label(name):
+    """A readable axis label of a factor: its description up to the first
+    comma or parenthesis, and its unit (``start_theta1_deg`` →
+    "initial radial swing θ1(0) (deg)")."""
     f = FACTORS.get(name)
-    return name if f is None or f.unit == "bool" else f"{name} ({f.unit})"
+    if f is None:
+        return name.replace("_", " ")
+    text = f.doc.split(",")[0].split(" (")[0].split(":")[0].strip()
+    return text if f.unit == "bool" else f"{text} ({f.unit})"
 
 
 def swept_factors(sset, cfg=None) -> list:
@@ -253,7 +322,8 @@ def write_all(cfg, sset, results, env_t, out) -> list:
     p = os.path.join(out, "swing_envelope.png")
     plot_swing_envelopes(env_t, {c: r["swing_envelope_deg"] for c, r in results.items()}, p,
                          cfg.envelope_percentiles, {c: r["failed"] > 0 for c, r in results.items()},
-                         f"{cfg.name}: swing envelopes over {len(sset)} scenarios")
+                         f"{cfg.name}: swing envelopes over {len(sset)} scenarios",
+                         fail_time={c: np.where(r["failed"] > 0, r["fail_time_s"], np.inf) for c, r in results.items()})
     paths.append(p)
     if cfg.cdf:
         p = os.path.join(out, "cdf.png")

@@ -496,3 +496,19 @@ def assemble(cfg: StudyConfig, out: str, sset: ScenarioSet, jobs=None, figures: 
         _figures.write_all(cfg, sset, results, envelope_times(cfg), out)
     return summary
 
+
+
+def redraw(out: str, into: str | None = None) -> list:
+    """Draw a finished study's figures again from what it saved in ``out``
+    (config.toml, plan.json, scenarios.npz, batches/), into ``into`` (default
+    ``out``): no simulation.  Returns the paths written; raises StudyError
+    naming what is missing."""
+    from ._config import load_config
+    from . import _figures
+
+    missing = [n for n in ("config.toml", "plan.json", "scenarios.npz", "batches") if not os.path.exists(os.path.join(out, n))]
+    if missing:
+        raise StudyError(f"{out}: not a robustness study folder (no {', '.join(missing)})")
+    cfg = load_config(os.path.join(out, "config.toml"))
+    sset = ScenarioSet.load(os.path.join(out, "scenarios.npz"))
+    return _figures.write_all(cfg, sset, load_results(cfg, out, sset), envelope_times(cfg), into or out)

@@ -35,6 +35,8 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from benchmarks import write_json
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -106,35 +108,45 @@ def compare(grad_curve, cma_curve, cma_seconds) -> dict:
             "share_of_cma_budget": share(t_grad, cma_seconds)}
 
 
+def best_so_far(values) -> np.ndarray:
+    """Running minimum of ``values`` (None/NaN: no value, the best so far
+    stays): what a "best so far" curve must show, never rising."""
+    v = np.array([np.inf if x is None or not np.isfinite(x) else x for x in values], dtype=float)
+    best = np.minimum.accumulate(v)
+    return np.where(np.isfinite(best), best, np.nan)
+
+
 def plot(res, path):
+    """Best training objective so far against wall time and against rollouts,
+    from the start objective on (a running minimum: monotone by construction)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8), layout="constrained")
     g, c = res["gradient"], res["cma"]
     ratio = g["grad_over_forward"]
     start = [{"wall_s": 0.0, "rollouts": 1, "best_cost": res["start_objective"]}]
     for ax, key, xlabel in ((axes[0], "wall_s", "wall time after compilation (s)"),
                             (axes[1], "rollouts", "rollouts (scenario simulations)")):
         a, b = start + g["history"], start + c["history"]
-        ax.plot([h[key] for h in a], [h["best_cost"] for h in a], label="Adam (gradients)")
+        ax.plot([h[key] for h in a], best_so_far([h["best_cost"] for h in a]), label="Adam (gradients)")
         if key == "rollouts":
-            ax.plot([h[key] * ratio for h in a], [h["best_cost"] for h in a], ":", color="C0",
+            ax.plot([h[key] * ratio for h in a], best_so_far([h["best_cost"] for h in a]), ":", color="C0",
                     label=f"Adam, in forward-rollout cost (×{ratio:.1f})")
-        ax.plot([h[key] for h in b], [h["best_cost"] for h in b], label=f"CMA-ES (λ = {c['popsize']})")
+        ax.plot([h[key] for h in b], best_so_far([h["best_cost"] for h in b]), label=f"CMA-ES (λ = {c['popsize']})")
         ax.set_xlabel(xlabel)
         ax.set_ylabel("best training objective so far")
         ax.set_yscale("log")
         if key == "rollouts":
             ax.set_xscale("log")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+    handles, labels = axes[1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
     s = res["settings"]
     fig.suptitle(f"{s['law']}: equal wall time {s['seconds']:.0f} s each; B = {s['batch']} scenarios × "
                  f"{s['horizon_s']:g} s; {res['parameters']} tuned parameters")
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

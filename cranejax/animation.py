@@ -2,7 +2,7 @@
 
 ``animate(traj, "run.gif")`` writes a GIF (matplotlib's Pillow writer, no
 extra dependency) or, for a path ending in ``.mp4``, an MP4 when ffmpeg is
-installed.  Left panel, vertical view (inertial X-Y plane): the jib at angle
+installed.  Left panel, top view (inertial X-Y plane, seen from above): the jib at angle
 θs, the trolley at x along it, the cargo's ground projection and its trail,
 and the target.  Right panel, side view in the jib's vertical plane (radial
 distance along the jib against height): trolley, cable and cargo; the
@@ -51,6 +51,8 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
       title: figure title.
       trail: seconds of cargo trail shown in the vertical view.
       dpi: resolution (80 gives a 800×400-pixel GIF).
+    The legend sits below the panels; a failed run shows "FAILED at t s"
+    from its failure on (the simulator froze it there).
     Returns ``path``.  Frames sample the recorded times (nearest sample).
     """
     from matplotlib import animation
@@ -83,19 +85,18 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
     top.set_xlim(-reach, reach)
     top.set_ylim(-reach, reach)
     top.set_aspect("equal")
-    top.set_title("from above (X-Y)")
+    top.set_title("top view (seen from above)")
     top.set_xlabel("X (m)")
     top.set_ylabel("Y (m)")
     top.grid(alpha=0.3)
-    top.plot([0], [0], "ks", ms=6)
+    top.plot([0], [0], "ks", ms=6, label="mast")
     tx = target[1] * math.cos(target[0])
     ty = target[1] * math.sin(target[0])
     top.plot([tx], [ty], "x", color="tab:green", ms=10, mew=2, label="target (trolley)")
-    jib_top, = top.plot([], [], "-", color="0.3", lw=3)
-    trolley_top, = top.plot([], [], "s", color="tab:orange", ms=8)
-    trail_top, = top.plot([], [], "-", color="tab:red", lw=1, alpha=0.6)
-    cargo_top, = top.plot([], [], "o", color="tab:red", ms=7)
-    top.legend(fontsize=8, loc="lower left")
+    jib_top, = top.plot([], [], "-", color="0.3", lw=3, label="jib")
+    trolley_top, = top.plot([], [], "s", color="tab:orange", ms=8, label="trolley")
+    trail_top, = top.plot([], [], "-", color="tab:red", lw=1, alpha=0.6, label=f"cargo trail ({trail:g} s)")
+    cargo_top, = top.plot([], [], "o", color="tab:red", ms=7, label="cargo")
 
     side.set_xlim(-0.1, max(jib_len, float(np.max(p[:, 0] ** 2 + p[:, 1] ** 2) ** 0.5)) + 0.1)
     side.set_ylim(-lmax - 0.15, 0.15)
@@ -113,7 +114,10 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
     text = side.text(0.02, 0.02, "", transform=side.transAxes, fontsize=8, family="monospace", va="bottom")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    fig.set_layout_engine("constrained")
+    fig.legend(*top.get_legend_handles_labels(), loc="outside lower center", ncol=6, fontsize=8, frameon=False)
+    fig.canvas.draw()  # lay out once (legend and title off the panels), then keep it for every frame
+    fig.set_layout_engine("none")
     n_trail = max(1, int(round(trail / max(t[1] - t[0], 1e-9)))) if len(t) > 1 else 1
 
     def draw(k):
@@ -129,7 +133,7 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
         trolley_side.set_data([x], [0])
         cable_side.set_data([x, r], [0, z])
         cargo_side.set_data([r], [z])
-        status = "  FAILED" if failed and t[k] >= fail_time else ""
+        status = f"  FAILED at {fail_time:.2f} s (frozen)" if failed and t[k] >= fail_time else ""
         text.set_text(f"t = {t[k]:5.2f} s{status}\nθs = {s * DEG_PER_RAD:6.1f}°  x = {x:.3f} m  l = {l:.3f} m\n"
                       f"θ1 = {t1 * DEG_PER_RAD:6.2f}°  θ2 = {t2 * DEG_PER_RAD:6.2f}°")
         return jib_top, trolley_top, trail_top, cargo_top, trolley_side, cable_side, cargo_side, text

@@ -87,6 +87,9 @@ def gradient_norms(cfg, gain_sets: dict, horizons, batch_size=16, seed=None, set
 
 
 REMEDIES = ("full_noclip", "full_clip", "trunc_clip", "curriculum")
+#: how the figure names each remedy
+REMEDY_LABELS = {"full_noclip": "full horizon,\nno clipping", "full_clip": "full horizon,\nclipped",
+                 "trunc_clip": "truncated horizon,\nclipped", "curriculum": "curriculum,\nclipped"}
 
 
 def remedy_config(cfg, name, iterations, batch_size, full, trunc):
@@ -153,7 +156,8 @@ def plot(study, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3 if study.get("remedies") else 1, figsize=(15 if study.get("remedies") else 5.5, 4.2))
+    fig, axes = plt.subplots(1, 3 if study.get("remedies") else 1, figsize=(15 if study.get("remedies") else 5.5, 5.2),
+                             layout="constrained")
     axes = np.atleast_1d(axes)
     ax = axes[0]
     labels = sorted({r["label"] for r in study["gradient_norms"]})
@@ -166,21 +170,21 @@ def plot(study, path):
     ax.set_ylabel("gradient norm (w.r.t. z)")
     ax.set_title("gradient norm vs horizon")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), frameon=False)
     if study.get("remedies"):
         ax = axes[1]
         for name, r in study["remedies"].items():
             c = np.asarray([np.nan if v is None else v for v in r["train_cost"]], dtype=float)
-            ax.semilogy(c, label=name)
+            ax.semilogy(c, label=REMEDY_LABELS.get(name, name).replace("\n", " "))
         ax.set_xlabel("iteration")
         ax.set_ylabel("training objective (its own horizon)")
         ax.set_title("training curves")
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.15), frameon=False, ncol=2)
         ax = axes[2]
         names = list(study["remedies"])
         vals = [study["remedies"][n]["heldout_objective"] for n in names]
-        ax.bar(names, vals, color="C0")
+        ax.bar([REMEDY_LABELS.get(n, n) for n in names], vals, color="C0")
         for i, n in enumerate(names):
             share = study["remedies"][n]["heldout_residual_share_below_0.5deg"]
             ax.text(i, vals[i], f"{vals[i]:.2f}\n{100 * share:.0f}% <0.5°", ha="center", va="bottom", fontsize=8)
@@ -188,7 +192,6 @@ def plot(study, path):
         ax.set_ylabel("held-out objective, 30 s (lower is better)")
         ax.set_title("after equal iterations")
         ax.tick_params(axis="x", labelsize=8)
-    fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 

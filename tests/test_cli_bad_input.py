@@ -200,6 +200,20 @@ CASES = [
     (S + ["--gains", "ctrl_bad.json"], "--gains"),  # a controller file with a bad parameter
     (S + ["--gains", "ctrl.json", "--estimator", "paper"], "--estimator"),  # a flag the file fixes
     (S + ["--gains", "ctrl.json", "--controller", "lqr"], "--controller"),
+    # --- simulate: replays
+    (["simulate", "--replay", "missing.json"], "--replay"),
+    (["simulate", "--replay", "dir"], "--replay"),
+    (["simulate", "--replay", "list.json"], "--replay"),
+    (["simulate", "--replay", "taken.json"], "--replay"),
+    (["simulate", "--replay", "bin.toml"], "--replay"),
+    (["simulate", "--replay", ""], "--replay"),
+    (["simulate", "--replay", "taken.json", "--mass", "2"], "--mass"),
+    # --- plot
+    (["plot", "dir"], "DIR"),
+    (["plot", "missing"], "DIR"),
+    (["plot", "file.txt"], "DIR"),
+    (["plot", "study_done"], "DIR"),
+    (["plot", "dir", "--out", "file.txt"], "--out"),
     # --- robustness: config
     (R, "--config"),
     (R + ["--config", ""], "--config"),

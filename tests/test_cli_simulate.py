@@ -54,8 +54,8 @@ def test_one_trajectory_schema_for_both_laws(both_run):
     m_hat, which holds the LQR's nominal mass; only the filter states are extra."""
     header_p, _ = _read(both_run / "trajectory.csv")
     header_l, data_l = _read(both_run / "trajectory_lqr.csv")
-    assert header_p == REQUIRED + FILTER
-    assert header_l == REQUIRED
+    assert header_p == REQUIRED + FILTER + ["failed"]
+    assert header_l == REQUIRED + ["failed"]
     assert np.all(data_l[:, REQUIRED.index("m_hat")] == 1.0)
 
 

@@ -408,13 +408,13 @@ def run(args) -> int:
     trajs, metrics, n_failed = {}, {}, 0
     for name, (ctrl, sc) in runs.items():
         t0 = _time.perf_counter()
-        print(f"{name}: compiling and simulating {time.duration:g} s ...", end="", flush=True, file=_stderr())
+        print(f"{name}: compiling, then simulating {time.duration:g} s ...", end="", flush=True)
         try:
             traj = cj.simulate(ctrl, sc, **sim_settings)
         except ValueError as exc:
-            print(file=_stderr())
+            print(flush=True)
             raise _usage(str(exc)) from None
-        print(f" done in {_time.perf_counter() - t0:.1f} s", flush=True, file=_stderr())
+        print(f" done in {_time.perf_counter() - t0:.1f} s", flush=True)
         trajs[name] = traj
         make_out_dir(args.out)  # once a run succeeded; an earlier run's outputs there are replaced, nothing else
         write_csv(os.path.join(args.out, trajectory_file(name, runs)), traj)
@@ -453,12 +453,6 @@ def run(args) -> int:
              metrics[names_first(runs)]["scenario"])
     print(f"wrote {args.out}")
     return CHECK_FAILED if args.check and n_failed else 0
-
-
-def _stderr():
-    import sys
-
-    return sys.stderr
 
 
 def trajectory_file(name, runs) -> str:

@@ -508,7 +508,7 @@ def redraw(out: str, into: str | None = None) -> list:
 
     missing = [n for n in ("config.toml", "plan.json", "scenarios.npz", "batches") if not os.path.exists(os.path.join(out, n))]
     if missing:
-        raise StudyError(f"{out}: not a robustness study folder (no {', '.join(missing)})")
+        raise StudyError(f"DIR {out}: not a robustness study folder (no {', '.join(missing)})")
     cfg = load_config(os.path.join(out, "config.toml"))
     sset = ScenarioSet.load(os.path.join(out, "scenarios.npz"))
     return _figures.write_all(cfg, sset, load_results(cfg, out, sset), envelope_times(cfg), into or out)

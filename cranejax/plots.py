@@ -20,9 +20,11 @@ Conventions, shared with the robustness and tuning figures:
   bare l that reads as I);
 - actuator limits (``u_max``) are drawn on the input panels when set.
 
-Speed (``benchmarks/figures.py``): each line is decimated to two points
-(min and max) per pixel column of its axes, the layout is fixed (no
-``tight_layout`` pass) and the PNG is written with light compression.
+Speed (``benchmarks/figures.py``): each line is decimated to at most four
+points (first, min, max, last) per pixel column of its axes, the layout is
+fixed (no ``tight_layout`` pass), the axes carry at most five major ticks
+(ticks are most of the drawing time) and the PNG is written with light
+compression.
 """
 
 from __future__ import annotations
@@ -124,6 +126,15 @@ def _columns(ax, fig) -> int:
     return max(50, int(ax.get_position().width * fig.get_figwidth() * SAVE["dpi"]))
 
 
+def _few_ticks(ax, n: int = 4) -> None:
+    """At most ``n`` + 1 major ticks per axis: ticks (their lines, grid lines
+    and labels) are most of the drawing time of a small-multiples figure."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis) + ((ax.zaxis,) if hasattr(ax, "zaxis") else ()):
+        axis.set_major_locator(MaxNLocator(n))
+
+
 def _legend_on_top(fig, handles, labels, top: float) -> None:
     """One figure legend between the title and the axes (never over data)."""
     if handles:
@@ -176,7 +187,7 @@ def plot_time_series(runs: dict, path, title: str | None = None) -> None:
             handles.setdefault("actuator limit $\\pm u_{max}$", h)
         ax.set_ylabel(label, fontsize=9)
         ax.grid(alpha=0.3)
-        ax.yaxis.get_major_locator().set_params(nbins=5)
+        _few_ticks(ax)
     for ax in axes[-1]:
         ax.set_xlabel("time $t$ (s)")
     _legend_on_top(fig, list(handles.values()), list(handles), 0.945)
@@ -223,6 +234,8 @@ def plot_cargo_path_3d(runs: dict, path, title: str | None = None) -> None:
             handles[_fail_label(name, r)] = Line2D([], [], color=style["color"], **FAIL_MARKER)
     handles["start"] = Line2D([], [], marker="o", ms=6, color="w", mec="k", ls="none")
     handles["end of the run"] = Line2D([], [], marker="s", ms=7, color="w", mec="k", ls="none")
+    _few_ticks(ax3)
+    _few_ticks(ax2, 6)
     ax3.set_xlabel("X (m)")
     ax3.set_ylabel("Y (m)")
     ax3.set_zlabel("Z (m)")

@@ -308,6 +308,7 @@ class Tuner:
 
             bar = tqdm(total=self.iterations, initial=st["iteration"], desc="tune", unit="it", file=sys.stderr,
                        dynamic_ncols=True)
+            bar.set_postfix_str("compiling (the first iteration compiles the rollout and its gradient)")
         try:
             while st["iteration"] < self.iterations:
                 row = self._iterate(st)

@@ -284,7 +284,7 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
 
     lock = threading.Lock()
     cache, errors = {}, []
-    state = {"started": 0, "slowest": 0.0}
+    state = {"started": 0, "slowest": 0.0, "compiled": set()}
 
     order = None if not isinstance(jobs, list) else \
         sorted(jobs, key=lambda j: (j["group"], j["program"])) if len(workers) > 1 else jobs
@@ -325,6 +325,11 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
                     stack.enter_context(ctx)
                 while (job := next_job(w)) is not None:
                     t0 = time.perf_counter()
+                    with lock:  # a program's first batch compiles it (seconds, with the bar still): say so
+                        prog = (job["program"], job["group"], job["size"], w)
+                        if prog not in state["compiled"]:
+                            state["compiled"].add(prog)
+                            bar.set_postfix_str(f"compiling {job['controller']} {job['key'].label()}")
                     res = _simulate_batch(cfg, sset, job, controller(job), env_t)
                     os.makedirs(os.path.dirname(os.path.join(out, job["file"])), exist_ok=True)
                     _save_npz(os.path.join(out, job["file"]), res)

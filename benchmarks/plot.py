@@ -16,7 +16,7 @@ def throughput(records: list, path) -> None:
     for r in records:
         if not r.get("skipped"):
             lines[(r["impl"], r["dtype"])].append(r)
-    fig, ax = plt.subplots(figsize=(8, 5.5))
+    fig, ax = plt.subplots(figsize=(8, 6.2), layout="constrained")
     for (impl, dtype), rs in sorted(lines.items()):
         rs.sort(key=lambda r: r["batch"])
         b = [r["batch"] for r in rs]
@@ -30,8 +30,7 @@ def throughput(records: list, path) -> None:
     ax.set_ylabel("throughput [scenario-steps / s]  (1 step = 1 ms RK4, closed loop)")
     ax.set_title("Crane closed-loop simulation throughput (median of repeats, bar to min)")
     ax.grid(True, which="both", alpha=0.3)
-    if lines:
-        ax.legend(fontsize=7, loc="best")
-    fig.tight_layout()
+    if lines:  # below the axes: never over the data
+        fig.legend(loc="outside lower center", ncol=3, fontsize=7, frameon=False)
     fig.savefig(path, dpi=120)
     plt.close(fig)

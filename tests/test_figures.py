@@ -236,6 +236,16 @@ def test_committed_docs_figure_generators(tmp_path, saved):
         assert y.size > 2 and np.all(np.diff(y) <= 0), label
 
 
+def test_benchmark_throughput_figure(tmp_path, saved):
+    from benchmarks.plot import throughput
+
+    recs = [{"impl": impl, "dtype": dt, "batch": b, "median_steps_per_s": f * b ** 0.9, "min_steps_per_s": 0.9 * f * b ** 0.9}
+            for impl, f in (("cranejax", 3e4), ("numpy", 1e3), ("mujoco", 2e4)) for dt in ("float32", "float64")
+            for b in (1, 16, 256, 4096)]
+    throughput(recs, tmp_path / "t.png")
+    _no_overlaps(saved)
+
+
 def test_animation_frames(tmp_path, saved):
     from cranejax.animation import animate
 

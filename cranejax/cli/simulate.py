@@ -321,7 +321,7 @@ def scenario_record(sc) -> dict:
     return {
         "m_c_kg": float(np.asarray(p.m_c)), "m_t_kg": float(np.asarray(p.m_t)), "J_kg_m2": float(np.asarray(p.J)),
         "g_m_s2": float(np.asarray(p.g)), "l_min_m": float(np.asarray(p.l_min)), "l_max_m": float(np.asarray(p.l_max)),
-        "friction": None if p.friction is None else jax_tree_lists(p.friction),
+        "friction": None if p.friction is None else _fields_as_lists(p.friction),
         "start": {"theta_s_deg": q0[0] * DEG_PER_RAD, "x_m": q0[1], "l_m": q0[2], "theta1_deg": q0[3] * DEG_PER_RAD,
                   "theta2_deg": q0[4] * DEG_PER_RAD},
         "target": {"theta_s_deg": tg[0] * DEG_PER_RAD, "x_m": tg[1], "l_m": tg[2]},
@@ -332,7 +332,7 @@ def scenario_record(sc) -> dict:
     }
 
 
-def jax_tree_lists(tree) -> dict:
+def _fields_as_lists(tree) -> dict:
     """A friction pytree as plain lists (its dataclass fields)."""
     import dataclasses
 

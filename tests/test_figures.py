@@ -226,14 +226,15 @@ def test_committed_docs_figure_generators(tmp_path, saved):
     from cranejax.common import jsonio
     from tuning.horizon_study import plot as horizon_plot
 
-    cma_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", "tuning_vs_cma_scheduled.json")), tmp_path / "cma.png")
+    for name in ("tuning_vs_cma_scheduled", "tuning_vs_cma"):  # the current and the first JSON layout
+        cma_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", f"{name}.json")), tmp_path / f"{name}.png")
     horizon_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", "horizon_study.json")), tmp_path / "h.png")
-    _no_overlaps(saved, at_least=2)
+    _no_overlaps(saved, at_least=3)
     _readable(saved)
-    cma = saved[0]
-    for label, _, y, _ in cma["lines"]:
-        y = y[np.isfinite(y)]
-        assert y.size > 2 and np.all(np.diff(y) <= 0), label
+    for cma in saved[:2]:
+        for label, _, y, _ in cma["lines"]:
+            y = y[np.isfinite(y)]
+            assert y.size > 2 and np.all(np.diff(y) <= 0), label
 
 
 def test_benchmark_throughput_figure(tmp_path, saved):

@@ -183,13 +183,13 @@ start_theta1_deg = {{ uniform = [-5, 5] }}
 """
 
 
-def _rollout_programs(tmp_path, extra=""):
+def _rollout_programs(tmp_path, devices, extra=""):
     """Rollout programs a small study (paper, damped, LQR) builds in a
     fresh process without the cache (``tests/compile_events.py``)."""
     cfg = tmp_path / "study.toml"
     cfg.write_text(STUDY.format(gains=os.path.join(ROOT, "docs", "damped_gains.json"), extra=extra))
     r = _python([os.path.join(ROOT, "tests", "compile_events.py"), str(tmp_path / "n.json"), "robustness",
-                 "--config", str(cfg), "--quiet", "--no-figures", "--devices", "1", "--out", str(tmp_path / "out")],
+                 "--config", str(cfg), "--quiet", "--no-figures", "--devices", str(devices), "--out", str(tmp_path / "out")],
                 env={"CRANEJAX_CACHE": "0"})
     assert r.returncode == 0, r.stderr
     names = json.loads((tmp_path / "n.json").read_text())["names"]
@@ -197,11 +197,12 @@ def _rollout_programs(tmp_path, extra=""):
 
 
 @pytest.mark.slow
-def test_controllers_of_one_structure_share_a_program(tmp_path):
+@pytest.mark.parametrize("devices", [1, 2])
+def test_controllers_of_one_structure_share_a_program(tmp_path, devices):
     """The paper's and the damped gains (one law, other numbers) run in one
     compiled rollout; the LQR in a second: 2 rollout programs for 3
-    controllers on one device.  (With several devices the runner runs
-    batches side by side, one device each, and a program is compiled once
-    per device that runs it.)"""
-    n, names = _rollout_programs(tmp_path)
+    controllers, on one device and on two (batches then run side by side,
+    one device each; a program is compiled per device that runs it, so a
+    worker does not take the last batch of another worker's program)."""
+    n, names = _rollout_programs(tmp_path, devices)
     assert n == 2, names

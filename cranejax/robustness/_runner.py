@@ -289,20 +289,40 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
     order = None if not isinstance(jobs, list) else \
         sorted(jobs, key=lambda j: (j["group"], j["program"])) if len(workers) > 1 else jobs
     taken = set()
+    compiled = [set() for _ in workers]  # the (group, program) pairs each worker has run
+
+    def pick(w):
+        """Index into ``order`` of worker ``w``'s next batch (None: none for it),
+        searching from ``w/len(workers)`` of the way down: first a program it
+        has compiled, then one no worker has, then one whose worker still has
+        at least two batches of it to start; never the last batch of another
+        worker's program (compiling it again costs more than running it)."""
+        start = len(order) * w // len(workers)
+        free = [i for i in list(range(start, len(order))) + list(range(start)) if i not in taken]
+        prog = [(order[i]["group"], order[i]["program"]) for i in free]
+        if len(workers) == 1:
+            return free[0] if free else None
+        left = {p: prog.count(p) for p in prog}
+        anyone = set().union(*compiled)
+        for rule in (lambda p: p in compiled[w], lambda p: p not in anyone, lambda p: left[p] >= 2):
+            i = next((i for i, p in zip(free, prog) if rule(p)), None)
+            if i is not None:
+                compiled[w].add((order[i]["group"], order[i]["program"]))
+                return i
+        return None
 
     def next_job(w):
         """The next batch for worker ``w``: from ``jobs`` (an iterator, e.g.
-        of claims, shared), or, from a list, the first not taken yet from
-        ``w/len(workers)`` of the way down it by program (each worker then
-        mostly compiles its own programs: the compile cache is per device)."""
+        of claims, shared), or, from a list, by ``pick`` (each worker then
+        compiles its own programs: the compile cache is per device, so
+        controllers of one structure share a program on one device)."""
         with lock:
             if errors or (stop_after is not None and state["started"] >= stop_after):
                 return None
             if order is None:
                 job = next(jobs, None)
             else:
-                start = len(order) * w // len(workers)
-                i = next((i for i in list(range(start, len(order))) + list(range(start)) if i not in taken), None)
+                i = pick(w)
                 job = None if i is None else order[i]
                 taken.add(i)
             state["started"] += job is not None

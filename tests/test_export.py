@@ -174,6 +174,10 @@ def test_export_cli_writes_four_files_and_refuses_bad_input(tmp_path, capsys):
     assert sorted(p.name for p in out.iterdir()) == ["trolley.c", "trolley.h", "trolley.md", "trolley.py"]
     sheet = (out / "trolley.md").read_text()
     assert "swing_feedback" in sheet and "0.005" in sheet and "k_swing" in sheet
+    assert "| m_c | [0.5, 3.0] |" in sheet and "| friction | False |" in sheet  # the file's tuned_for record
+    ff = cranejax.load_controller(f"{SWING}/paper_law.json").replace(friction_feedforward=cranejax.PAPER_FRICTION)
+    export(ff, tmp_path / "ff", name="ff")
+    assert "Build in double" in (tmp_path / "ff" / "ff.md").read_text()
     assert main(["export", "--gains", f"{SWING}/swing_feedback.json", "--out", str(out), "--name", "9bad"]) == 2
     assert main(["export", "--gains", f"{SWING}/swing_feedback.json", "--out", str(out), "--control-period", "-1"]) == 2
     assert main(["export", "--gains", str(tmp_path / "missing.json"), "--out", str(out)]) == 2

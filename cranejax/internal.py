@@ -10,7 +10,8 @@ Loop (``cranejax.sim.rollout``; shapes for one scenario, batch-minor inside
 the loop):
 
     SimState, STATE_AXES          the carry (q, dq, controller state, held u,
-                                  period index k, failure reason and time)
+                                  period index k, failure reason and time;
+                                  delay buffer and applied input when on)
     Loop, loop_axes               what every stage reads besides the state
     init_state, period, record    t = 0, one control period, one sample
     guard_gradients, apply_kick, control, plant_steps, continuous_step,

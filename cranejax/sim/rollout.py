@@ -8,6 +8,17 @@ integral) advance over the period with the sampled measurement held, exactly (``
 laws' filter is linear with the sample held, so a matrix exponential per axis
 gives its zero-order-hold discretisation at any Ts·|λ|).
 
+Delay and actuator dynamics (sampled mode only; off by default, and then
+the carry and every result are exactly those without them).  A measurement
+delay of d periods (``Scenario.delay``): the controller at instant k reads
+the sample of instant max(k − d, 0), from a buffer of the last D samples in
+the carry (D the batch's largest delay, ``Features.delay``;
+``delayed_measure``).  Actuator lag and rate limit (``Scenario.actuator_lag``,
+``rate_limit``): the command is held, the applied input follows
+u̇_a = clip((u_cmd − u_a)/τ, −r, r) from u_a(0) = the first command, solved
+exactly (``actuator_response``) at every RK4 stage of the plant
+(``lagged_plant_steps``); the carry holds u_a.
+
 Continuous mode.  The plant and the controller states form one ODE,
 integrated by RK4 at dt with the control recomputed at every stage; with
 friction by the IMEX step of ``friction.py``, and a step that takes an axis

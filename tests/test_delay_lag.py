@@ -174,3 +174,19 @@ def test_gradient_through_lag_is_finite_and_matches_differences():
     h = 1e-5
     fd = (float(final_x(jnp.asarray(0.03 + h, F64))) - float(final_x(jnp.asarray(0.03 - h, F64)))) / (2 * h)
     assert np.isfinite(g) and abs(g - fd) <= 1e-5 * max(1.0, abs(fd)), (g, fd)
+
+
+def test_gradient_finite_with_a_failed_lagged_scenario():
+    """A lagged, delayed scenario that fails beside one that does not: the batch gradient stays finite."""
+    ctrl = cj.AdaptiveController(gains=cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]}))
+    scs = cj.stack_scenarios([cj.scenario(delay=1, actuator_lag=(0.02, 0.02, 0.02)),
+                              cj.scenario(delay=1, actuator_lag=(0.0, 0.0, 0.0))])
+
+    def loss(c):
+        tr = cj.simulate(c, scs, duration=1.0, dtype=F64)
+        return jnp.sum(jnp.where(tr.failed[:, None], 0.0, tr.q[:, -1, 1]))
+
+    assert np.asarray(cj.simulate(ctrl, scs, duration=1.0, dtype=F64).failed).tolist() == [True, False]
+    g = jax.grad(loss)(ctrl)
+    leaves = [np.asarray(x) for x in jax.tree.leaves(g)]
+    assert all(np.isfinite(x).all() for x in leaves) and max(np.abs(x).max() for x in leaves) > 0

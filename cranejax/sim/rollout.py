@@ -351,10 +351,11 @@ def _applied(loop: Loop, cs, meas):
 
 def guard_gradients(loop: Loop, s: SimState):
     """(loop, s) unchanged; in the backward pass the cotangents of the
-    controller and of q, dq and the controller state are zeroed where not
-    finite, per scenario and per period."""
-    ctrl, (q, dq, cs) = _finite_grad((loop.controller, (s.q, s.dq, s.ctrl)))
-    return loop.replace(controller=ctrl), s.replace(q=q, dq=dq, ctrl=cs)
+    controller and of q, dq, the controller state (and the delay buffer and
+    applied input, when on) are zeroed where not finite, per scenario and
+    per period."""
+    ctrl, (q, dq, cs, buf, ua) = _finite_grad((loop.controller, (s.q, s.dq, s.ctrl, s.buf, s.ua)))
+    return loop.replace(controller=ctrl), s.replace(q=q, dq=dq, ctrl=cs, buf=buf, ua=ua)
 
 
 def apply_kick(loop: Loop, s: SimState) -> SimState:

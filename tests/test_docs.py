@@ -1,6 +1,8 @@
 """The repository's documents agree with it: citations of the model notes
-point at sections that exist and never outside the repository, the README's
-claims about configs, snippets and the notebooks' output folder hold."""
+point at sections that exist and never outside the repository, the docs'
+claims about configs, snippets and the notebooks' output folder hold, the
+README fits on a few screens, links into docs/ that exist, and repeats no
+paragraph of the docs."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import os
 import pathlib
 import re
 import subprocess
+import unicodedata
 
 import nbformat
 import pytest
@@ -17,6 +20,7 @@ import pytest
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 README = (ROOT / "README.md").read_text()
 MODEL = (ROOT / "docs" / "model.md").read_text()
+PAGES = {p: p.read_text() for p in sorted((ROOT / "docs").rglob("*.md"))}
 
 
 def tracked_text_files():
@@ -43,9 +47,9 @@ def test_every_config_named_in_code_and_docs_exists():
     assert named and not missing, missing
 
 
-def test_readme_counts_the_ready_made_studies():
-    m = re.search(r"(\w+) ready-made studies: (.*?)\. The notebook", README, re.S)
-    assert m, "the README's list of ready-made studies"
+def test_docs_count_the_ready_made_studies():
+    m = re.search(r"(\w+) ready-made studies: (.*?)\. The notebook", (ROOT / "docs" / "robustness.md").read_text(), re.S)
+    assert m, "the robustness page's list of ready-made studies"
     listed = set(re.findall(r"configs/(robustness_\w+\.toml)", m.group(2)))
     on_disk = {p.name for p in (ROOT / "configs").glob("robustness_*.toml")}
     assert listed == on_disk
@@ -57,9 +61,15 @@ def _python_blocks(text):
     return re.findall(r"```python\n(.*?)```", text, re.S)
 
 
-def test_readme_snippets_import_what_they_use():
-    """Each Python snippet of the README imports every top-level module name it uses."""
-    for block in _python_blocks(README):
+def test_snippets_import_what_they_use():
+    """Each Python snippet of the README, and each runnable one of the docs (a
+    page's runnable blocks together), imports every top-level module name it uses."""
+    snippets = _python_blocks(README)
+    for text in PAGES.values():
+        runnable = re.findall(r"<!-- runnable(?:: slow)? -->\n```python\n(.*?)```", text, re.S)
+        if runnable:
+            snippets.append("\n".join(runnable))
+    for block in snippets:
         tree = ast.parse(block)
         bound = {a.asname or a.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, (ast.Import, ast.ImportFrom))
                  for a in node.names}
@@ -71,14 +81,14 @@ def test_readme_snippets_import_what_they_use():
         used = {n.id for n in ast.walk(tree) if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Load)}
         unbound = used - bound - set(dir(builtins))
         assert not unbound, (unbound, block[:80])
-    assert any("from cranejax.animation import animate" in b and "import cranejax\n" in b for b in _python_blocks(README))
+    assert any("from cranejax.animation import animate" in b and "import cranejax\n" in b for b in snippets)
 
 
 @pytest.mark.parametrize("path", sorted((ROOT / "notebooks").glob("*.ipynb")), ids=lambda p: p.stem)
-def test_notebook_figures_go_where_the_readme_says(path, monkeypatch):
-    """Started from notebooks/ (as the README suggests) without CRANEJAX_NB_OUT,
+def test_notebook_figures_go_where_the_docs_say(path, monkeypatch):
+    """Started from notebooks/ (as the notebooks page suggests) without CRANEJAX_NB_OUT,
     a notebook writes under out/notebooks/NAME of the repository."""
-    assert "under `out/notebooks/NOTEBOOK/` of the repository" in README
+    assert "under `out/notebooks/NOTEBOOK/` of the repository" in (ROOT / "docs" / "notebooks.md").read_text()
     setup = next(c.source for c in nbformat.read(path, as_version=4).cells if c.cell_type == "code")
     lines = [ln for ln in setup.splitlines() if ln.startswith(("ROOT = ", "OUT = "))]
     assert [ln.split(" = ")[0] for ln in lines] == ["ROOT", "OUT"], "the setup cell defines ROOT, then OUT"
@@ -90,3 +100,64 @@ def test_notebook_figures_go_where_the_readme_says(path, monkeypatch):
     monkeypatch.setenv("CRANEJAX_NB_OUT", "/tmp/elsewhere")
     exec("\n".join(lines), ns)
     assert ns["OUT"] == pathlib.Path("/tmp/elsewhere") / path.stem
+
+
+def test_readme_fits_and_has_the_two_commands():
+    assert len(README.splitlines()) <= 200
+    commands = re.findall(r"```bash\n(python3 -m venv .venv && .*?)\n```", README)
+    assert len(commands) == 2, commands
+    assert "tuning.main_job" in commands[0] and "pytest" in commands[1]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert commands[1] in ci.splitlines(), "`.ci/run` runs exactly the README's test command"
+    assert "mkdocs build --strict" in ci
+
+
+def _slug(heading: str) -> str:
+    """The anchor mkdocs (Python-Markdown's toc) gives a heading."""
+    text = re.sub(r"`|\*\*|\[|\]\([^)]*\)", "", heading)
+    text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode()
+    text = re.sub(r"[^\w\s-]", "", text).strip().lower()
+    return re.sub(r"[-\s]+", "-", text)
+
+
+def _anchors(text: str) -> set:
+    heads = re.findall(r"^#{1,6} (.+?)\s*$", re.sub(r"```.*?```", "", text, flags=re.S), re.M)
+    return {_slug(h) for h in heads} | set(re.findall(r'<a id="([\w-]+)"></a>', text))
+
+
+def test_slug_matches_mkdocs():
+    assert _slug("The config: scenarios, laws and the Python pieces") == "the-config-scenarios-laws-and-the-python-pieces"
+    assert _slug("Swing-aware laws: linear evidence and held-out results") == "swing-aware-laws-linear-evidence-and-held-out-results"
+    assert _slug("6. Friction") == "6-friction"
+
+
+def test_readme_links_into_docs_resolve():
+    links = re.findall(r"\]\((docs/[^)#\s]*)(?:#([\w-]+))?\)", README)
+    assert len(links) >= 15
+    for path, anchor in links:
+        target = ROOT / path
+        assert target.exists(), path
+        if anchor:
+            assert anchor in _anchors(target.read_text()), f"{path}#{anchor}"
+
+
+def _paragraphs(text: str):
+    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    for para in re.split(r"\n\s*\n", text):
+        flat = " ".join(para.split())
+        if len(flat) >= 100 and not flat.startswith("|"):
+            yield flat
+
+
+def test_no_paragraph_in_both_the_readme_and_the_docs():
+    readme = set(_paragraphs(README))
+    for page, text in PAGES.items():
+        both = readme & set(_paragraphs(text))
+        assert not both, (page.name, sorted(both)[:1])
+
+
+def test_robustness_text_exists_once():
+    """The study vocabulary lives on the robustness page alone."""
+    marker = "Distributions: a plain value (fixed)"
+    holders = [p.name for p, t in PAGES.items() if marker in t] + (["README.md"] if marker in README else [])
+    assert holders == ["robustness.md"], holders

@@ -1,31 +1,63 @@
-"""The notebooks in notebooks/ are stored without outputs, open with a
-markdown cell saying what they show and how long they take, and run top to
-bottom (at a small size: CRANEJAX_NB_SMALL=1) without an error."""
+"""The notebooks in notebooks/ are stored with their outputs (every code cell
+run once, in order, without an error: ``python notebooks/store.py``), open with
+a markdown cell saying what they show and how long they take, and run top to
+bottom (at a small size: CRANEJAX_NB_SMALL=1) without an error.  The
+interactive one drives a jitted rollout from its sliders."""
 
 from __future__ import annotations
 
 import pathlib
+import sys
 
 import nbformat
 import pytest
 
-NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parent.parent / "notebooks").glob("*.ipynb"))
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
+INTERACTIVE = ROOT / "notebooks" / "d_interactive.ipynb"
 
 
-def test_there_are_three_notebooks():
-    assert [p.name[:2] for p in NOTEBOOKS] == ["a_", "b_", "c_"], [p.name for p in NOTEBOOKS]
+def test_there_are_four_notebooks():
+    assert [p.name[:2] for p in NOTEBOOKS] == ["a_", "b_", "c_", "d_"], [p.name for p in NOTEBOOKS]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_is_clean_and_introduced(path):
+def test_notebook_is_stored_executed_and_introduced(path):
     nb = nbformat.read(path, as_version=4)
     nbformat.validate(nb)
     first = nb.cells[0]
     assert first.cell_type == "markdown" and first.source.startswith("# ")
     assert "Runtime" in first.source or "runtime" in first.source
-    for cell in nb.cells:
-        if cell.cell_type == "code":
-            assert cell.outputs == [] and cell.execution_count is None, "store notebooks without outputs"
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert [c.execution_count for c in code] == list(range(1, len(code) + 1)), "store it executed, top to bottom"
+    assert not [o for c in code for o in c.outputs if o.output_type == "error"], "a cell failed when it was stored"
+    assert sum(len(c.outputs) for c in code) >= len(code) // 2, "outputs stored"
+    assert any("image/png" in o.get("data", {}) for c in code for o in c.outputs), "a figure is stored"
+
+
+def test_interactive_notebook_has_the_sliders():
+    src = "\n".join(c.source for c in nbformat.read(INTERACTIVE, as_version=4).cells if c.cell_type == "code")
+    for name in ("kp_theta_s", "kp_x", "kp_l", "phi_theta_s", "phi_x", "phi_l", "m_c", "k_swing"):
+        assert f'{name}=slider("{name}"' in src, name
+    assert "@jax.jit" in src and "W.FloatSlider" in src and "observe(on_change" in src
+
+
+@pytest.mark.slow
+def test_interactive_callback_redraws_without_a_browser():
+    """The sliders' callback (the notebook's cells tagged "app") re-simulates
+    and re-draws: new lines, a new PNG, a failure caught in the title."""
+    sys.path.insert(0, str(ROOT))
+    from benchmarks.interactive_redraw import app_namespace
+
+    ns = app_namespace(INTERACTIVE)
+    before, png = ns["l2"].get_ydata().copy(), ns["last_png"]
+    assert ns["redraw"](k_swing=60.0) > 0
+    after = ns["l2"].get_ydata()
+    assert ns["last_png"] != png and ns["last_png"].startswith(b"\x89PNG")
+    late = slice(len(after) * 3 // 4, None)
+    assert abs(after[late]).max() < 0.5 < abs(before[late]).max(), "the swing term damps the swing in the plot"
+    ns["redraw"](phi_theta_s=0.1, phi_x=0.1, phi_l=0.1, kp_l=1500.0, k_swing=0.0)  # the paper's light damping
+    assert "kg" in ns["status"].get_text()
 
 
 @pytest.mark.slow

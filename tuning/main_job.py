@@ -1,50 +1,76 @@
-"""The main job: the paper's Experiment 1 and a short tuning run.
+"""The main job: the paper's law and a swing-aware law tuned side by side
+on one task, then compared with the paper's gains and the LQR on held-out moves.
 
-    python -m tuning.main_job --out out/main [--law swing_feedback]
+    python -m tuning.main_job --out out/main
 
-1. ``cranejax simulate --experiment 1 --controller both`` with the paper's
-   gains (frictionless plant, 5 ms zero-order hold) → ``OUT/exp1_paper/``;
-2. a short ``cranejax tune`` run of the law ``--law`` (default the paper's,
-   "proposed"; any tunable ``cranejax.LAWS`` name; Exp. 1 task, true mass
-   0.5–3 kg, initial swings up to 15°; small batch and horizon so it takes
-   minutes) → ``OUT/tune/`` (its config is written to ``OUT/tune_config.toml``);
-3. Exp. 1 again with the tuned controller file (plain ``cranejax simulate
-   --gains``: the file fixes the law and its options) → ``OUT/exp1_tuned/``;
-4. ``OUT/summary.md`` and ``OUT/summary.json`` comparing the runs.
+1. two short ``cranejax tune`` runs on the same task and training batch
+   (moves near Exp. 1, true mass 0.5–3 kg, initial swings up to 15°, Table II
+   quantisation, integral mass estimator): the paper's law ("proposed") →
+   ``OUT/tune_proposed/`` and the swing-feedback law, which adds the measured
+   swing angles (τs += k_swing[0]·θ2, Fx += k_swing[1]·θ1) →
+   ``OUT/tune_swing_feedback/`` (configs in ``OUT/tune_*.toml``);
+2. ``python -m tuning.evaluate`` on held-out moves never used in tuning: the
+   paper's gains, the LQR and both tuned controllers → ``OUT/heldout/``
+   (``results.md``, ``swing_envelope.png``: the swing of every move over time,
+   one panel per controller);
+3. ``OUT/summary.md`` and ``OUT/summary.json``.
 
-Everything goes through the ``cranejax`` command line.  Running it again on
-the same ``--out`` resumes the tuning run instead of starting over.
+Everything goes through the command lines.  Running it again on the same
+``--out`` resumes the tuning runs instead of starting over.
 """
 
 from __future__ import annotations
 
-import math
 import argparse
 import os
 import sys
 
 from cranejax.common import jsonio
 
+#: The task and settings shared by both tuning runs: a short version of
+#: configs/tune_exp1_swing.toml (same distribution and start gains, 8 moves,
+#: 6 s horizon, 20 iterations), so that the two laws differ only in the law.
 QUICK_TUNE = """\
-# Written by python -m tuning.main_job: a short version of configs/tune_exp1.toml.
-# Start gains: the default "sane" point (tuning.config.SANE_GAINS); the law's other parameters start at 0.
+# Written by python -m tuning.main_job: a short version of configs/tune_exp1_swing.toml.
 [run]
 seed = 0
-iterations = 25
+iterations = {iterations}
 progress = true
 
 [scenarios]
 batch_size = 8
-m_c = { uniform = [0.5, 3.0] }
-start_theta1_deg = { uniform = [-15.0, 15.0] }
-start_theta2_deg = { uniform = [-15.0, 15.0] }
+m_c = {{ uniform = [0.5, 3.0] }}
+start_theta1_deg = {{ uniform = [-15.0, 15.0] }}
+start_theta2_deg = {{ uniform = [-15.0, 15.0] }}
+start_l = {{ uniform = [0.3, 0.4] }}
+target_theta_s_deg = {{ uniform = [30.0, 60.0] }}
+target_x = {{ uniform = [0.4, 0.6] }}
+target_l = {{ uniform = [0.45, 0.55] }}
+quantization = 1.0
 
 [simulation]
 duration = 6.0
 record_every = 0.05
 
+[controller]
+law = "{law}"
+estimator = "integral"
+filter_init = "plant"
+mcp0 = 1.75
+
+[controller.gains]
+kp = [35.0, 86.0, 400.0]
+kv1 = [200.0, 300.0, 1000.0]
+kv2 = [5.0, 5.0, 5.0]
+phi = [25.0, 40.0, 30.0]
+mv = [0.1, 0.1, 0.1]
+km1 = 1.12
+km2 = 20.0
+{params}
 [gains]
-frozen = ["kl"]
+frozen = ["kl", "km1"]
+transform = "exp"
+floor = 1e-4
 
 [gains.upper]
 kp = [2000.0, 2000.0, 5000.0]
@@ -52,13 +78,29 @@ kv1 = [5000.0, 5000.0, 20000.0]
 
 [cost]
 settle_time = 4.0
+u_limit = [60.0, 60.0, 80.0]
+
+[cost.weights]
+swing_residual = 10000.0
+final_error = 100.0
+mass_error = 1.0
+
+[optimizer]
+learning_rate = 0.05
+clip_norm = 1.0
 
 [evaluation]
-n = 16
+n = 0
 seed = 1000003
 duration = 20.0
 settle_time = 10.0
 """
+
+#: (law, label in the tables, start of its extra parameters)
+LAWS = (
+    ("proposed", "paper's law, tuned", ""),
+    ("swing_feedback", "swing feedback, tuned", "\n[controller.params]\nk_swing = [50.0, 50.0]\n"),
+)
 
 
 def _cli(args) -> None:
@@ -70,65 +112,69 @@ def _cli(args) -> None:
         raise SystemExit(f"cranejax {args[0]} exited with {rc}")
 
 
-def _load(path):
-    return jsonio.load(path)
+def _pct(r):
+    return f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.0f} %"
 
 
-def _row(label, m):
-    fe = m["final_error"]
-    status = f"fails at {m['flags']['fail_time_s']:.2f} s" if m["flags"]["failed"] else "ok"
-    f = lambda v: "—" if v is None else "∞" if math.isinf(v) else f"{v:.3g}"  # —: not available (failed run)
-    return (f"| {label} | {status} | {f(fe['theta_s_deg'])} | {f(fe['x_m'])} | {f(fe['l_m'])} | "
-            f"{f(m['peak_swing_deg'])} | {f(m['residual_swing_after_5s_deg'])} | {f(m['final_m_hat_kg'])} |")
+def summary_lines(heldout: dict, n: int, duration: float, tuning: dict) -> list[str]:
+    """The summary's markdown: the held-out table, the best controller, the files."""
+    res = heldout["results"]
+    runs = "; ".join(f"{label}: best training cost {r['best_cost']:.4g} after {r['iterations_done']} iterations"
+                     for label, r in tuning.items())
+    lines = ["# cranejax main job", "",
+             (f"Two laws tuned by gradients through batched rollouts on the same 8 training moves ({runs}), "
+             "then judged beside the paper's gains and the LQR baseline."), "",
+             f"## Held-out moves ({n} moves never used in tuning, {duration:g} s each)", "",
+             ("Moves near Exp. 1 (θs 30–60°, x 0.4–0.6 m, l 0.3–0.4 → 0.45–0.55 m), true mass 0.5–3 kg, "
+             "initial swings up to ±15°, sensors quantised at the paper's resolutions."), "",
+             "| controller | failed | moves whose swing is below 0.5° after 10 s |", "|---|---|---|"]
+    for label, r in res.items():
+        lines.append(f"| {label} | {r['failed']} of {r['n']} | {_pct(r)} |")
+    best = max(res, key=lambda k: res[k]["residual_swing_10s_deg"]["share_below_0.5deg"])
+    lines += ["", (f"Best here: **{best}**. The paper's law never reads the swing angles, so no gains can damp "
+              "the swing of every mass quickly; the swing-aware law reads them (still no velocity)."), "",
+              ("Figure: `heldout/swing_envelope.png` (swing of every held-out move over time, one panel per "
+              "controller); full table `heldout/results.md`; tuned controllers `tune_*/best_gains.json` "
+              "(replay: `cranejax simulate --gains FILE`).")]
+    return lines
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tuning.main_job", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="out/main", help="output folder (default out/main)")
-    ap.add_argument("--law", default="proposed", help="the law to tune (default proposed: the paper's; or "
-                    "swing_feedback, enhanced_coupling, scheduled)")
+    ap.add_argument("--iterations", type=int, default=20, help="Adam iterations per law (default 20)")
+    ap.add_argument("--n", type=int, default=32, help="held-out moves (default 32)")
+    ap.add_argument("--duration", type=float, default=20.0, help="held-out horizon, s (default 20)")
     args = ap.parse_args(argv)
     out = args.out
     os.makedirs(out, exist_ok=True)
 
-    _cli(["simulate", "--experiment", "1", "--controller", "both", "--out", os.path.join(out, "exp1_paper")])
+    evaluate, tuning = [], {}
+    for law, label, params in LAWS:
+        cfg_path = os.path.join(out, f"tune_{law}.toml")
+        with open(cfg_path, "w") as fh:
+            fh.write(QUICK_TUNE.format(iterations=args.iterations, law=law, params=params))
+        tune_dir = os.path.join(out, f"tune_{law}")
+        resume = ["--resume"] if os.path.exists(os.path.join(tune_dir, "checkpoint.npz")) else []
+        _cli(["tune", "--config", cfg_path, "--out", tune_dir] + resume)
+        evaluate += ["--controller", f"{label}={os.path.join(tune_dir, 'best_gains.json')}"]
+        tuning[label] = jsonio.load(os.path.join(tune_dir, "result.json"))
 
-    cfg_path = os.path.join(out, "tune_config.toml")
-    with open(cfg_path, "w") as fh:
-        fh.write(QUICK_TUNE + f'\n[controller]\nlaw = "{args.law}"\n')
-    tune_dir = os.path.join(out, "tune")
-    resume = ["--resume"] if os.path.exists(os.path.join(tune_dir, "checkpoint.npz")) else []
-    _cli(["tune", "--config", cfg_path, "--out", tune_dir] + resume)
-    gains = os.path.join(tune_dir, "best_gains.json")
+    from tuning.evaluate import main as evaluate_main
 
-    _cli(["simulate", "--experiment", "1", "--gains", gains, "--out", os.path.join(out, "exp1_tuned")])
+    heldout_dir = os.path.join(out, "heldout")
+    eval_args = ["--config", cfg_path, "--n", str(args.n), "--duration", str(args.duration),
+                 "--out", heldout_dir] + evaluate
+    print("$ python -m tuning.evaluate " + " ".join(eval_args), flush=True)
+    if evaluate_main(eval_args) != 0:
+        raise SystemExit("tuning.evaluate failed")
 
-    paper = _load(os.path.join(out, "exp1_paper", "metrics.json"))
-    tuned = _load(os.path.join(out, "exp1_tuned", "metrics.json"))
-    result = _load(os.path.join(tune_dir, "result.json"))
-    lines = [
-        "# cranejax main job", "",
-        "Exp. 1 (θs 0→45°, x 0→0.5 m, l 0.3→0.5 m, m_c = 1 kg), frictionless plant, 5 ms zero-order hold, 30 s.", "",
-        "| run | outcome | final e_θs (°) | final e_x (m) | final e_l (m) | peak swing (°) | swing after 5 s (°) | final m̂c (kg) |",
-        "|---|---|---|---|---|---|---|---|",
-        _row("proposed law, paper gains", paper["proposed"]),
-        _row("LQR (nominal 1 kg)", paper["lqr"]),
-        _row(f"{args.law} law, tuned", tuned),
-        "",
-        f"Tuning: {result.get('iterations_done', '?')} iterations, best training cost "
-        f"{result.get('best_cost')} at iteration {result.get('best_iteration')}; best controller in `tune/best_gains.json`.",
-    ]
-    if "evaluation" in result:
-        lines += ["", "Held-out scenarios (not used in tuning):", "",
-                  "| gains | objective | failed | residual swing < 0.5° after 10 s |", "|---|---|---|---|"]
-        for label, r in result["evaluation"].items():
-            lines.append(f"| {label} | {r['objective']:.4g} | {r['failed']} | {100 * r['share_residual_below_0.5deg']:.0f} % |")
-    lines += ["", "Figures: `exp1_paper/time_series.png`, `exp1_paper/cargo_path_3d.png`, `exp1_tuned/time_series.png`."]
-    text = "\n".join(lines) + "\n"
+    heldout = jsonio.load(os.path.join(heldout_dir, "results.json"))
+    text = "\n".join(summary_lines(heldout, args.n, args.duration, tuning)) + "\n"
     with open(os.path.join(out, "summary.md"), "w") as fh:
         fh.write(text)
-    jsonio.write(os.path.join(out, "summary.json"), {"exp1_paper": paper, "exp1_tuned": tuned, "tuning": result})
+    jsonio.write(os.path.join(out, "summary.json"), {"tuning": tuning, "heldout": heldout})
     print(text)
     return 0
 

@@ -50,7 +50,7 @@ def api_names(module: str) -> list[str]:
 
 def documented(markdown: str) -> set[str]:
     """Dotted names of the ``::: NAME`` entries of a page."""
-    return set(re.findall(r"^::: ([\w.]+)\s*$", markdown, re.M))
+    return set(re.findall(r"^::: ([\w.]+)\s*$", markdown, re.MULTILINE))
 
 
 def api_page_markdown(markdown: str) -> str:

@@ -1,0 +1,46 @@
+"""Execute notebooks and store them with their outputs.
+
+    python notebooks/store.py [NAME.ipynb ...]     # default: every notebook here
+
+Runs each top to bottom in a fresh kernel at the small size the tests use
+(``CRANEJAX_NB_SMALL=1``), figures written under a temporary folder, and
+saves it in place with its outputs, so that a repository viewer shows them.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import sys
+import tempfile
+import time
+
+import nbformat
+from nbclient import NotebookClient
+
+HERE = pathlib.Path(__file__).resolve().parent
+
+
+def store(path: pathlib.Path) -> float:
+    """Execute ``path`` and save it with outputs; returns the seconds taken."""
+    nb = nbformat.read(path, as_version=4)
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ.update(CRANEJAX_NB_SMALL="1", CRANEJAX_NB_OUT=tmp)
+        NotebookClient(nb, timeout=1800, kernel_name="python3", store_widget_state=False,
+                       resources={"metadata": {"path": str(HERE)}}).execute()
+    for cell in nb.cells:
+        cell.metadata.pop("execution", None)
+    nbformat.write(nb, path)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    names = (argv if argv is not None else sys.argv[1:]) or sorted(p.name for p in HERE.glob("*.ipynb"))
+    for name in names:
+        print(f"{name}: {store(HERE / pathlib.Path(name).name):.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

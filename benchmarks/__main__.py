@@ -19,7 +19,7 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", nargs="+", type=int, help="override the batch sizes")
     ap.add_argument("--no-mujoco-check", action="store_true", help="skip the model check")
     ap.add_argument("--devices", type=int, metavar="N", help="JAX CPU devices (default: one per usable core, "
-                    "or what XLA_FLAGS sets; see README, Running bigger)")
+                    "or what XLA_FLAGS sets; see docs/running-bigger.md)")
     a = ap.parse_args(argv)
     if a.devices is not None and a.devices < 1:
         ap.error(f"--devices must be >= 1, got {a.devices}")

@@ -2,7 +2,7 @@
 tower crane under the adaptive output-feedback controller of Wu, Sun, Chen and
 Fang, with the LQR baseline and the paper's experiments.
 
-Public API (see README.md)::
+Public API (see docs/api/cranejax.md)::
 
     CraneParams, Friction, PAPER_FRICTION          plant parameters
     mass_matrix, bias_forces, forward_dynamics     closed-form equations of motion

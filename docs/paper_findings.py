@@ -1,4 +1,4 @@
-"""Regenerate the figures and the table of README §"What the simulator shows".
+"""Regenerate the figures and the table of docs/paper-findings.md and docs/findings/.
 
     python docs/paper_findings.py [--out docs/findings]
 
@@ -31,7 +31,7 @@ def variants():
                 yield f"exp{exp}_{mode}_{fric}", args
     yield "exp1_sampled_fric_ff", ["--experiment", "1", "--friction", "--friction-feedforward"]
     here = os.path.dirname(os.path.abspath(__file__))
-    # hand-damped gains (φ and k_v1 raised; see README) on the frictionless plant, 60 s
+    # hand-damped gains (φ and k_v1 raised; see docs/paper-findings.md) on the frictionless plant, 60 s
     yield "exp1_sampled_nofric_damped", ["--experiment", "1", "--duration", "60",
                                          "--gains", os.path.join(here, "damped_gains.json")]
     yield "exp2_sampled_nofric_damped_integral", ["--experiment", "2", "--duration", "60", "--estimator", "integral",

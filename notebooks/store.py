@@ -19,6 +19,29 @@ import nbformat
 from nbclient import NotebookClient
 
 HERE = pathlib.Path(__file__).resolve().parent
+MAX_WIDTH = 1000  # px: stored figures are scaled down to this width, so the notebooks stay small
+
+
+def shrink_figures(nb) -> None:
+    """Scale every stored PNG wider than ``MAX_WIDTH`` down to it (the files the
+    notebook wrote keep their full resolution)."""
+    import base64
+    import io
+
+    from PIL import Image
+
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            data = out.get("data", {})
+            if "image/png" not in data:
+                continue
+            img = Image.open(io.BytesIO(base64.b64decode(data["image/png"])))
+            if img.width <= MAX_WIDTH:
+                continue
+            img = img.convert("RGB").resize((MAX_WIDTH, round(img.height * MAX_WIDTH / img.width)), Image.LANCZOS)
+            buf = io.BytesIO()
+            img.quantize(colors=128).save(buf, format="PNG", optimize=True)
+            data["image/png"] = base64.b64encode(buf.getvalue()).decode()
 
 
 def store(path: pathlib.Path) -> float:
@@ -31,6 +54,7 @@ def store(path: pathlib.Path) -> float:
                        resources={"metadata": {"path": str(HERE)}}).execute()
     for cell in nb.cells:
         cell.metadata.pop("execution", None)
+    shrink_figures(nb)
     nbformat.write(nb, path)
     return time.perf_counter() - t0
 

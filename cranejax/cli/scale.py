@@ -8,7 +8,7 @@ from __future__ import annotations
 
 def add_args(parser, processes: bool = True) -> None:
     """Add the scale-out flags to a subcommand's parser."""
-    g = parser.add_argument_group("running bigger (README: Running bigger)")
+    g = parser.add_argument_group("running bigger (docs/running-bigger.md)")
     g.add_argument("--devices", type=int, metavar="N",
                    help="JAX CPU devices of this process (default: its share of the usable cores, or what "
                         "XLA_FLAGS=--xla_force_host_platform_device_count sets)")

@@ -62,7 +62,7 @@ def use_all_cores(n: int | None = None, *, processes_here: int = 1) -> int:
     Must run before JAX starts its backend.  Afterwards it changes nothing:
     it warns (``RuntimeWarning``) when the devices in force differ from the
     request, and returns their count.  Results equal one device's to float32
-    rounding (README, "Running bigger")."""
+    rounding (docs/running-bigger.md)."""
     import jax
 
     if n is not None and (not isinstance(n, int) or n < 1):

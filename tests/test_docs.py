@@ -48,7 +48,7 @@ def test_every_config_named_in_code_and_docs_exists():
 
 
 def test_docs_count_the_ready_made_studies():
-    m = re.search(r"(\w+) ready-made studies: (.*?)\. The notebook", (ROOT / "docs" / "robustness.md").read_text(), re.S)
+    m = re.search(r"(\w+) ready-made studies: (.*?)\. The notebook", (ROOT / "docs" / "robustness.md").read_text(), re.DOTALL)
     assert m, "the robustness page's list of ready-made studies"
     listed = set(re.findall(r"configs/(robustness_\w+\.toml)", m.group(2)))
     on_disk = {p.name for p in (ROOT / "configs").glob("robustness_*.toml")}
@@ -58,7 +58,7 @@ def test_docs_count_the_ready_made_studies():
 
 
 def _python_blocks(text):
-    return re.findall(r"```python\n(.*?)```", text, re.S)
+    return re.findall(r"```python\n(.*?)```", text, re.DOTALL)
 
 
 def test_snippets_import_what_they_use():
@@ -66,7 +66,7 @@ def test_snippets_import_what_they_use():
     page's runnable blocks together), imports every top-level module name it uses."""
     snippets = _python_blocks(README)
     for text in PAGES.values():
-        runnable = re.findall(r"<!-- runnable(?:: slow)? -->\n```python\n(.*?)```", text, re.S)
+        runnable = re.findall(r"<!-- runnable(?:: slow)? -->\n```python\n(.*?)```", text, re.DOTALL)
         if runnable:
             snippets.append("\n".join(runnable))
     for block in snippets:
@@ -121,7 +121,7 @@ def _slug(heading: str) -> str:
 
 
 def _anchors(text: str) -> set:
-    heads = re.findall(r"^#{1,6} (.+?)\s*$", re.sub(r"```.*?```", "", text, flags=re.S), re.M)
+    heads = re.findall(r"^#{1,6} (.+?)\s*$", re.sub(r"```.*?```", "", text, flags=re.DOTALL), re.MULTILINE)
     return {_slug(h) for h in heads} | set(re.findall(r'<a id="([\w-]+)"></a>', text))
 
 
@@ -142,7 +142,7 @@ def test_readme_links_into_docs_resolve():
 
 
 def _paragraphs(text: str):
-    text = re.sub(r"```.*?```", "", text, flags=re.S)
+    text = re.sub(r"```.*?```", "", text, flags=re.DOTALL)
     for para in re.split(r"\n\s*\n", text):
         flat = " ".join(para.split())
         if len(flat) >= 100 and not flat.startswith("|"):

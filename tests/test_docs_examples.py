@@ -16,7 +16,7 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 PAGES = sorted((ROOT / "docs").rglob("*.md"))
-BLOCK = re.compile(r"<!-- runnable(?:: ([^>]*?))? -->\n```(\w+)\n(.*?)```", re.S)
+BLOCK = re.compile(r"<!-- runnable(?:: ([^>]*?))? -->\n```(\w+)\n(.*?)```", re.DOTALL)
 
 
 def runnable(text: str):
@@ -56,7 +56,7 @@ def test_slow_page_examples_run(page, monkeypatch, tmp_path):
 
 @pytest.mark.slow
 def test_readme_examples_run(monkeypatch, tmp_path):
-    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.S)
+    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), re.DOTALL)
     assert len(blocks) >= 2
     for i, block in enumerate(blocks):  # each README block stands alone
         ns = _run([block], f"README.md block {i + 1}", monkeypatch, tmp_path)

@@ -80,7 +80,7 @@ def test_cli_reference_lists_every_flag():
 
 
 def test_nav_points_at_pages_that_exist():
-    nav = re.findall(r"^\s*- [^:\n]+: (\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.M)
+    nav = re.findall(r"^\s*- [^:\n]+: (\S+\.md)\s*$", (ROOT / "mkdocs.yml").read_text(), re.MULTILINE)
     assert len(nav) >= 15
     missing = [p for p in nav if not (ROOT / "docs" / p).exists()]
     assert not missing, missing

@@ -44,6 +44,15 @@ def shrink_figures(nb) -> None:
             data["image/png"] = base64.b64encode(buf.getvalue()).decode()
 
 
+def neutral_paths(nb, tmp: str) -> None:
+    """Write this machine's paths in the stored text outputs as the reader's:
+    the temporary output folder as ``$CRANEJAX_NB_OUT``, the repository as ``.``."""
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            if out.get("output_type") == "stream":
+                out["text"] = out["text"].replace(tmp, "$CRANEJAX_NB_OUT").replace(str(HERE.parent) + "/", "")
+
+
 def store(path: pathlib.Path) -> float:
     """Execute ``path`` and save it with outputs; returns the seconds taken."""
     nb = nbformat.read(path, as_version=4)
@@ -52,6 +61,7 @@ def store(path: pathlib.Path) -> float:
         os.environ.update(CRANEJAX_NB_SMALL="1", CRANEJAX_NB_OUT=tmp)
         NotebookClient(nb, timeout=1800, kernel_name="python3", store_widget_state=False,
                        resources={"metadata": {"path": str(HERE)}}).execute()
+        neutral_paths(nb, tmp)
     for cell in nb.cells:
         cell.metadata.pop("execution", None)
     shrink_figures(nb)

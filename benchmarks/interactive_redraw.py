@@ -7,7 +7,8 @@ jitted rollout, the figure and its callback ``redraw``), then calls
 ``redraw`` with ``--moves`` random slider settings after the first compile
 and writes ``DIR/interactive_redraw.json``: every move's seconds (rollout of
 10 s of Exp. 1 + re-drawing the figure to PNG), their median and maximum, and
-the first call's (compile) time; also the CPU seconds of each move
+the first call's (compile) time; the rollout alone, timed again after
+each move with the same values; also the CPU seconds of each move
 (all threads of the process), which a loaded machine disturbs less.  The target is ≤ 0.3 s per move.
 """
 
@@ -62,20 +63,24 @@ def main(argv=None) -> int:
     ns = app_namespace()
     setup_s = time.perf_counter() - t0
     values: dict = {}
-    times, cpu = [], []
+    times, cpu, rollout = [], [], []
     for mv in moves(a.moves):
         values.update(mv)
         c0 = time.process_time()
         times.append(ns["redraw"](**values))
         cpu.append(time.process_time() - c0)
+        t0 = time.perf_counter()
+        ns["simulate_values"]({**ns["START"], **values})  # the rollout alone, same values
+        rollout.append(time.perf_counter() - t0)
     res = {"benchmark": "interactive_redraw", "notebook": str(NOTEBOOK.name), "setup_and_compile_s": setup_s,
            "moves": a.moves, "redraw_s": times, "median_s": float(np.median(times)), "max_s": float(np.max(times)),
            "redraw_cpu_s": cpu, "median_cpu_s": float(np.median(cpu)),
+           "rollout_s": rollout, "median_rollout_s": float(np.median(rollout)),
            "target_s": 0.3, "load_average": os.getloadavg(), "cpus": os.cpu_count()}
     os.makedirs(a.out, exist_ok=True)
     with open(os.path.join(a.out, "interactive_redraw.json"), "w") as fh:
         json.dump(res, fh, indent=1)
-    print(f"median {res['median_s']:.3f} s (CPU {res['median_cpu_s']:.3f} s), max {res['max_s']:.3f} s over {a.moves} moves "
+    print(f"median {res['median_s']:.3f} s (CPU {res['median_cpu_s']:.3f} s, rollout alone {res['median_rollout_s']:.3f} s), max {res['max_s']:.3f} s over {a.moves} moves "
           f"(setup + compile {setup_s:.1f} s, load {res['load_average'][0]:.1f})")
     return 0
 

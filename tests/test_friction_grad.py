@@ -13,6 +13,8 @@ simulator itself, forward (``jax.jacfwd``) and reverse."""
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -189,18 +191,23 @@ W0 = {"q0": jnp.asarray([0.1, 0.3, 0.4, 0.05, -0.03], F64), "dq0": jnp.asarray([
       "theta": X0["theta"]}
 
 
-@pytest.fixture(scope="module")
-def window_fns():
-    return jax.jit(_window), jax.jit(jax.jacfwd(_window)), jax.jit(lambda x, u: jax.vjp(_window, x)[1](u)[0])
+def _window_fns(iterations):
+    """(replay, its jacfwd, its VJP), traced with ``iterations`` sweeps per
+    friction stage (the simulator's ``solve_friction`` patched for the trace)."""
+    window = lambda x: _window(x)  # a new function: no trace shared with another sweep count
+    fns = jax.jit(window), jax.jit(jax.jacfwd(window)), jax.jit(lambda x, u: jax.vjp(window, x)[1](u)[0])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(fr_mod, "solve_friction", partial(fr_mod.solve_friction, iterations=iterations))
+        fns[0](W0), fns[1](W0), fns[2](W0, jnp.zeros((WINDOW, 10), F64))  # trace now, under the patch
+    return fns
 
 
-def test_window_jacfwd_and_vjp_match_central_differences(window_fns):
-    """``jax.jacfwd`` of the replay w.r.t. the 9 friction parameters, the
-    start positions and velocities equals central differences of the
-    simulator (3 sweeps per stage) column by column, ≤ 1e-6 relative; the
-    reverse mode's gradient of a random projection equals the forward mode's."""
-    f, jac, vjp = window_fns
-    J = jac(W0)
+def _window_errors(fns):
+    """Relative error of each column of jacfwd against central differences,
+    {(input, index): error}, for the columns above the difference's rounding
+    floor (ε·|output|/step: the hoist's f₃ moves the window by ~1e-12 only)."""
+    f, jac, _ = fns
+    J, out = jac(W0), np.asarray(f(W0))
     errs = {}
     for key, x in W0.items():
         Jk = np.asarray(J[key])
@@ -209,12 +216,42 @@ def test_window_jacfwd_and_vjp_match_central_differences(window_fns):
             h = 1e-6 * max(abs(float(x[j])), 0.1 if key != "theta" else 1.0)
             e = jnp.zeros_like(x).at[j].set(h)
             fd = np.asarray((f({**W0, key: x + e}) - f({**W0, key: x - e})) / (2 * h))
-            err = np.linalg.norm(Jk[..., j] - fd) / np.linalg.norm(fd)
-            print(f"d window / d {key}[{j}]: rel err {err:.1e}")
-            errs[key, j] = err
+            floor = np.finfo(np.float64).eps * np.linalg.norm(out) / h
+            if np.linalg.norm(fd) < 1e5 * floor:
+                print(f"d window / d {key}[{j}]: |fd| {np.linalg.norm(fd):.1e} below 1e5 × rounding floor, skipped")
+                continue
+            errs[key, j] = np.linalg.norm(Jk[..., j] - fd) / np.linalg.norm(fd)
+            print(f"d window / d {key}[{j}]: rel err {errs[key, j]:.1e}")
+    return errs
+
+
+@pytest.mark.slow
+def test_window_jacfwd_matches_central_differences_with_converged_sweeps():
+    """With 10 sweeps per stage (converged: the simulator's values to
+    rounding), ``jax.jacfwd`` of the replay w.r.t. the 9 friction parameters
+    and the start equals central differences, ≤ 1e-6 relative per column,
+    through a stop and a breakaway of the trolley and a creeping hoist."""
+    errs = _window_errors(_window_fns(10))
+    assert len(errs) >= 18 and max(errs.values()) <= 1e-6, {k: v for k, v in errs.items() if v > 1e-6}
+
+
+@pytest.mark.slow
+def test_window_jacfwd_of_the_simulator_differs_by_the_newton_residual_only():
+    """With the simulator's ``NEWTON_ITERATIONS`` = 3 sweeps the replay's
+    values are those of sweeps that have not fully converged in the knee
+    passages (the trolley stops and breaks away in this window), and the
+    implicit-function derivative is that of the exact root: against central
+    differences of the 3-sweep map it differs by the Newton residual's
+    derivative.  Measured 2026-12-21: worst columns trolley and hoist f₁
+    1.1e-4, trolley start velocity 2.5e-5 (the same column 5.6e-10 with 10
+    sweeps), the rest ≤ 1e-6.  Reverse mode equals forward mode to rounding."""
+    fns = _window_fns(fr_mod.NEWTON_ITERATIONS)
+    errs = _window_errors(fns)
+    assert len(errs) >= 18 and max(errs.values()) <= 3e-4, {k: v for k, v in errs.items() if v > 3e-4}
+    _, jac, vjp = fns
+    J = jac(W0)
     u = jax.random.normal(jax.random.PRNGKey(5), (WINDOW, 10), F64)
     g = vjp(W0, u)
     for key in W0:
         np.testing.assert_allclose(np.asarray(g[key]), np.einsum("ti,ti...->...", np.asarray(u), np.asarray(J[key])),
                                    rtol=1e-9, atol=1e-12 * float(np.abs(np.asarray(g[key])).max()))
-    assert max(errs.values()) <= 1e-6, {k: v for k, v in errs.items() if v > 1e-6}

@@ -315,10 +315,14 @@ def _converged_stage_jvp(iterations, primals, tangents):
     fr, n, b, c, start = primals
     dfr, dn, db, dc, _ = tangents
     a, f = _converged_stage(fr, n, b, c, start, iterations)
-    _, d = force_and_slope(fr, a)
-    f_theta = _force_parameter_tangent(fr, dfr, a)
-    nf = None if _is_zero(dc) else [dc * x for x in _nf_rows(n, f)]
-    dnf = None if all(_is_zero(x) for x in dn) else _nf_rows(dn, f)
+    # the tangent reads the root through a barrier: without it XLA:CPU fuses
+    # the sweeps into every tangent kernel that reads a (it has no
+    # multi-output fusion), and recomputes them there
+    a_root, f_root = jax.lax.optimization_barrier((a, f))
+    _, d = force_and_slope(fr, a_root)
+    f_theta = _force_parameter_tangent(fr, dfr, a_root)
+    nf = None if _is_zero(dc) else [dc * x for x in _nf_rows(n, f_root)]
+    dnf = None if all(_is_zero(x) for x in dn) else _nf_rows(dn, f_root)
     nft = None if f_theta is None else _nf_rows(n, [jnp.zeros_like(a[i]) if t is None else t
                                                     for i, t in enumerate(f_theta)])
     inner = [_add(None if dnf is None else dnf[i], None if nft is None else nft[i]) for i in range(3)]

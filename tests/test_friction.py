@@ -227,7 +227,12 @@ def test_gradient_through_friction_matches_finite_differences():
     trolley and hoist creeping) is finite and equals central differences.
     The step is 1e-6 of the gain: stick–slip makes the cost wiggle on the
     scale of 1e-3 of a gain (central differences at 1e-2, 1e-3, 1e-4 of kp₃
-    gave −7.9e-5, −5.5e-5, −6.79e-5; from 1e-5 down they agree to 1e-5)."""
+    gave −7.9e-5, −5.5e-5, −6.79e-5; from 1e-5 down they agree to 1e-5).
+    Since the friction stages are differentiated as their exact root (the
+    implicit function theorem, not the 3 Newton sweeps), d/d kp₃ differs
+    from central differences of the 3-sweep simulator by the Newton
+    residual's derivative: 5.3e-5 relative (−7.1642e-5 against −7.1638e-5;
+    kp₂ 1.3e-9), measured 2026-12-21; hence rtol 1e-4 here."""
     sc = cj.scenario(plant=cj.CraneParams(friction=cj.PAPER_FRICTION))
     space = jnp.asarray([86.0, 220.0])  # kp of trolley and hoist
 
@@ -236,7 +241,7 @@ def test_gradient_through_friction_matches_finite_differences():
         tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.6, dtype=F64, record_every=0.05)
         return jnp.mean((tr.q[:, 1] - 0.5) ** 2 + (tr.q[:, 2] - 0.5) ** 2 + tr.q[:, 3] ** 2)
 
-    assert_gradient_matches_central_differences(cost, space)
+    assert_gradient_matches_central_differences(cost, space, rtol=1e-4)
 
 
 @pytest.fixture(scope="module")

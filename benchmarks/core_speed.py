@@ -364,9 +364,17 @@ def devices(cfg) -> dict:
     runs = {1: [], 2: []}
     for _ in range(2):
         for n in (1, 2):
-            runs[n].append(_spawn(
-                {"kind": "devices", "batch": cfg["devices_batch"], "duration": cfg["devices_duration"], "repeats": cfg["repeats"]},
-                {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n}"}))
+            runs[n].append(
+                _spawn(
+                    {
+                        "kind": "devices",
+                        "batch": cfg["devices_batch"],
+                        "duration": cfg["devices_duration"],
+                        "repeats": cfg["repeats"],
+                    },
+                    {"XLA_FLAGS": f"--xla_force_host_platform_device_count={n}"},
+                )
+            )
     best = {n: max(r["median_steps_per_s"] for r in runs[n]) for n in runs}
     grad = {n: min(r["gradient"]["gradient_median_s"] for r in runs[n]) for n in runs}
     ratio = {n: min(r["gradient"]["ratio_median"] for r in runs[n]) for n in runs}
@@ -412,8 +420,8 @@ def _jaxpr_counts(jaxpr):
 
 
 def _subjaxprs(eqn):
-    import jax.extend  # noqa: F401  (jax.extend.core)
     import jax
+    import jax.extend  # noqa: F401  (jax.extend.core)
 
     for v in eqn.params.values():
         for item in v if isinstance(v, (tuple, list)) else (v,):
@@ -517,10 +525,13 @@ def flop_counts(cfg, machine, fwd_rows, dev=None) -> dict:
     print(f"  executed {executed:.0f} flops + {executed_t:.1f} transcendentals per scenario-step "
           f"(plant step alone: {step_f:.0f} + {step_t:.0f}); intrinsic {intrinsic:.0f} + {intrinsic_t:.1f}", flush=True)
     if peak:
-        print(f"  peak {peak / 1e9:.0f} GFLOP/s float32 ({machine['cores']} cores) → ceiling {peak / executed:.3g} steps/s "
-              f"at the executed count; best new {best_all:.3g} steps/s = {100 * out['fraction_of_peak_executed']:.1f} % of peak "
-              f"(executed flops), {100 * out['fraction_of_peak_intrinsic']:.1f} % (intrinsic); one device "
-              f"{best1['max_steps_per_s']:.3g} steps/s = {100 * out['fraction_of_core_peak_executed']:.1f} % of one core", flush=True)
+        print(
+            f"  peak {peak / 1e9:.0f} GFLOP/s float32 ({machine['cores']} cores) → ceiling {peak / executed:.3g} steps/s "
+            f"at the executed count; best new {best_all:.3g} steps/s = {100 * out['fraction_of_peak_executed']:.1f} % of peak "
+            f"(executed flops), {100 * out['fraction_of_peak_intrinsic']:.1f} % (intrinsic); one device "
+            f"{best1['max_steps_per_s']:.3g} steps/s = {100 * out['fraction_of_core_peak_executed']:.1f} % of one core",
+            flush=True,
+        )
     return out
 
 
@@ -577,9 +588,14 @@ def _worker(w: dict):
 def _run(args, cfg, argv, tree) -> int:
     skip = set(filter(None, args.skip.split(",")))
     machine = machine_info()
-    result = {"command": " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
-              "quick": args.quick, "baseline_rev": args.baseline_rev, "machine": machine, "loadavg_start": os.getloadavg(), "config": {
-                  k: (v if not isinstance(v, dict) else {str(a): b for a, b in v.items()}) for k, v in cfg.items()}}
+    result = {
+        "command": " ".join([os.path.relpath(__file__, ROOT)] + (argv if argv is not None else sys.argv[1:])),
+        "quick": args.quick,
+        "baseline_rev": args.baseline_rev,
+        "machine": machine,
+        "loadavg_start": os.getloadavg(),
+        "config": {k: (v if not isinstance(v, dict) else {str(a): b for a, b in v.items()}) for k, v in cfg.items()},
+    }
     print(f"{machine['cpu']}, {machine['cores']} cores at {machine['clock_mhz']} MHz, "
           f"load {result['loadavg_start'][0]:.1f}; jax {machine['jax']}, devices {machine['devices']}", flush=True)
     t0 = time.perf_counter()

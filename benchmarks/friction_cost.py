@@ -33,6 +33,7 @@ from benchmarks import write_json  # noqa: E402  (after the path set-up above)
 def scenarios(batch, friction, kind="same"):
     """The benchmark's batch (``--scenarios``, module docstring)."""
     import numpy as np
+
     import cranejax as cj
 
     if kind == "same":
@@ -49,6 +50,7 @@ def scenarios(batch, friction, kind="same"):
 def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous"), kind="same"):
     """Timings (s) of friction and frictionless rollouts per mode; see module docstring."""
     import jax
+
     import cranejax as cj
 
     gains = cj.Gains.load(os.path.join(ROOT, "docs", "damped_gains.json"))

@@ -117,8 +117,12 @@ def main(argv=None) -> int:
     print(f"{'B':>6} {'T s':>6} {'fwd s':>8} {'grad s':>8} {'ratio':>6} {'fwd MiB':>8} {'grad MiB':>9}")
     for r in records:
         if r["mode"] == "ratio":
-            f = next(x for x in records if x["mode"] == "forward" and x["batch"] == r["batch"] and x["duration_s"] == r["duration_s"])
-            g = next(x for x in records if x["mode"] == "gradient" and x["batch"] == r["batch"] and x["duration_s"] == r["duration_s"])
+            f = next(
+                x for x in records if x["mode"] == "forward" and x["batch"] == r["batch"] and x["duration_s"] == r["duration_s"]
+            )
+            g = next(
+                x for x in records if x["mode"] == "gradient" and x["batch"] == r["batch"] and x["duration_s"] == r["duration_s"]
+            )
             print(f"{r['batch']:>6} {r['duration_s']:>6g} {f['run_s']:>8.2f} {g['run_s']:>8.2f} "
                   f"{r['grad_over_forward_time']:>6.2f} {f['peak_rss_mib']:>8.0f} {g['peak_rss_mib']:>9.0f}")
     return 0

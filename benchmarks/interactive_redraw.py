@@ -80,8 +80,11 @@ def main(argv=None) -> int:
     os.makedirs(a.out, exist_ok=True)
     with open(os.path.join(a.out, "interactive_redraw.json"), "w") as fh:
         json.dump(res, fh, indent=1)
-    print(f"median {res['median_s']:.3f} s (CPU {res['median_cpu_s']:.3f} s, rollout alone {res['median_rollout_s']:.3f} s), max {res['max_s']:.3f} s over {a.moves} moves "
-          f"(setup + compile {setup_s:.1f} s, load {res['load_average'][0]:.1f})")
+    print(
+        f"median {res['median_s']:.3f} s (CPU {res['median_cpu_s']:.3f} s, rollout alone {res['median_rollout_s']:.3f} s), "
+        f"max {res['max_s']:.3f} s over {a.moves} moves "
+        f"(setup + compile {setup_s:.1f} s, load {res['load_average'][0]:.1f})"
+    )
     return 0
 
 

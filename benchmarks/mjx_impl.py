@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import controller as ctl
-from .mujoco_impl import QPOS_FROM_Q, Q_FROM_QPOS, load_model
+from .mujoco_impl import Q_FROM_QPOS, QPOS_FROM_Q, load_model
 from .scenario import SUBSTEPS, TS, exp1_batch, n_periods
 
 try:

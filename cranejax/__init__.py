@@ -34,35 +34,35 @@ from typing import TYPE_CHECKING
 from .common import lazy
 
 if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
-    from .common.units import RAD_PER_DEG, DEG_PER_RAD
-    from .plant.params import CraneParams, Friction, PAPER_FRICTION
-    from .plant.batching import mass_matrix, bias_forces, forward_dynamics
-    from .plant.lagrangian import (
-        kinetic_energy,
-        potential_energy,
-        total_energy,
-        cargo_position,
-        lagrangian_mass_matrix,
-        lagrangian_bias_forces,
-        lagrangian_forward_dynamics,
-    )
-    from .control.gains import Gains, PAPER_GAINS
-    from .control.base import Controller, Measurement, rk4_advance
+    from . import experiments
+    from .analysis import metrics
+    from .analysis.equilibrium import lyapunov, rest_point
+    from .common.cache import enable_cache
+    from .common.devices import use_all_cores
+    from .common.units import DEG_PER_RAD, RAD_PER_DEG
     from .control.adaptive import AdaptiveController, AdaptiveState
-    from .control.swing import SwingFeedbackController, EnhancedCouplingController
-    from .control.scheduled import ScheduledController
-    from .control.friction_law import FrictionSwingController, IntegralState
-    from .control.lqr import LQRController, lqr_gains, linearise, PAPER_LQR_GAINS
+    from .control.base import Controller, Measurement, rk4_advance
     from .control.build import LAWS, build_controller
     from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
-    from .sim.scenario import Scenario, scenario, scenarios_from_arrays, stack_scenarios, index_scenarios
+    from .control.friction_law import FrictionSwingController, IntegralState
+    from .control.gains import PAPER_GAINS, Gains
+    from .control.lqr import PAPER_LQR_GAINS, LQRController, linearise, lqr_gains
+    from .control.scheduled import ScheduledController
+    from .control.swing import EnhancedCouplingController, SwingFeedbackController
+    from .plant.batching import bias_forces, forward_dynamics, mass_matrix
+    from .plant.lagrangian import (
+        cargo_position,
+        kinetic_energy,
+        lagrangian_bias_forces,
+        lagrangian_forward_dynamics,
+        lagrangian_mass_matrix,
+        potential_energy,
+        total_energy,
+    )
+    from .plant.params import PAPER_FRICTION, CraneParams, Friction
     from .sim.rollout import FAIL_REASONS, Trajectory, simulate
+    from .sim.scenario import Scenario, index_scenarios, scenario, scenarios_from_arrays, stack_scenarios
     from .sim.timing import TimeSettings
-    from .common.devices import use_all_cores
-    from .analysis.equilibrium import rest_point, lyapunov
-    from .analysis import metrics
-    from . import experiments
-    from .common.cache import enable_cache
 
 __all__ = [
     "CraneParams", "Friction", "PAPER_FRICTION",

@@ -16,10 +16,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .control.build import NOMINAL_MASS, build_controller  # NOMINAL_MASS (kg) kept importable from here
+from .common.units import RAD_PER_DEG
+from .control.build import build_controller  # NOMINAL_MASS (kg) kept importable from here
 from .plant.params import CraneParams
 from .sim.scenario import Scenario, scenario
-from .common.units import RAD_PER_DEG
 
 KICK_DQ = (0.0, 0.0, 0.0, 0.4, 0.4)  # rad/s on (θ̇1, θ̇2) for Exp. 3b
 KICK_TIME = 8.0  # s
@@ -76,7 +76,9 @@ def make_scenario(exp: Experiment, controller: str = "proposed", plant: CranePar
     return scenario(**kw)
 
 
-def make_controller(controller: str = "proposed", target=(45 * RAD_PER_DEG, 0.5, 0.5), nominal: CraneParams | None = None, **options):
+def make_controller(
+    controller: str = "proposed", target=(45 * RAD_PER_DEG, 0.5, 0.5), nominal: CraneParams | None = None, **options
+):
     """The paper's controller: 'proposed' (``build_controller('proposed', **options)``)
     or 'lqr' (designed about ``target`` on the nominal plant, m_c = 1 kg)."""
     if controller == "proposed":

@@ -40,12 +40,14 @@ Modules whose constants tests set with ``monkeypatch``: ``fusion``
 
 from __future__ import annotations
 
-from .plant.dynamics import _rows as rows, _trig as trig, accelerations, accelerations_vjp
+from .plant.dynamics import _rows as rows
+from .plant.dynamics import _trig as trig
+from .plant.dynamics import accelerations, accelerations_vjp
+from .plant.trig import rotate
 from .sim import friction, fusion, sharding
+from .sim.integrate import _smooth_step as smooth_step
+from .sim.integrate import _sum_to as sum_to
 from .sim.integrate import (
-    _rotate as rotate,
-    _smooth_step as smooth_step,
-    _sum_to as sum_to,
     plant_step,
     plant_step_rows,
     plant_steps_rows,
@@ -58,8 +60,6 @@ from .sim.rollout import (
     Loop,
     SimConfig,
     SimState,
-    _cast as cast,
-    _rollout_jit as rollout_jit,
     apply_kick,
     batch_minor,
     check_failure_and_freeze,
@@ -77,6 +77,8 @@ from .sim.rollout import (
     plant_steps,
     record,
 )
+from .sim.rollout import _cast as cast
+from .sim.rollout import _rollout_jit as rollout_jit
 
 __all__ = [
     "SimState", "STATE_AXES", "Loop", "loop_axes", "init_state", "period", "record",

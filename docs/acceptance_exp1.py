@@ -3,9 +3,13 @@
 and on Exp. 3 case 1 (initial swings 13.78°, −16.99°), frictionless.
 Run from the repository root: python docs/acceptance_exp1.py (writes
 docs/acceptance_exp1.json)."""
-import json, numpy as np, jax.numpy as jnp
+import json
+
+import numpy as np
+
 import cranejax as cj
 from cranejax import experiments as ex
+
 rows = {}
 for name in ("paper_law", "swing_feedback", "enhanced_coupling", "scheduled"):
     ctrl = cj.load_controller(f"docs/tuning/swing_laws/{name}.json")

@@ -1,16 +1,14 @@
 """``build_controller``: one way to build a controller from options, used by
 ``experiments``, the robustness and tuning configs; the law registry."""
 
-import math
 
 import numpy as np
 import pytest
 
 import cranejax as cj
 from cranejax.common.config import ConfigError
-from cranejax.control.build import LAWS, register_law
-
 from cranejax.common.units import RAD_PER_DEG as DEG
+from cranejax.control.build import LAWS, register_law
 
 
 def _same_tree(a, b):
@@ -73,15 +71,23 @@ def test_lqr_options():
 
 
 # ---------------------------------------------------------------------- errors
-@pytest.mark.parametrize("law,options,message", [
-    ("pid", {}, "law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'friction_swing', 'lqr', 'proposed', 'scheduled', 'swing_feedback']"),
-    ("lqr", {"gains": "paper"}, "gains: not an option of the 'lqr' law; allowed: design_target, params, nominal_m_c"),
-    ("proposed", {"design_target": (0, 0, 0.5)}, "design_target: not an option of the 'proposed' law; allowed: gains,"),
-    ("proposed", {"gains": 3}, "gains: expected a Gains, \"paper\", a mapping of gain fields or a gains JSON path, got 3"),
-    ("proposed", {"friction_feedforward": "auto"}, "friction_feedforward: expected true, false or a Friction, got 'auto'"),
-    ("lqr", {"design_target": (0.0, 0.5)}, "design_target: expected 3 finite numbers (θsd rad, x_d m, l_d m)"),
-    ("proposed", {"estimator": "magic"}, "AdaptiveController.estimator must be one of"),
-])
+@pytest.mark.parametrize(
+    "law,options,message",
+    [
+        (
+            "pid",
+            {},
+            "law: unknown controller law 'pid'; choose one of ['enhanced_coupling', 'friction_swing', 'lqr', "
+            "'proposed', 'scheduled', 'swing_feedback']",
+        ),
+        ("lqr", {"gains": "paper"}, "gains: not an option of the 'lqr' law; allowed: design_target, params, nominal_m_c"),
+        ("proposed", {"design_target": (0, 0, 0.5)}, "design_target: not an option of the 'proposed' law; allowed: gains,"),
+        ("proposed", {"gains": 3}, 'gains: expected a Gains, "paper", a mapping of gain fields or a gains JSON path, got 3'),
+        ("proposed", {"friction_feedforward": "auto"}, "friction_feedforward: expected true, false or a Friction, got 'auto'"),
+        ("lqr", {"design_target": (0.0, 0.5)}, "design_target: expected 3 finite numbers (θsd rad, x_d m, l_d m)"),
+        ("proposed", {"estimator": "magic"}, "AdaptiveController.estimator must be one of"),
+    ],
+)
 def test_bad_options(law, options, message):
     with pytest.raises(ValueError) as info:
         cj.build_controller(law, **options)
@@ -104,7 +110,8 @@ def test_a_new_law_is_one_registry_entry(monkeypatch):
 
 # ------------------------------------------------------- the front ends' calls
 def test_robustness_build_controller_is_the_builder(tmp_path, lqr_default):
-    from cranejax.robustness import build_controller as rb_build, parse_config
+    from cranejax.robustness import build_controller as rb_build
+    from cranejax.robustness import parse_config
 
     (tmp_path / "g.json").write_text('{"phi": [30, 40, 30]}')
     cfg = parse_config({"controllers": {

@@ -330,10 +330,27 @@ ROBUSTNESS_OPTIONAL = ["study.scenario_file", "simulation.dt", "simulation.dtype
                        "factors.quantization", "factors.noise", "factors.u_max_F_l", "controllers.p.gains",
                        "controllers.p.estimator", "controllers.q.type", "run.max_memory_mb",
                        "metrics.residual_after", "criteria.max_final_error_x_m", "figures.cdf", "figures.heatmap"]
-TUNE_OPTIONAL = ["scenarios.start_theta1_deg", "scenarios.kick_speed_deg_s", "scenarios.friction", "scenarios.mass", "simulation.continuous", "simulation.control_period",
-                 "simulation.dtype", "controller.estimator", "controller.init_gains", "controller.gains",
-                 "gains.free", "gains.frozen", "gains.upper", "cost.aggregate", "cost.weights",
-                 "optimizer.learning_rate", "optimizer.schedule", "curriculum.stages", "evaluation.n"]
+TUNE_OPTIONAL = [
+    "scenarios.start_theta1_deg",
+    "scenarios.kick_speed_deg_s",
+    "scenarios.friction",
+    "scenarios.mass",
+    "simulation.continuous",
+    "simulation.control_period",
+    "simulation.dtype",
+    "controller.estimator",
+    "controller.init_gains",
+    "controller.gains",
+    "gains.free",
+    "gains.frozen",
+    "gains.upper",
+    "cost.aggregate",
+    "cost.weights",
+    "optimizer.learning_rate",
+    "optimizer.schedule",
+    "curriculum.stages",
+    "evaluation.n",
+]
 
 
 def _paths(cfg, prefix=()):

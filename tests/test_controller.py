@@ -84,7 +84,9 @@ def test_control_law_equations_10_to_12():
     g = cj.PAPER_GAINS
     ctrl = cj.AdaptiveController(mcp0=0.2)
     q = jnp.array([0.3, 0.2, 0.4, 0.05, 0.02])
-    st = cj.AdaptiveState(qv=jnp.array([0.1, 0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(-0.3), l0=jnp.asarray(0.3))
+    st = cj.AdaptiveState(
+        qv=jnp.array([0.1, 0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(-0.3), l0=jnp.asarray(0.3)
+    )
     u = np.asarray(ctrl.force(st, cj.Measurement(q), TARGET))
     e = np.asarray(q[:3] - TARGET)
     I2 = 0.09
@@ -101,7 +103,9 @@ def test_filter_realisation_matches_second_order_form():
     g = cj.PAPER_GAINS
     ctrl = cj.AdaptiveController()
     q = jnp.array([0.3, 0.2, 0.4, 0.0, 0.0])
-    st = cj.AdaptiveState(qv=jnp.array([0.1, 0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(0.0), l0=jnp.asarray(0.3))
+    st = cj.AdaptiveState(
+        qv=jnp.array([0.1, 0.15, 0.35]), xi=jnp.array([0.4, -0.1, 0.2]), I=jnp.asarray(0.0), l0=jnp.asarray(0.3)
+    )
     meas = cj.Measurement(q)
     d = ctrl.rates(st, meas, TARGET)
     # q̇_v from the state by eq. (6), independently of ``rates``

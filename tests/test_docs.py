@@ -127,7 +127,9 @@ def _anchors(text: str) -> set:
 
 def test_slug_matches_mkdocs():
     assert _slug("The config: scenarios, laws and the Python pieces") == "the-config-scenarios-laws-and-the-python-pieces"
-    assert _slug("Swing-aware laws: linear evidence and held-out results") == "swing-aware-laws-linear-evidence-and-held-out-results"
+    assert (
+        _slug("Swing-aware laws: linear evidence and held-out results") == "swing-aware-laws-linear-evidence-and-held-out-results"
+    )
     assert _slug("6. Friction") == "6-friction"
 
 

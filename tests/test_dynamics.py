@@ -118,7 +118,9 @@ def test_corrected_paper_equations_50_to_54(states):
     rng = np.random.default_rng(1)
     for i in range(len(q)):
         ddq = rng.normal(size=5)
-        ours = np.asarray(cj.mass_matrix(params[i], jnp.asarray(q[i])) @ ddq + cj.bias_forces(params[i], jnp.asarray(q[i]), jnp.asarray(dq[i])))
+        ours = np.asarray(
+            cj.mass_matrix(params[i], jnp.asarray(q[i])) @ ddq + cj.bias_forces(params[i], jnp.asarray(q[i]), jnp.asarray(dq[i]))
+        )
         np.testing.assert_allclose(ours, paper_equations(params[i], q[i], dq[i], ddq), rtol=1e-10, atol=1e-10)
 
 

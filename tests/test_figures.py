@@ -198,7 +198,7 @@ def _fake_batch(n=6, T=1201, seed=0):
 
 
 def test_tuning_report_and_evaluation_figures(tmp_path, saved):
-    from tuning import report
+    from tuning import figures as report  # the figures of tuning.report and tuning.evaluate
 
     a, scen = _fake_batch(seed=0)
     b, _ = _fake_batch(seed=1)

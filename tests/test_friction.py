@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 import cranejax as cj
+from benchmarks import friction_convergence
 from cranejax import robustness as rb
 from cranejax.cli import main as cli_main
 from cranejax.sim import friction as fr_mod
-from benchmarks import friction_convergence
 
 F64 = jnp.float64
 DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})

@@ -11,8 +11,6 @@ counts where a submodule imports it."""
 from __future__ import annotations
 
 import ast
-
-import pytest
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -104,7 +102,31 @@ def test_cycle_finder_finds_a_planted_cycle():
     assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
 
 
-@pytest.mark.xfail(strict=True, reason="TODO(lead): the three known cycles are broken after the merges")
 def test_no_import_cycles():
     found = cycles(import_graph())
     assert not found, "import cycles: " + "; ".join(" <-> ".join(c) for c in found)
+
+
+#: The floors of the house, ground up; a module may import only from its own
+#: floor or below (the facade ``cranejax`` and the applications above are
+#: never imported by them).
+FLOORS = ("cranejax.common", "cranejax.plant", "cranejax.control", "cranejax.sim", "cranejax.analysis")
+
+
+def upward_imports(graph):
+    """(importer, imported) pairs where a floor module imports a higher floor,
+    the facade or an application module."""
+    def floor(m):
+        return next((i for i, f in enumerate(FLOORS) if m == f or m.startswith(f + ".")), None)
+
+    return sorted((m, d) for m, deps in graph.items() if floor(m) is not None
+                  for d in deps if floor(d) is None or floor(d) > floor(m))
+
+
+def test_upward_finder_finds_a_planted_edge():
+    assert upward_imports({"cranejax.control.base": {"cranejax.sim.integrate", "cranejax.plant.params"}}) == [
+        ("cranejax.control.base", "cranejax.sim.integrate")]
+
+
+def test_no_upward_imports():
+    assert upward_imports(import_graph()) == []

@@ -12,8 +12,6 @@ import ast
 import json
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 OUTSIDE = ("benchmarks", "tests", "tuning", "notebooks", "docs", "configs")
 

@@ -22,7 +22,9 @@ import cranejax as cj
 from cranejax import internal
 from cranejax.common import jsonio
 from cranejax.internal import accelerations, accelerations_vjp, fusion, rk4
-from cranejax.internal import rotate as _rotate, smooth_step as _smooth_step, trig as _trig
+from cranejax.internal import rotate as _rotate
+from cranejax.internal import smooth_step as _smooth_step
+from cranejax.internal import trig as _trig
 
 pytestmark = pytest.mark.bench
 

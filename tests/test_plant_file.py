@@ -7,12 +7,12 @@ import os
 
 import numpy as np
 import pytest
+from test_cli_bad_input import assert_one_line_error, run_cli
 
 import cranejax as cj
 from cranejax.cli import main
 from cranejax.common.config import ConfigError
-from cranejax.plant.description import PlantDescription, load_plant, parse_plant, resolve_plant
-from test_cli_bad_input import assert_one_line_error, run_cli
+from cranejax.plant.description import load_plant, resolve_plant
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAB = os.path.join(ROOT, "configs", "plants", "paper_lab.toml")

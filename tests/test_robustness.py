@@ -18,7 +18,6 @@ from cranejax.cli import main as cli_main
 from cranejax.common import jsonio
 from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 
-
 BASE = {
     "study": {"name": "t", "seed": 3, "samples_per_cell": 3},
     "simulation": {"duration": 1.5},
@@ -134,8 +133,10 @@ def test_batched_scenarios_equal_single_scenarios():
     np.testing.assert_allclose(np.asarray(batch.kick_dq)[0, 3:],
                                20 * RAD_PER_DEG * np.array([math.cos(d["kick_direction_deg"] * RAD_PER_DEG),
                                                     math.sin(d["kick_direction_deg"] * RAD_PER_DEG)]))
-    np.testing.assert_allclose(np.asarray(batch.sensor_resolution)[0],
-                               2.0 * np.array([0.036 * RAD_PER_DEG, 0.013e-3, 0.006e-3, 0.045 * RAD_PER_DEG, 0.045 * RAD_PER_DEG]))
+    np.testing.assert_allclose(
+        np.asarray(batch.sensor_resolution)[0],
+        2.0 * np.array([0.036 * RAD_PER_DEG, 0.013e-3, 0.006e-3, 0.045 * RAD_PER_DEG, 0.045 * RAD_PER_DEG]),
+    )
 
 
 @pytest.mark.slow

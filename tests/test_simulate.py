@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
+from test_dynamics import paper_equations, paper_mass_matrix
 
 import cranejax as cj
 from cranejax.common.units import RAD_PER_DEG
-from test_dynamics import paper_equations, paper_mass_matrix
 
 F64 = jnp.float64
 DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})  # well damped, see README

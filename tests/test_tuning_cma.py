@@ -69,8 +69,9 @@ def test_comparison_share_of_cma_time():
 @pytest.mark.slow
 def test_benchmark_on_a_swing_law_writes_the_curves(tmp_path, strict_json):
     """``python -m benchmarks.tuning_vs_cma`` on a swing-aware law, tiny budget: same start, the JSON as specified."""
-    from benchmarks import tuning_vs_cma
     from test_tuning_cli import TINY_SWING
+
+    from benchmarks import tuning_vs_cma
 
     cfg = tmp_path / "swing.toml"
     cfg.write_text(TINY_SWING)

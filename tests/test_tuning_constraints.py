@@ -10,7 +10,7 @@ import pytest
 
 import cranejax
 from cranejax.control.scheduled import SCHEDULED
-from tuning.constraints import ParamSpace, Z_MAX, entry_names, expand, flat
+from tuning.constraints import Z_MAX, ParamSpace, entry_names, expand, flat
 
 jax.config.update("jax_enable_x64", True)
 

@@ -7,13 +7,12 @@ import tomllib
 import jax
 import numpy as np
 import pytest
+from test_tuning_cli import TINY  # the tiny problem of the CLI tests
 
 import cranejax
 from cranejax import metrics
 from tuning import config as cfgmod
 from tuning import evaluate
-
-from test_tuning_cli import TINY  # the tiny problem of the CLI tests
 
 EVAL = TINY + """
 [evaluation]

@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 import cranejax
-from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 from cranejax import robustness as rb
+from cranejax.common.units import DEG_PER_RAD, RAD_PER_DEG
 from tuning import config as cfgmod
 from tuning.scenarios import ScenarioDistribution
-
 
 
 def test_default_is_the_robust_exp1_family():

@@ -9,10 +9,12 @@ Uses the simulator only through its public API (``cranejax.simulate``,
     ScenarioDistribution      the scenario family, in the robustness factor vocabulary (m_c, start_*_deg, ...)
     Tuner                     optax loop: clipping, schedules, non-finite guard, history, resume
     run_cma                   CMA-ES baseline (population evaluated as one batch)
-    evaluate_controllers      held-out comparison (paper gains vs LQR vs tuned; python -m tuning.evaluate: results table + figures)
+    evaluate_controllers      held-out comparison (paper gains vs LQR vs tuned;
+                              python -m tuning.evaluate: results table + figures)
     horizon_study             gradient norm vs horizon and the remedies   (python -m tuning.horizon_study)
     linear_bound              best robust swing decay of this control law (python -m tuning.linear_bound)
-    swing_bound               the same with the swing-aware laws' term, vs the real controllers' Jacobian (python -m tuning.swing_bound)
+    swing_bound               the same with the swing-aware laws' term, vs the real controllers' Jacobian
+                              (python -m tuning.swing_bound)
     report                    held-out table and figures of finished runs (python -m tuning.report)
 
 The command line is ``cranejax tune --config FILE.toml --out DIR [--resume]``
@@ -24,6 +26,7 @@ from typing import TYPE_CHECKING
 from cranejax.common import lazy
 
 if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
+    from .cma_baseline import population_objective, run_cma
     from .constraints import ParamSpace, entry_names, expand
     from .costs import (
         AGGREGATES,
@@ -34,11 +37,11 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
         aggregate,
         cost_terms,
     )
+    from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
+    from .history import read_history
+    from .optimize import Tuner, guarded_update, make_optimizer
     from .problem import loss
     from .scenarios import ScenarioDistribution
-    from .optimize import Tuner, guarded_update, make_optimizer, read_history
-    from .cma_baseline import population_objective, run_cma
-    from .evaluate import baseline_controllers, evaluate_controllers, markdown_table
 
 __all__ = [
     "ParamSpace", "entry_names", "expand",

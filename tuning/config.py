@@ -47,8 +47,21 @@ import os
 
 import numpy as np
 
-from cranejax.common.config import (REQUIRED, ConfigError, boolean, check_keys, choice, either, load_toml, named,
-                                    number, section, sections, string, vector)
+from cranejax.common.config import (
+    REQUIRED,
+    ConfigError,
+    boolean,
+    check_keys,
+    choice,
+    either,
+    load_toml,
+    named,
+    number,
+    section,
+    sections,
+    string,
+    vector,
+)
 from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat

@@ -37,12 +37,12 @@ import numpy as np
 
 import cranejax
 from cranejax import metrics
-from cranejax.common.units import DEG_PER_RAD
 from cranejax.common import jsonio
+from cranejax.common.units import DEG_PER_RAD
 
 from . import config as cfgmod
+from .figures import RESIDUAL_AFTER  # defined with the figures that use it too
 
-RESIDUAL_AFTER = 10.0
 RESIDUAL_BAND_DEG = 0.5
 #: Final-error tolerances of the "target reached" rates: |e_θs| (deg), |e_x| (m), |e_l| (m).
 TARGET_TOLERANCE = {"theta_s_deg": 0.5, "x_m": 0.01, "l_m": 0.01}
@@ -234,8 +234,12 @@ def markdown_table(results: dict) -> str:
         ("share with residual swing < 0.5°", lambda r: f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"),
     ]
     for ax, name in (("theta_s", "θs"), ("x", "x"), ("l", "l")):
-        rows.append((f"settling time {name}, median (s) [never settled]",
-                     lambda r, ax=ax: f"{_fmt(r['settling_time_s'][ax]['median_settled'], 2)} [{r['settling_time_s'][ax]['never']}]"))
+        rows.append(
+            (
+                f"settling time {name}, median (s) [never settled]",
+                lambda r, ax=ax: f"{_fmt(r['settling_time_s'][ax]['median_settled'], 2)} [{r['settling_time_s'][ax]['never']}]",
+            )
+        )
     rows.append(("swing settling time (0.5°), median (s) [never]",
                  lambda r: f"{_fmt(r['swing_settling_time_s']['median_settled'], 2)} [{r['swing_settling_time_s']['never']}]"))
     for ax, name, scale, unit in (("theta_s_rad", "θs", DEG_PER_RAD, "deg"), ("x_m", "x", 1000, "mm"), ("l_m", "l", 1000, "mm")):
@@ -244,9 +248,15 @@ def markdown_table(results: dict) -> str:
                                                               for k in ("mean_abs", "max_abs"))))
     rows.append(("final abs(m̂_c − m_c), mean / max (kg)",
                  lambda r: " / ".join(_fixed(r["final_m_hat_error_kg"][k], 3) for k in ("mean_abs", "max_abs"))))
-    rows.append(("acceptance: sway ≤ 5 mm within 5 s of arrival / arrival, median (s) [never]",
-                 lambda r: f"{100 * r['acceptance']['share_accepted']:.1f} % / "
-                           f"{_fmt(r['acceptance']['arrival_time_s']['median'], 2)} [{r['acceptance']['arrival_time_s']['never']}]"))
+    rows.append(
+        (
+            "acceptance: sway ≤ 5 mm within 5 s of arrival / arrival, median (s) [never]",
+            lambda r: (
+                f"{100 * r['acceptance']['share_accepted']:.1f} % / "
+                f"{_fmt(r['acceptance']['arrival_time_s']['median'], 2)} [{r['acceptance']['arrival_time_s']['never']}]"
+            ),
+        )
+    )
     lines = ["| metric | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels)]
     for name, f in rows:
         lines.append(f"| {name} | " + " | ".join(f(results[l]) for l in labels) + " |")
@@ -365,7 +375,7 @@ def main(argv=None) -> int:
     with open(os.path.join(a.out, "results.md"), "w") as fh:
         fh.write(table)
     print(table)
-    from .report import light_heavy_figure, swing_envelope_figure
+    from .figures import light_heavy_figure, swing_envelope_figure
 
     swing_envelope_figure(trajs, os.path.join(a.out, "swing_envelope.png"))
     light_heavy_figure(trajs, scen, os.path.join(a.out, "light_heavy_timeseries.png"))

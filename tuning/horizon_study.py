@@ -137,11 +137,17 @@ def remedies(cfg, iterations=40, batch_size=16, full=30.0, trunc=10.0, n_heldout
         best = cranejax.load_controller(res["best_gains"])
         ev = evaluate_controllers(heldout_cfg, {name: best}, scenarios=scen)[name]
         out[name] = {
-            "wall_s": wall, "iterations": iterations,
-            "train_cost": [r["cost"] for r in hist], "grad_norm": [r["grad_norm"] for r in hist],
-            "duration": [r["duration"] for r in hist], "n_failed": [r["n_failed"] for r in hist],
-            "cost_jumps_over_2x": int(sum(1 for a, b in zip(hist, hist[1:]) if a["cost"] and b["cost"] and b["cost"] > 2 * a["cost"])),
-            "heldout_objective": ev["objective"], "heldout_failed": ev["failed"],
+            "wall_s": wall,
+            "iterations": iterations,
+            "train_cost": [r["cost"] for r in hist],
+            "grad_norm": [r["grad_norm"] for r in hist],
+            "duration": [r["duration"] for r in hist],
+            "n_failed": [r["n_failed"] for r in hist],
+            "cost_jumps_over_2x": int(
+                sum(1 for a, b in zip(hist, hist[1:]) if a["cost"] and b["cost"] and b["cost"] > 2 * a["cost"])
+            ),
+            "heldout_objective": ev["objective"],
+            "heldout_failed": ev["failed"],
             "heldout_residual_share_below_0.5deg": ev["residual_swing_10s_deg"]["share_below_0.5deg"],
             "heldout_residual_median_deg": ev["residual_swing_10s_deg"]["median"],
             "best_gains": cranejax.controller_to_dict(best),

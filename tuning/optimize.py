@@ -64,7 +64,9 @@ from cranejax.common.io import atomic_write_bytes, existing, make_out_dir
 
 from . import config as cfgmod
 from . import distributed
+from .history import read_history
 from .problem import loss
+
 
 class RunDirError(ValueError):
     """The output folder does not fit the request (exists without --resume, etc.)."""
@@ -138,23 +140,6 @@ def _atomic_json(path, obj):
 def _finite_or_none(x):
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def read_history(path) -> list[dict]:
-    """The history lines of a run (skips a torn last line)."""
-    out = []
-    if not os.path.exists(path):
-        return out
-    with open(path) as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            try:
-                out.append(jsonio.loads(line))
-            except ValueError:  # json.JSONDecodeError included
-                break
-    return out
 
 
 #: ``cranejax simulate``'s default control period, s.
@@ -366,11 +351,15 @@ class Tuner:
         st["elapsed_s"] += dt_
         n_failed = int(aux["n_failed"])
         if k == 0 and n_failed:
-            print(f"cranejax tune: warning: the start gains fail (diverge, leave the cable bounds or swing to 90°) "
-                  f"in {n_failed} of {self.cfg['scenarios']['batch_size']} training scenarios; failures cost "
-                  f"cost.failure_penalty each and their gradients are {'dropped' if self.cfg['cost']['failed'] == 'mask' else 'kept'}. "
-                  "Starting from sane gains ([controller.gains], see configs/tune_exp1.toml) or a short first curriculum "
-                  "stage usually helps.", file=sys.stderr)
+            print(
+                f"cranejax tune: warning: the start gains fail (diverge, leave the cable bounds or swing to 90°) "
+                f"in {n_failed} of {self.cfg['scenarios']['batch_size']} training scenarios; failures cost "
+                f"cost.failure_penalty each and their gradients are "
+                f"{'dropped' if self.cfg['cost']['failed'] == 'mask' else 'kept'}. "
+                "Starting from sane gains ([controller.gains], see configs/tune_exp1.toml) or a short first curriculum "
+                "stage usually helps.",
+                file=sys.stderr,
+            )
         return {
             "iteration": k, "stage": stage_idx, "duration": stage["duration"], "settle_time": stage["settle_time"],
             "cost": _finite_or_none(J_f), "terms": {n: _finite_or_none(v) for n, v in aux["terms"].items()},

@@ -23,10 +23,16 @@ import jax.numpy as jnp
 import numpy as np
 
 from cranejax.common.config import ConfigError, number
-from cranejax.robustness import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ScenarioSet, generate_columns,
-                                 parse_factors)
-
 from cranejax.common.units import RAD_PER_DEG
+from cranejax.robustness import (
+    FACTORS,
+    MAX_SCENARIOS,
+    OLD_NAMES,
+    TABLE_II_RESOLUTION,
+    ScenarioSet,
+    generate_columns,
+    parse_factors,
+)
 
 #: Factors a tuning distribution may name; the kinds of distribution it may use.
 SCENARIO_FACTORS = tuple(n for n in FACTORS if n != "control_period")

@@ -38,7 +38,6 @@ import re
 import sys
 from importlib.metadata import entry_points
 
-
 BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli", "cranejax.export.cli", "cranejax.cli.plot")
 
 
@@ -69,7 +68,8 @@ class _Parser(argparse.ArgumentParser):
 
 def version() -> str:
     """The installed cranejax version (package metadata: no JAX import)."""
-    from importlib.metadata import PackageNotFoundError, version as _version
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _version
 
     try:
         return _version("cranejax")

@@ -29,8 +29,8 @@ from __future__ import annotations
 
 import copy
 import difflib
-import math
 import json
+import math
 import os
 import tomllib
 

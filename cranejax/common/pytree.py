@@ -43,7 +43,10 @@ def pytree_dataclass(cls):
         return obj
 
     jax.tree_util.register_pytree_with_keys(
-        cls, flatten_with_keys, unflatten, flatten_func=lambda o: ([getattr(o, n) for n in data], tuple(getattr(o, n) for n in meta))
+        cls,
+        flatten_with_keys,
+        unflatten,
+        flatten_func=lambda o: ([getattr(o, n) for n in data], tuple(getattr(o, n) for n in meta)),
     )
     cls.replace = lambda self, **changes: dataclasses.replace(self, **changes)
     return cls

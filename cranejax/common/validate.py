@@ -11,8 +11,8 @@ scenario would give plus `` (scenario i)``.
 
 from __future__ import annotations
 
-import numpy as np
 import jax
+import numpy as np
 
 
 def _concrete(value):

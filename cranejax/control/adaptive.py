@@ -29,10 +29,10 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+from ..common.pytree import pytree_dataclass, static_field
+from ..plant.params import Friction
 from .barrier import barrier_force
 from .gains import PAPER_GAINS, Gains
-from ..plant.params import Friction
-from ..common.pytree import pytree_dataclass, static_field
 
 FILTER_INITS = ("paper", "plant")
 ESTIMATORS = ("paper", "integral")

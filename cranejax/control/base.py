@@ -31,7 +31,7 @@ from __future__ import annotations
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 from ..common.pytree import pytree_dataclass
-from ..sim.integrate import rk4
+from ..common.rk4 import rk4
 
 
 @pytree_dataclass

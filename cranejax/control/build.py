@@ -35,10 +35,11 @@ import numpy as np
 
 from ..common.config import ConfigError
 from ..plant.params import PAPER_FRICTION, CraneParams, Friction
+from . import fileformat
 from .adaptive import AdaptiveController
+from .friction_law import FrictionSwingController
 from .gains import PAPER_GAINS, Gains
 from .lqr import LQRController
-from .friction_law import FrictionSwingController
 from .scheduled import ScheduledController
 from .swing import EnhancedCouplingController, SwingFeedbackController
 
@@ -92,10 +93,8 @@ def resolve_gains(gains) -> Gains:
     if isinstance(gains, Mapping):
         return Gains.from_dict(dict(gains))
     if isinstance(gains, (str, os.PathLike)):
-        from . import files
-
-        data = files.read(gains)
-        if files.is_self_describing(data):  # its options too: never only its gains, silently
+        data = fileformat.read(gains)
+        if fileformat.is_self_describing(data):  # its options too: never only its gains, silently
             raise ConfigError(f"gains: {os.fspath(gains)} is a controller file (law {data.get('law')!r}, its options "
                               "and parameters); load it whole with cranejax.load_controller")
         return Gains.from_dict(data, source=os.fspath(gains))

@@ -59,13 +59,11 @@ import os
 import numpy as np
 
 from ..common import jsonio
-from ..common.config import ConfigError, read_json
+from ..common.config import ConfigError
 from ..plant.params import Friction
+from .fileformat import FORMAT, TOP_KEYS, is_self_describing, read  # noqa: F401 (re-exported)
 from .gains import Gains
 
-#: The ``format`` value of the files this module writes and reads.
-FORMAT = "cranejax.controller/1"
-TOP_KEYS = ("format", "law", "options", "params", "tuned_for")
 #: The fields of a ``Friction`` model, each (3,) (slew, trolley, hoist).
 FRICTION_FIELDS = tuple(f.name for f in dataclasses.fields(Friction))
 
@@ -177,12 +175,6 @@ def _check_keys(key, got: dict, allowed) -> None:
             raise ConfigError(f"{key}.{k}: unknown key; allowed: {', '.join(allowed)}")
 
 
-def is_self_describing(data) -> bool:
-    """True for a controller file's object (it has ``format``, ``law``,
-    ``options`` or ``params``); False for an old flat gains object."""
-    return isinstance(data, dict) and any(k in data for k in TOP_KEYS)
-
-
 def controller_from_dict(data, source: str | None = None):
     """The controller a file's object describes (a self-describing one, or an
     old flat gains object: the paper's law with those gains).  ``source``
@@ -223,14 +215,6 @@ def controller_from_dict(data, source: str | None = None):
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{at}{exc}") from None
-
-
-def read(path) -> dict:
-    """The parsed JSON object of a controller (or old gains) file
-    (``cranejax.common.config.read_json``: an empty path, a device or invalid
-    JSON raise ``ConfigError`` naming the file; a file that cannot be opened
-    raises ``OSError``)."""
-    return read_json(path, "controller file")
 
 
 def save_controller(controller, path, tuned_for: dict | None = None) -> None:

@@ -11,8 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..common.config import ConfigError, read_json
 from ..common import jsonio
+from ..common.config import ConfigError, read_json
 from ..common.pytree import pytree_dataclass
 from ..common.validate import check_positive, check_shape
 

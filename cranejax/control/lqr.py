@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..common.pytree import pytree_dataclass
 from ..plant.dynamics import forward_dynamics
 from ..plant.params import CraneParams
-from ..common.pytree import pytree_dataclass
 
 #: The gains printed in the paper (k1..k10), for comparison only.  Their signs
 #: follow the paper's conventions; ours (``lqr_gains``) follow this package's

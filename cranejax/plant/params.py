@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..common.pytree import pytree_dataclass
-from ..common.validate import check_nonnegative, check_positive, check_shape, check_finite
+from ..common.validate import check_finite, check_nonnegative, check_positive, check_shape
 
 
 @pytree_dataclass

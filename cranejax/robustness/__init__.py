@@ -23,14 +23,40 @@ from typing import TYPE_CHECKING
 from cranejax.common import lazy
 
 if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
-    from ._factors import (FACTORS, MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION, ConfigError, Distribution,
-                           generate_columns, parse_distribution, parse_factors, table_size)
-    from ._config import METRICS, DEFAULT_CRITERIA, StudyConfig, ControllerSpec, load_config, parse_config, build_controller
-    from ._scenario_set import ScenarioSet, GroupKey, resolution_vector
-    from ._summary import batch_metrics, success, describe, percentile
-    from ._runner import (StudyError, make_scenario_set, run_study, load_results, assemble, plan, auto_batch_size,
-                          envelope_times)
-    from ._figures import plot_swing_envelopes, plot_cdfs, plot_heatmap, heatmap_table
+    from ._config import (
+        DEFAULT_CRITERIA,
+        METRICS,
+        ControllerSpec,
+        StudyConfig,
+        build_controller,
+        load_config,
+        parse_config,
+    )
+    from ._factors import (
+        FACTORS,
+        MAX_SCENARIOS,
+        OLD_NAMES,
+        TABLE_II_RESOLUTION,
+        ConfigError,
+        Distribution,
+        generate_columns,
+        parse_distribution,
+        parse_factors,
+        table_size,
+    )
+    from ._figures import heatmap_table, plot_cdfs, plot_heatmap, plot_swing_envelopes
+    from ._runner import (
+        StudyError,
+        assemble,
+        auto_batch_size,
+        envelope_times,
+        load_results,
+        make_scenario_set,
+        plan,
+        run_study,
+    )
+    from ._scenario_set import GroupKey, ScenarioSet, resolution_vector
+    from ._summary import batch_metrics, describe, percentile, success
 
 __all__ = [
     "FACTORS", "MAX_SCENARIOS", "OLD_NAMES", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns",

@@ -28,12 +28,10 @@ import os
 import tomllib
 from dataclasses import dataclass, field
 
-from ..common.config import (REQUIRED, ConfigError, choice, either, load_toml, number, section, sections, string,
-                             vector)
+from ..common.config import REQUIRED, ConfigError, choice, either, load_toml, number, section, sections, string, vector
+from ..common.units import RAD_PER_DEG
 from ..sim.timing import TimeSettings
 from ._factors import FACTORS, TABLE_II_RESOLUTION, parse_factors, table_size
-from ..common.units import RAD_PER_DEG
-
 
 #: Per-scenario metric columns (CSV) and their meaning.
 METRICS = {

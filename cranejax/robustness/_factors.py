@@ -37,7 +37,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 from ..common.config import ConfigError, boolean, check_keys, number, pair, vector
 
 #: The most scenarios one factor table may hold (grid cells × samples per cell):
@@ -84,35 +83,76 @@ _F = [
     Factor("J", "kg·m²", 6.8, "true jib inertia (controllers keep the nominal 6.8 kg·m²: parameter mismatch)", low=0.0),
     Factor("start_theta_s_deg", "deg", 0.0, "initial slew angle θs(0)"),
     Factor("start_x", "m", 0.0, "initial trolley position x(0)"),
-    Factor("start_l", "m", 0.3, "initial cable length l(0), in (l_min, l_max) = (0.01, 1)", low=0.01, high=1.0,
-           where="inside the cable bounds"),
+    Factor(
+        "start_l",
+        "m",
+        0.3,
+        "initial cable length l(0), in (l_min, l_max) = (0.01, 1)",
+        low=0.01,
+        high=1.0,
+        where="inside the cable bounds",
+    ),
     Factor("start_theta1_deg", "deg", 0.0, "initial radial swing θ1(0), in (-90, 90)", low=-90.0, high=90.0),
     Factor("start_theta2_deg", "deg", 0.0, "initial tangential swing θ2(0), in (-90, 90)", low=-90.0, high=90.0),
     Factor("target_theta_s_deg", "deg", 45.0, "target slew angle θsd"),
     Factor("target_x", "m", 0.5, "target trolley position x_d"),
-    Factor("target_l", "m", 0.5, "target cable length l_d, in (l_min, l_max)", low=0.01, high=1.0,
-           where="inside the cable bounds"),
+    Factor(
+        "target_l", "m", 0.5, "target cable length l_d, in (l_min, l_max)", low=0.01, high=1.0, where="inside the cable bounds"
+    ),
     Factor("kick_time", "s", math.inf, "time of a knock on the cargo (inf: none)", allow_inf=True),
-    Factor("kick_speed_deg_s", "deg/s", 0.0, "size of the knock: jump of the swing-rate vector (θ̇1, θ̇2)", low=0.0, low_closed=True),
-    Factor("kick_direction_deg", "deg", 45.0,
-           "direction of the knock in the (θ̇1, θ̇2) plane: 0 = radial (θ1 only), 90 = tangential (θ2 only)"),
-    Factor("quantization", "× Table II", 0.0,
-           "encoder quantisation step as a multiple of the paper's Table II resolutions (0: exact sensors)",
-           low=0.0, low_closed=True),
-    Factor("noise", "× Table II", 0.0,
-           "standard deviation of additive Gaussian sensor noise, as a multiple of the Table II resolutions",
-           low=0.0, low_closed=True),
+    Factor(
+        "kick_speed_deg_s", "deg/s", 0.0, "size of the knock: jump of the swing-rate vector (θ̇1, θ̇2)", low=0.0, low_closed=True
+    ),
+    Factor(
+        "kick_direction_deg",
+        "deg",
+        45.0,
+        "direction of the knock in the (θ̇1, θ̇2) plane: 0 = radial (θ1 only), 90 = tangential (θ2 only)",
+    ),
+    Factor(
+        "quantization",
+        "× Table II",
+        0.0,
+        "encoder quantisation step as a multiple of the paper's Table II resolutions (0: exact sensors)",
+        low=0.0,
+        low_closed=True,
+    ),
+    Factor(
+        "noise",
+        "× Table II",
+        0.0,
+        "standard deviation of additive Gaussian sensor noise, as a multiple of the Table II resolutions",
+        low=0.0,
+        low_closed=True,
+    ),
     Factor("u_max_tau_s", "N·m", math.inf, "slew torque saturation |τs| ≤ u_max_tau_s (inf: none)", low=0.0, allow_inf=True),
     Factor("u_max_F_x", "N", math.inf, "trolley force saturation |Fx| ≤ u_max_F_x (inf: none)", low=0.0, allow_inf=True),
-    Factor("u_max_F_l", "N", math.inf, "hoist force saturation |Fl| ≤ u_max_F_l (inf: none; holding needs m_c·g)", low=0.0,
-           allow_inf=True),
-    Factor("control_period", "s", 0.005,
-           "zero-order-hold control period Ts, a whole multiple of dt; 0 = continuous control", discrete=True,
-           low=0.0, low_closed=True),
+    Factor(
+        "u_max_F_l",
+        "N",
+        math.inf,
+        "hoist force saturation |Fl| ≤ u_max_F_l (inf: none; holding needs m_c·g)",
+        low=0.0,
+        allow_inf=True,
+    ),
+    Factor(
+        "control_period",
+        "s",
+        0.005,
+        "zero-order-hold control period Ts, a whole multiple of dt; 0 = continuous control",
+        discrete=True,
+        low=0.0,
+        low_closed=True,
+    ),
     Factor("friction", "bool", False, "the paper's identified friction in the plant", kind="bool", discrete=True),
-    Factor("friction_scale", "× paper", 1.0,
-           "scale of the plant's friction levels f1 and f3 (all three axes) where friction is on; f2 kept",
-           low=0.0, low_closed=True),
+    Factor(
+        "friction_scale",
+        "× paper",
+        1.0,
+        "scale of the plant's friction levels f1 and f3 (all three axes) where friction is on; f2 kept",
+        low=0.0,
+        low_closed=True,
+    ),
 ]
 
 #: All factors by name, in the order of the per-scenario CSV columns.

@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 
-from ._config import METRICS, SIGNED_METRICS
+from ._config import SIGNED_METRICS
 from ._factors import FACTORS
 
 COLORS = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown"]

@@ -45,11 +45,11 @@ import time
 
 import numpy as np
 
-from ._config import METRICS, StudyConfig, build_controller
-from ._factors import FACTORS, ConfigError, generate_columns
 from ..common import jsonio
 from ..common.io import atomic_write_bytes, check_out_dir, existing, make_out_dir
 from ..common.units import DEG_PER_RAD
+from ._config import METRICS, StudyConfig, build_controller
+from ._factors import FACTORS, ConfigError, generate_columns
 from ._scenario_set import ScenarioSet
 from ._summary import batch_metrics, controller_summary, criteria_text, success
 
@@ -528,8 +528,8 @@ def redraw(out: str, into: str | None = None) -> list:
     (config.toml, plan.json, scenarios.npz, batches/), into ``into`` (default
     ``out``): no simulation.  Returns the paths written; raises StudyError
     naming what is missing."""
-    from ._config import load_config
     from . import _figures
+    from ._config import load_config
 
     missing = [n for n in ("config.toml", "plan.json", "scenarios.npz", "batches") if not os.path.exists(os.path.join(out, n))]
     if missing:

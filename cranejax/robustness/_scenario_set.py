@@ -21,11 +21,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..common import jsonio
 from ..common.io import atomic_write_bytes
+from ..common.units import RAD_PER_DEG
 from ..sim.timing import whole_multiple
 from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
-from ..common import jsonio
-from ..common.units import RAD_PER_DEG
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from ._config import METRICS, SIGNED_METRICS
 from ..common.units import DEG_PER_RAD
+from ._config import METRICS, SIGNED_METRICS
 
 #: ``Trajectory.fail_reason`` code of a non-finite state (``cranejax.FAIL_REASONS[1]``).
 FAIL_NONFINITE = 1

@@ -89,6 +89,7 @@ from ..plant.dynamics import (
     acceleration_core,
     accelerations_from_core,
 )
+from ..plant.trig import rotate
 
 #: Gauss–Seidel–Newton sweeps of each friction solve (the last one returns
 #: the forces).  Every step is bracketed (``_bracketed_step``); without the
@@ -408,20 +409,18 @@ def imex_step(explicit, implicit, y, h):
     return out[:1] + (_axpy_tree(out[1], [(h * WEIGHTS[j + 1], Phi[j]) for j in range(3)]),) + out[2:]
 
 
-def plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
+def imex_plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
     """One ARS(3,4,3) step of length ``h`` (s) of the plant with friction,
     M(q) q̈ + h(q, q̇) = U − P f(Pᵀq̇), the actuator input ``u`` (3 rows)
     held.  ``q``, ``dq``: 5-tuples of rows.  The stage sines/cosines are the
-    step's exact ones rotated by the stage offsets (``integrate._rotate``);
+    step's exact ones rotated by the stage offsets (``cranejax.plant.trig.rotate``);
     ``barrier`` materialises each stage's trig and acceleration core."""
-    from .integrate import _rotate
-
     trig0 = barrier(_trig(q))
     memo = [q, trig0]  # the last positions' trig: a stage's solve and F_E share it
 
     def trig(qs):
         if qs is not memo[0]:
-            memo[:] = qs, barrier(_rotate(trig0, qs[3] - q[3], qs[4] - q[4]))
+            memo[:] = qs, barrier(rotate(trig0, qs[3] - q[3], qs[4] - q[4]))
         return memo[1]
 
     def explicit(y):

@@ -31,7 +31,6 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-
 #: Smallest batch (per device) for which the simulator uses barriers: each
 #: barrier adds a few kernel launches, which only the saved recomputation on
 #: enough scenarios pays for (measured: a wash near 16, 3× faster at 4096).

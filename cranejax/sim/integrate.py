@@ -37,8 +37,8 @@ import contextlib
 import jax
 import jax.numpy as jnp
 
-from . import friction as _friction
-from . import fusion as _fusion
+from ..common.rk4 import axpy as _axpy
+from ..common.rk4 import rk4  # noqa: F401 (re-exported: cranejax.internal.rk4)
 from ..plant.dynamics import (
     _rows,
     _trig,
@@ -46,50 +46,14 @@ from ..plant.dynamics import (
     accelerations_from_core,
     accelerations_vjp,
 )
+from ..plant.trig import rotate as _rotate
+from ..plant.trig import rotate_vjp as _rotate_vjp
+from . import friction as _friction
+from . import fusion as _fusion
 
 
 def _identity(tree):
     return tree
-
-
-def _axpy(a, x, y):
-    return jax.tree.map(lambda xi, yi: yi + a * xi, x, y)
-
-
-def rk4(f, y, h):
-    """One classical RK4 step of dy/dt = f(y) (autonomous) on a pytree ``y``."""
-    k1 = f(y)
-    k2 = f(_axpy(h / 2, k1, y))
-    k3 = f(_axpy(h / 2, k2, y))
-    k4 = f(_axpy(h, k3, y))
-    return jax.tree.map(lambda yi, a, b, c, d: yi + (h / 6) * (a + 2 * b + 2 * c + d), y, k1, k2, k3, k4)
-
-
-def _sin_vers(d):
-    """(sin d, 1 − cos d) by their Taylor series in Horner form, to degree
-    13/14 in float64 and 9/10 in float32: exact to rounding for |d| ≤ 0.5."""
-    d2 = d * d
-    n = 6 if jnp.finfo(d.dtype).bits > 32 else 4
-    s, v = 1.0, 1.0
-    for k in range(n, 0, -1):  # sin: ratios d²/((2k)(2k+1)), vers: d²/((2k+1)(2k+2))
-        s = 1.0 - d2 / ((2 * k) * (2 * k + 1)) * s
-        v = 1.0 - d2 / ((2 * k + 1) * (2 * k + 2)) * v
-    return d * s, 0.5 * d2 * v
-
-
-def _rotate(trig, d1, d2):
-    """``_trig`` at (θ1 + d1, θ2 + d2) from ``trig`` at (θ1, θ2), by angle
-    addition: sin(θ+d) = sin θ + (cos θ sin d − sin θ vers d), and likewise
-    for cos.  Used for the RK4 stages, whose swing angles differ from the
-    step's start by d = (h/2 or h)·θ̇_stage: polynomials instead of 12 of
-    the 16 sin/cos evaluations of a step (XLA:CPU's sin/cos cost ~20 flops
-    each).  Exact to rounding while |d| ≤ 0.5 rad, i.e. swing rates below
-    0.5/dt (500 rad/s at dt = 1 ms); the start of every step uses exact sin/cos,
-    so nothing accumulates."""
-    s1, c1, s2, c2 = trig
-    sa, va = _sin_vers(d1)
-    sb, vb = _sin_vers(d2)
-    return s1 + (c1 * sa - s1 * va), c1 - (c1 * va + s1 * sa), s2 + (c2 * sb - s2 * vb), c2 - (c2 * vb + s2 * sb)
 
 
 def _rk4_stages(params, q, dq, u, h, barrier):
@@ -124,20 +88,6 @@ def _rk4_stages(params, q, dq, u, h, barrier):
 def _rk4_smooth(params, q, dq, u, h, barrier):
     """One RK4 step of the frictionless plant (rows in, rows out); see ``_rk4_stages``."""
     return _rk4_stages(params, q, dq, u, h, barrier)[0]
-
-
-def _rotate_vjp(trig, d1, d2, g):
-    """Cotangents (trig, d1, d2) of ``_rotate(trig, d1, d2)`` for output
-    cotangents ``g`` (4 rows); uses d sin d = cos d = 1 − vers d and
-    d vers d = sin d."""
-    s1, c1, s2, c2 = trig
-    sa, va = _sin_vers(d1)
-    sb, vb = _sin_vers(d2)
-    gs1, gc1, gs2, gc2 = g
-    g_trig = (gs1 * (1 - va) - gc1 * sa, gs1 * sa + gc1 * (1 - va), gs2 * (1 - vb) - gc2 * sb, gs2 * sb + gc2 * (1 - vb))
-    g_sa, g_va = gs1 * c1 - gc1 * s1, -(gs1 * s1 + gc1 * c1)
-    g_sb, g_vb = gs2 * c2 - gc2 * s2, -(gs2 * s2 + gc2 * c2)
-    return g_trig, g_sa * (1 - va) + g_va * sa, g_sb * (1 - vb) + g_vb * sb
 
 
 def _sum_to(g, like):
@@ -279,7 +229,7 @@ def plant_step_rows(params, q, dq, u, h, token=None):
     if params.friction is None:
         step = _swapped[-1] if _swapped else _smooth_step
         return step(params, tuple(q), tuple(dq), tuple(u), token, h)
-    return _friction.plant_step_rows(params, q, dq, u, h, barrier)
+    return _friction.imex_plant_step_rows(params, q, dq, u, h, barrier)
 
 
 def plant_step(params, q, dq, u, h):

@@ -73,13 +73,13 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
-from . import fusion as _fusion
-from . import sharding as _sharding
+from ..common.pytree import pytree_dataclass, static_field
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
+from . import fusion as _fusion
+from . import sharding as _sharding
 from .friction import closed_loop_step, knee_passage, passage_substeps
 from .integrate import plant_steps_rows, rk4
-from ..common.pytree import pytree_dataclass, static_field
 from .scenario import HALF_PI, Scenario
 from .timing import TimeSettings
 

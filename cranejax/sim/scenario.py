@@ -15,9 +15,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..plant.params import CraneParams, Friction
 from ..common.pytree import pytree_dataclass
 from ..common.validate import check, check_finite, check_nonnegative, check_open_interval, check_positive, check_shape
+from ..plant.params import CraneParams, Friction
 
 HALF_PI = math.pi / 2
 

@@ -42,7 +42,8 @@ import threading
 
 import jax
 import jax.numpy as jnp
-from jax.sharding import Mesh, PartitionSpec as P
+from jax.sharding import Mesh
+from jax.sharding import PartitionSpec as P
 
 AXIS = "batch"
 #: Smallest batch per device worth a shard (below it one device is faster:

@@ -152,9 +152,16 @@ def test_second_process_loads_every_program_bit_identical(tmp_path):
     assert entries["cold"] == [] and len(cache.entries(folder)) > 0
     assert warm["programs"] == cold["programs"] and warm["hits"] == warm["programs"], warm  # nothing compiled
     assert entries["warm"] == cache.entries(folder)  # nothing new written
-    for name in ("trajectory.csv", "trajectory_lqr.csv", "metrics.json"):
+    for name in ("trajectory.csv", "trajectory_lqr.csv"):
         data = {k: (tmp_path / k / name).read_bytes() for k in runs}
         assert data["off"] == data["cold"] == data["warm"], name
+    # metrics.json records the command line, whose --out names each run's own folder: all else is the same
+    metrics = {}
+    for k in runs:
+        m = json.loads((tmp_path / k / "metrics.json").read_text())
+        assert str(tmp_path / k) in m["settings"].pop("command_line")
+        metrics[k] = m
+    assert metrics["off"] == metrics["cold"] == metrics["warm"]
 
 
 STUDY = """

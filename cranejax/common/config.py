@@ -196,6 +196,20 @@ def named(prefix: str, fn, *args, **kwargs):
 MAX_FILE_BYTES = 16 * 2**20
 
 
+def _read_capped(path, where: str, not_regular: str, kind: str) -> bytes:
+    """The bytes of ``path``, refusing anything but a regular file and a file
+    over ``MAX_FILE_BYTES`` with a ``ConfigError`` starting ``WHERE:``
+    (``not_regular`` and ``kind`` word the two messages); ``OSError`` when it
+    cannot be opened."""
+    if os.path.exists(path) and not os.path.isfile(path):
+        raise ConfigError(f"{where}: not a regular file ({not_regular})")
+    with open(path, "rb") as fh:
+        data = fh.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(f"{where}: larger than {MAX_FILE_BYTES // 2**20} MiB, not {kind}")
+    return data
+
+
 def read_text(path, flag: str = "--config") -> str:
     """The UTF-8 text of ``path``; a missing file, a directory, a device or
     pipe (anything but a regular file), a file over ``MAX_FILE_BYTES``,
@@ -204,15 +218,10 @@ def read_text(path, flag: str = "--config") -> str:
     where = f"{flag} {os.fspath(path)}"
     if os.path.isdir(path):
         raise ConfigError(f"{where}: is a directory, not a file")
-    if os.path.exists(path) and not os.path.isfile(path):
-        raise ConfigError(f"{where}: not a regular file (a device, pipe or socket)")
     try:
-        with open(path, "rb") as fh:
-            data = fh.read(MAX_FILE_BYTES + 1)
+        data = _read_capped(path, where, "a device, pipe or socket", "a config file")
     except OSError as exc:
         raise ConfigError(f"{where}: {exc.strerror}") from None
-    if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(f"{where}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a config file")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
@@ -228,12 +237,7 @@ def read_json(path, what: str = "controller file"):
     name = os.fspath(path)
     if not name:
         raise ConfigError(f"{what}: expected the path of a JSON file, got an empty string")
-    if os.path.exists(name) and not os.path.isfile(name):
-        raise ConfigError(f"{name}: not a regular file (a device, pipe, socket or directory)")
-    with open(name, "rb") as fh:
-        data = fh.read(MAX_FILE_BYTES + 1)
-    if len(data) > MAX_FILE_BYTES:
-        raise ConfigError(f"{name}: larger than {MAX_FILE_BYTES // 2**20} MiB, not a JSON settings file")
+    data = _read_capped(name, name, "a device, pipe, socket or directory", "a JSON settings file")
     try:
         return json.loads(data)
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

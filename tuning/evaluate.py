@@ -30,6 +30,7 @@ failed.  The peak swing (up to the failure) counts for all.
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import jax.numpy as jnp
@@ -200,8 +201,13 @@ def evaluate_controllers(cfg, controllers: dict, scenarios=None, return_trajecto
     scenarios = heldout_batch(cfg) if scenarios is None else scenarios
     obj = evaluation_objective(cfg)
     out, trajs = {}, {}
-    for label, ctrl in controllers.items():
-        traj = obj.simulate(ctrl, scenarios)
+    # Each law is its own compiled program; XLA compiles without holding the
+    # GIL, so threads let the compilations share the cores (the results do not
+    # depend on it: each simulation is the same program on the same inputs).
+    with ThreadPoolExecutor(max_workers=max(1, min(len(controllers), os.cpu_count() or 1))) as pool:
+        done = dict(zip(controllers, pool.map(lambda c: obj.simulate(c, scenarios), controllers.values())))
+    for label in controllers:
+        traj = done[label]
         out[label] = summarize(traj, scenarios, obj)
         if return_trajectories:
             trajs[label] = traj

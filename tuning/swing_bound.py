@@ -124,37 +124,9 @@ def full_loop_matrix(controller, m_c, target):
     its own ``force`` and ``rates`` (positions only).  l(0) (constant) is set so
     that the estimate is m_c at rest for the paper's estimator; ∫e_l so for
     the integral one."""
-    import jax
-    import jax.numpy as jnp
+    from tuning.integral_bound import loop_matrix
 
-    tgt = jnp.asarray(target, jnp.float64)
-    A, B = cranejax.linearise(cranejax.CraneParams(m_c=m_c), target)
-    q_star = jnp.concatenate([tgt, jnp.zeros(2)])
-    k = controller.gains
-    if controller.estimator == "integral":
-        I, l0 = (m_c - controller.mcp0) / k.km2, tgt[2]
-    else:
-        I, l0 = 0.0, tgt[2] - k.km1 * (m_c - controller.mcp0) / controller.g
-    c_star = jnp.concatenate([tgt, k.phi * tgt, jnp.array([I])])
-    state0 = controller.init(q_star, tgt)
-
-    def loop(q, c):
-        st = state0.replace(qv=c[:3], xi=c[3:6], I=c[6], l0=jnp.asarray(l0, jnp.float64))
-        meas = cranejax.Measurement(q)
-        r = controller.rates(st, meas, tgt)
-        return controller.force(st, meas, tgt), jnp.concatenate([r.qv, r.xi, r.I[None]])
-
-    u_star, r_star = loop(q_star, c_star)
-    u0 = np.array([0.0, 0.0, -m_c * 9.8])
-    assert np.allclose(u_star, u0, atol=1e-9) and np.allclose(r_star, 0.0, atol=1e-9), (u_star, r_star)
-    (uq, uc), (rq, rc) = jax.jacfwd(loop, argnums=(0, 1))(q_star, c_star)
-    M = np.zeros((17, 17))
-    M[:10, :5] = A[:, :5] + B @ np.asarray(uq)
-    M[:10, 5:10] = A[:, 5:]
-    M[:10, 10:] = B @ np.asarray(uc)
-    M[10:, :5] = np.asarray(rq)
-    M[10:, 10:] = np.asarray(rc)
-    return M
+    return loop_matrix(controller, m_c, target)  # the state (q_v, ξ, ∫e_l) in the controller's own order
 
 
 def full_check(law, slew, trolley, masses, lengths, estimators=("paper", "integral")):

@@ -26,6 +26,7 @@ import ipaddress
 import os
 import re
 import socket
+import sys
 import warnings
 
 FLAG = "--xla_force_host_platform_device_count"
@@ -47,10 +48,19 @@ def flag_count() -> int | None:
 
 
 def backend_started() -> bool:
-    """Whether JAX has started its backends (device settings are then fixed)."""
-    from jax._src import xla_bridge
+    """Whether JAX has started its backends (device settings are then fixed).
 
-    return xla_bridge.backends_are_initialized()
+    JAX has no public query for this (jax-ml/jax issue 23320).  So: JAX not
+    imported yet means not started, and asking never imports it; otherwise
+    the answer is ``jax._src.xla_bridge.backends_are_initialized()``, read
+    only if that module is already loaded and still has the function, and
+    "started" (the cautious answer: settings are then not changed but
+    checked) when a JAX release renames it."""
+    if "jax" not in sys.modules:
+        return False
+    bridge = sys.modules.get("jax._src.xla_bridge")
+    probe = getattr(bridge, "backends_are_initialized", None)
+    return True if probe is None else bool(probe())
 
 
 def use_all_cores(n: int | None = None, *, processes_here: int = 1) -> int:

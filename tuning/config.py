@@ -66,7 +66,17 @@ from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
 from .costs import AGGREGATES, FAILED_MODES, TERMS
+from .figures import RESIDUAL_AFTER
 from .scenarios import SCENARIO_FACTORS, TUNING_DEFAULTS, ScenarioDistribution
+
+
+def check_heldout_duration(duration, key: str) -> None:
+    """A held-out run is judged by its residual swing after ``RESIDUAL_AFTER``
+    s, so it must last longer than that (``ConfigError`` naming ``key``)."""
+    if not duration > RESIDUAL_AFTER:
+        raise ConfigError(f"{key}: must be > {RESIDUAL_AFTER:g} s (held-out moves are judged by their residual swing "
+                          f"after {RESIDUAL_AFTER:g} s), got {duration:g}")
+
 
 OPTIMIZERS = ("adam", "adamw", "sgd", "rmsprop", "adabelief")
 SCHEDULES = ("constant", "cosine", "exponential", "warmup_cosine")
@@ -303,6 +313,7 @@ def _cross_checks(cfg, base_dir):
         time_settings(cfg, st.get("duration"), f"curriculum.stages[{i}].duration").check_memory(
             batch=batch, itemsize=_itemsize(cfg))
     if cfg["evaluation"]["n"]:
+        check_heldout_duration(cfg["evaluation"]["duration"], "evaluation.duration")
         ev = time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None)
         ev.check_memory(batch=cfg["evaluation"]["n"], itemsize=_itemsize(cfg))
     # build what the run will build, so that a bad value fails here with its section's name

@@ -347,6 +347,8 @@ def main(argv=None) -> int:
             raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
         if a.duration is not None:
             cfg["evaluation"]["duration"] = a.duration
+        cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
+                                      "--duration" if a.duration is not None else "evaluation.duration")
         ctrls = {} if a.no_baselines else baseline_controllers(cfg)
         for item in a.controller:
             label, sep, path = item.partition("=")

@@ -55,6 +55,10 @@ def main(argv=None) -> int:
         label, _, path = item.partition("=")
         runs[label] = (path,) + _load_run(path)
     cfg0 = next(iter(runs.values()))[1]
+    try:
+        cfgmod.check_heldout_duration(cfg0["evaluation"]["duration"], f"{runs[next(iter(runs))][0]}: evaluation.duration")
+    except ValueError as exc:
+        p.error(str(exc))
     if a.n:
         cfg0["evaluation"]["n"] = a.n
     scen = heldout_batch(cfg0)

@@ -78,9 +78,10 @@ def peak_swing(traj):
 
 
 def residual_swing(traj, after: float = 5.0):
-    """Largest max(|θ1|, |θ2|) for t ≥ ``after`` s, rad, shape (...)."""
+    """Largest max(|θ1|, |θ2|) for t ≥ ``after`` s, rad, shape (...); NaN
+    when the run ends before ``after`` (no sample to judge, not a zero)."""
     mask = traj.t >= after
-    return jnp.max(jnp.where(mask, swing(traj), 0.0), axis=-1)
+    return jnp.where(jnp.any(mask), jnp.max(jnp.where(mask, swing(traj), 0.0), axis=-1), jnp.nan)
 
 
 def _settling(signal, band, t):

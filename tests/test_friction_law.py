@@ -111,8 +111,9 @@ def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction(
 
 def test_hard_envelope_draws_what_it_says():
     """The harder held-out envelope: friction 0.5–1.5× (f1 and f3, f2 kept), Table II sensors with
-    noise, m_t and J ±20 %, cargo 0.3–4 kg, targets 20–70° / 0.3–0.7 m / 0.35–0.7 m, swings ±15°."""
-    from tuning.evaluate import HARD_ENVELOPE_DELAY_PERIODS, HARD_SEED, hard_distribution
+    noise, a one-period delay, m_t and J ±20 %, cargo 0.3–4 kg, targets 20–70° / 0.3–0.7 m / 0.35–0.7 m,
+    swings ±15°."""
+    from tuning.evaluate import HARD_SEED, hard_distribution
 
     n = 64
     sc = hard_distribution().sample(n, HARD_SEED)
@@ -131,7 +132,8 @@ def test_hard_envelope_draws_what_it_says():
     assert np.degrees(np.abs(np.asarray(sc.q0)[:, 3:])).max() <= 15
     assert sc.sensor_noise_std is not None and np.all(np.asarray(sc.sensor_noise_std) > 0)
     assert np.all(np.asarray(sc.sensor_resolution) > 0)
-    assert HARD_ENVELOPE_DELAY_PERIODS == 1  # asked for, not simulated yet (the hook)
+    np.testing.assert_array_equal(np.asarray(sc.delay), np.ones(n, np.int32))  # one control period, every move
+    assert sc.actuator_lag is None
 
 
 def test_a_scenario_set_saved_before_friction_scale_loads_with_the_papers_friction():

@@ -1,7 +1,7 @@
 """A run shorter than the residual-swing window has no residual swing (NaN,
-not 0), and held-out evaluations shorter than ``RESIDUAL_AFTER`` are refused
-with one line naming the key or flag (they used to crash ``tuning.report``,
-or to report a residual swing of zero)."""
+not 0: a tune run's short held-out check then shows none), and the held-out
+tools refuse evaluations shorter than ``RESIDUAL_AFTER`` with one line naming
+the key or flag (``tuning.report`` used to crash on them)."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import pytest
 import cranejax as cj
 from cranejax import metrics
 from cranejax.common import jsonio
-from tuning import config as cfgmod
 from tuning import evaluate, main_job, report
 from tuning.figures import RESIDUAL_AFTER
 
@@ -35,12 +34,6 @@ def _config(tmp_path, duration, n=4):
     path = tmp_path / "tune.toml"
     path.write_text(text)
     return str(path)
-
-
-def test_tune_config_refuses_a_short_heldout_check(tmp_path):
-    with pytest.raises(ValueError, match=rf"tune.toml: evaluation.duration: must be > {RESIDUAL_AFTER:g} s .* got 6$"):
-        cfgmod.load(_config(tmp_path, 6.0))
-    cfgmod.load(_config(tmp_path, 6.0, n=0))  # no held-out check asked: nothing to refuse
 
 
 def test_evaluate_refuses_a_short_duration(tmp_path, capsys):

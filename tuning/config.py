@@ -14,6 +14,12 @@ Sections::
                 target_*, kick_*, friction, m_t, J, u_max_*, quantization,
                 noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
                 kick_rate, ...) are refused with the name of their replacement.
+  [plant]       file = "PLANT.toml" (relative to the config) or the plant tables
+                inline (docs/plant.md): the nominal crane.  Its masses, friction,
+                saturation, delay, lag and sensors are the defaults of
+                [scenarios]; its g and cable bounds are the laws' and the
+                scenarios'; its dt and control_period those of [simulation]
+                unless named there (``plant_defaults`` in tuning/scenarios.py)
   [sensors]     theta_s_deg, x_mm, l_mm, swing_deg: the resolutions that
                 quantization and noise multiply (as a robustness study's; Table II)
   [simulation]  duration, dt, control_period, continuous, record_every, dtype
@@ -271,9 +277,41 @@ def validate(raw: dict, base_dir: str = ".") -> dict:
     init_gains path against ``base_dir``, and check cross-key consistency.
     Returns the resolved config.  Raises ConfigError naming the key."""
     _refuse_removed(raw)
-    cfg = sections(raw, SCHEMA, renamed={"scenarios": OLD_NAMES})
+    cfg = sections(raw, SCHEMA, extra=("plant",), renamed={"scenarios": OLD_NAMES})
+    cfg["plant"] = None
+    if "plant" in raw:
+        from cranejax.plant.description import resolve_plant
+
+        desc = resolve_plant(raw["plant"], base_dir)
+        cfg["plant"] = desc.to_dict()  # the resolved tables: a stored config.json needs no file
+        given = raw.get("simulation", {})
+        given = given if isinstance(given, dict) else {}
+        for key in ("dt", "control_period"):  # the plant file's times, unless [simulation] names them
+            if key not in given:
+                cfg["simulation"][key] = getattr(desc, key)
+        if "record_every" not in given:  # the multiple of the control period nearest the default
+            ts = cfg["simulation"]["control_period"]
+            cfg["simulation"]["record_every"] = ts * max(1, round(SCHEMA["simulation"]["record_every"][1] / ts))
+        if "sensors" not in raw:
+            cfg["sensors"] = None  # quantization and noise multiply the plant file's resolutions
     _cross_checks(cfg, base_dir)
     return cfg
+
+
+def plant(cfg):
+    """The ``PlantDescription`` of ``[plant]``, or None (the paper's rig)."""
+    if cfg.get("plant") is None:
+        return None
+    from cranejax.plant.description import parse_plant
+
+    return parse_plant(cfg["plant"], "plant")
+
+
+def controller_bounds(cfg) -> dict:
+    """The nominal crane's g and cable bounds, for the laws that use them
+    (empty without ``[plant]``: the laws' defaults, the paper's rig)."""
+    d = plant(cfg)
+    return {} if d is None else {"l_min": d.params.l_min, "l_max": d.params.l_max, "g": d.params.g}
 
 
 #: Keys that no longer exist, and why.
@@ -313,7 +351,6 @@ def _cross_checks(cfg, base_dir):
         time_settings(cfg, st.get("duration"), f"curriculum.stages[{i}].duration").check_memory(
             batch=batch, itemsize=_itemsize(cfg))
     if cfg["evaluation"]["n"]:
-        check_heldout_duration(cfg["evaluation"]["duration"], "evaluation.duration")
         ev = time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None)
         ev.check_memory(batch=cfg["evaluation"]["n"], itemsize=_itemsize(cfg))
     # build what the run will build, so that a bad value fails here with its section's name
@@ -369,7 +406,7 @@ def scenario_distribution(cfg):
     check_keys("scenarios.", s, SCHEMA["scenarios"], renamed=OLD_NAMES)  # also a stored config.json on --resume
     specs = {n: v for n, v in s.items() if n in SCENARIO_FACTORS and v is not None}
     return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"],
-                                sensor_base=cfg.get("sensors"), **specs)
+                                sensor_base=cfg.get("sensors"), plant=plant(cfg), **specs)
 
 
 def _start_file(cfg):
@@ -402,6 +439,7 @@ def controller(cfg, gains=None):
         params["gains"] = cranejax.PAPER_GAINS
     else:
         params["gains"] = cranejax.Gains.from_dict(SANE_GAINS)
+    params.update(controller_bounds(cfg))
     ctrl = cranejax.build_controller(c["law"], estimator=c["estimator"], filter_init=c["filter_init"],
                                      mcp0=c["mcp0"], friction_feedforward=c["friction_feedforward"], **params)
     gain_names = set(entry_names(cranejax.build_controller("proposed")))
@@ -448,7 +486,7 @@ def build_objective(cfg, duration=None, settle_time=None):
         failure_penalty=c["failure_penalty"], failed=c["failed"],
         duration=sim["duration"] if duration is None else duration, dt=sim["dt"],
         control_period=sim["control_period"], continuous=sim["continuous"], record_every=sim["record_every"],
-        dtype=sim["dtype"],
+        dtype=sim["dtype"], max_delay=scenario_distribution(cfg).max_delay,
     )
 
 

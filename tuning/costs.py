@@ -264,6 +264,9 @@ class Objective:
       (stop the gradient of failed scenarios).
     duration, dt, control_period, continuous, record_every, dtype: passed to
       ``cranejax.simulate`` (dtype default float32).
+    max_delay: the longest measurement delay of any batch, control periods
+      (``cranejax.simulate``'s ``max_delay``: the jitted gradient sees a
+      traced batch); 0 for none.
     """
 
     weights: dict = field(default_factory=lambda: dict(DEFAULT_WEIGHTS))
@@ -278,6 +281,7 @@ class Objective:
     continuous: bool = False
     record_every: float = 0.05
     dtype: str = "float32"
+    max_delay: int = 0
 
     def __post_init__(self):
         unknown = sorted(set(self.weights) - set(TERMS))
@@ -310,6 +314,7 @@ class Objective:
         return cranejax.simulate(
             controller, scenarios, duration=self.duration, dt=self.dt, control_period=self.control_period,
             continuous=self.continuous, record_every=self.record_every, dtype=self.jnp_dtype,
+            max_delay=self.max_delay or None,
         )
 
     def scenario_costs(self, traj, scenarios, report_all: bool = False):

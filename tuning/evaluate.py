@@ -50,11 +50,11 @@ TARGET_TOLERANCE = {"theta_s_deg": 0.5, "x_m": 0.01, "l_m": 0.01}
 
 #: The harder held-out envelope (``--envelope hard``), beside a config's own (nominal) one: the
 #: paper's friction at 0.5–1.5× (f1 and f3 of every axis), Table II quantisation with Table II
-#: noise, true m_t and J ±20 % (the controllers keep 8 kg and 6.8 kg·m²), cargo 0.3–4 kg,
-#: targets 20–70° / 0.3–0.7 m / 0.35–0.7 m, initial swings ±15°.
+#: noise, a one-period measurement delay, true m_t and J ±20 % (the controllers keep 8 kg and
+#: 6.8 kg·m²), cargo 0.3–4 kg, targets 20–70° / 0.3–0.7 m / 0.35–0.7 m, initial swings ±15°.
 HARD_ENVELOPE = {
     "friction": True, "friction_scale": {"uniform": [0.5, 1.5]},
-    "quantization": 1.0, "noise": 1.0,
+    "quantization": 1.0, "noise": 1.0, "delay_periods": 1,
     "m_t": {"uniform": [6.4, 9.6]}, "J": {"uniform": [5.44, 8.16]},
     "m_c": {"uniform": [0.3, 4.0]},
     "start_theta_s_deg": 0.0, "start_x": 0.0, "start_l": {"uniform": [0.3, 0.4]},
@@ -62,15 +62,12 @@ HARD_ENVELOPE = {
     "target_theta_s_deg": {"uniform": [20.0, 70.0]}, "target_x": {"uniform": [0.3, 0.7]},
     "target_l": {"uniform": [0.35, 0.7]},
 }
-#: The harder envelope also asks for a one-period input delay.  HOOK, NOT APPLIED: the simulator has
-#: no input delay yet, so ``hard_distribution`` ignores it and every table says "delay: not simulated".
-HARD_ENVELOPE_DELAY_PERIODS = 1
 #: The harder envelope's held-out seed (never a tuning seed: the tune configs use 0 and 1000003).
 HARD_SEED = 20261221
 
 
 def hard_distribution(control_period: float = 0.005):
-    """The ``ScenarioDistribution`` of ``HARD_ENVELOPE`` at ``control_period`` s (delay not simulated)."""
+    """The ``ScenarioDistribution`` of ``HARD_ENVELOPE`` at ``control_period`` s (> 0: it has a delay)."""
     from .scenarios import ScenarioDistribution
 
     return ScenarioDistribution(control_period=control_period, **HARD_ENVELOPE)
@@ -102,10 +99,19 @@ def baseline_controllers(cfg, tuned=None) -> dict:
     options), the LQR designed on the nominal 1 kg plant, and ``tuned`` (a
     controller, e.g. ``cranejax.load_controller(best_gains.json)``) if given."""
     dist = cfgmod.scenario_distribution(cfg)
-    out = {
-        "paper gains": cranejax.build_controller("proposed"),
-        "LQR (1 kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), nominal_m_c=1.0),
-    }
+    plant = cfgmod.plant(cfg)
+    if plant is None:
+        out = {
+            "paper gains": cranejax.build_controller("proposed"),
+            "LQR (1 kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), nominal_m_c=1.0),
+        }
+    else:  # the LQR designed on the plant file's crane, its nominal cargo, no friction; the paper's gains with its g and bounds
+        m = float(plant.params.m_c)
+        design = plant.params.replace(friction=None)  # m_c: the file's nominal cargo
+        out = {
+            "paper gains": cranejax.build_controller("proposed", **cfgmod.controller_bounds(cfg)),
+            f"LQR ({m:g} kg nominal)": cranejax.build_controller("lqr", design_target=dist.nominal_target(), params=design),
+        }
     if tuned is not None:
         out["tuned"] = tuned
     return out
@@ -337,8 +343,8 @@ def main(argv=None) -> int:
     p.add_argument("--no-baselines", action="store_true", help="leave out the paper's gains and the LQR")
     p.add_argument("--envelope", choices=("config", "hard"), default="config",
                    help="held-out moves from the config's [scenarios] (default) or the harder envelope HARD_ENVELOPE "
-                        f"(friction 0.5–1.5×, Table II sensors + noise, m_t/J ±20 %%, cargo 0.3–4 kg; seed {HARD_SEED}; "
-                        "its one-period delay is not simulated yet)")
+                        f"(friction 0.5–1.5×, Table II sensors + noise, a one-period delay, m_t/J ±20 %%, cargo 0.3–4 kg; "
+                        f"seed {HARD_SEED})")
     p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
     a = p.parse_args(argv)
     try:
@@ -347,8 +353,6 @@ def main(argv=None) -> int:
             raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
         if a.duration is not None:
             cfg["evaluation"]["duration"] = a.duration
-        cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
-                                      "--duration" if a.duration is not None else "evaluation.duration")
         ctrls = {} if a.no_baselines else baseline_controllers(cfg)
         for item in a.controller:
             label, sep, path = item.partition("=")
@@ -357,6 +361,8 @@ def main(argv=None) -> int:
             ctrls[label] = cranejax.load_controller(path)
         if not ctrls:
             raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
+        cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
+                                      "--duration" if a.duration is not None else "evaluation.duration")
         if a.envelope == "hard":
             sim = cfg["simulation"]
             dist = hard_distribution(0.0 if sim["continuous"] else sim["control_period"])
@@ -375,9 +381,6 @@ def main(argv=None) -> int:
     setup = {"config": a.config, "n": a.n, "seed": seed, "envelope": a.envelope,
              "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
              "distribution": dist.to_dict(), "controllers": a.controller}
-    if a.envelope == "hard":
-        setup["delay_periods"] = {"asked": HARD_ENVELOPE_DELAY_PERIODS, "simulated": 0,
-                                  "note": "the simulator has no input delay yet (hook: HARD_ENVELOPE_DELAY_PERIODS)"}
     jsonio.write(os.path.join(a.out, "results.json"), {"setup": setup, "results": res})
     table = results_table(res)
     with open(os.path.join(a.out, "results.md"), "w") as fh:

@@ -150,8 +150,15 @@ def simulate_command(gains_path, cfg) -> str:
     """The ``cranejax simulate`` command that replays the controller file
     ``gains_path`` on Exp. 1: the file fixes the law and its options, so the
     only flags are the plant's and the sampling's where they differ from the
-    command's defaults (``--friction``, ``--continuous``, ``--control-period``)."""
+    command's defaults (``--friction``, ``--continuous``, ``--control-period``),
+    or, with a ``[plant]``, ``--plant`` and the ``plant.toml`` the run wrote
+    beside ``gains_path`` (the plant file sets the friction and the period)."""
     parts = ["cranejax", "simulate", "--gains", gains_path]
+    if cfg.get("plant") is not None:
+        parts += ["--plant", os.path.join(os.path.dirname(gains_path), "plant.toml")]
+        if cfg["simulation"]["continuous"]:
+            parts.append("--continuous")
+        return " ".join(parts)
     if cfgmod.scenario_distribution(cfg).friction:
         parts.append("--friction")
     if cfg["simulation"]["continuous"]:
@@ -190,7 +197,7 @@ class Tuner:
         self._train_batch = None
         self.paths = {k: os.path.join(out_dir, v) for k, v in dict(
             config="config.toml", config_json="config.json", history="history.jsonl", checkpoint="checkpoint.npz",
-            best="best_gains.json", final="final_gains.json", result="result.json").items()}
+            best="best_gains.json", final="final_gains.json", result="result.json", plant="plant.toml").items()}
         self._prepare_dir(config_text)
         self.on_iteration = on_iteration
 
@@ -214,6 +221,9 @@ class Tuner:
             config_text = jsonio.dumps(resolved, indent=2)
         if not (self.resume and os.path.exists(p["config"])):
             _atomic_write(p["config"], lambda fh: fh.write(config_text.encode()))
+        plant = cfgmod.plant(self.cfg)
+        if plant is not None:  # the nominal crane as a plant file, for the replay command (simulate --plant)
+            _atomic_write(p["plant"], lambda fh: fh.write(plant.dumps().encode()))
 
     # ---------------------------------------------------------- pieces
     def objective(self, stage: dict):

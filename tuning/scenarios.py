@@ -18,6 +18,8 @@ is one compiled rollout.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,6 +32,7 @@ from cranejax.robustness import (
     OLD_NAMES,
     TABLE_II_RESOLUTION,
     ScenarioSet,
+    factors_within,
     generate_columns,
     parse_factors,
 )
@@ -40,6 +43,30 @@ KINDS = ("value", "uniform", "loguniform", "normal", "choice")
 #: Where tuning's defaults differ from the vocabulary's.
 TUNING_DEFAULTS = {"m_c": {"uniform": [0.5, 3.0]}, "start_theta1_deg": {"uniform": [-15.0, 15.0]},
                    "start_theta2_deg": {"uniform": [-15.0, 15.0]}}
+
+
+def plant_defaults(plant) -> tuple[dict, dict]:
+    """(factor specs, sensor base) that a plant file sets where ``[scenarios]``
+    names nothing: its nominal cargo, m_t and J, whether it has friction
+    (``friction_scale`` then scales its own), its saturation, its delay
+    and its sensors (``quantization = 1``: the file's resolutions, θ1's
+    standing for both swing angles; ``noise = 1``: the file's noise σ when
+    it has one, else ``noise`` multiplies the resolutions as without a
+    plant).  Its per-axis actuator lags apply unless ``[scenarios]`` names
+    ``actuator_lag_s`` (one τ for all three).
+    The initial swings keep tuning's ±15°; the starts and targets the
+    vocabulary's defaults, which a crane of another size must name."""
+    p = plant.params
+    res = plant.sensor_resolution
+    specs = {"start_theta1_deg": TUNING_DEFAULTS["start_theta1_deg"], "start_theta2_deg": TUNING_DEFAULTS["start_theta2_deg"],
+             "m_c": float(p.m_c), "m_t": float(p.m_t), "J": float(p.J), "friction": p.friction is not None,
+             "u_max_tau_s": float(plant.u_max[0]), "u_max_F_x": float(plant.u_max[1]), "u_max_F_l": float(plant.u_max[2]),
+             "delay_periods": int(plant.delay),
+             "quantization": 1.0 if any(r > 0 for r in res) else 0.0}
+    if plant.sensor_noise_std is not None:  # noise = 1: the file's σ (``ScenarioSet`` multiplies it)
+        specs["noise"] = 1.0
+    base = {"theta_s_deg": res[0] / RAD_PER_DEG, "x_mm": res[1] * 1e3, "l_mm": res[2] * 1e3, "swing_deg": res[3] / RAD_PER_DEG}
+    return specs, base
 
 
 def _middle(d) -> float:
@@ -60,12 +87,22 @@ class ScenarioDistribution:
     old tuning key the name of its replacement.
     """
 
-    def __init__(self, key: str = "scenarios", sensor_base: dict | None = None, **specs):
+    def __init__(self, key: str = "scenarios", sensor_base: dict | None = None, plant=None, **specs):
+        #: the nominal crane (``cranejax.plant.PlantDescription``; None: the paper's rig)
+        self.plant = plant
         #: the resolutions ``quantization`` and ``noise`` multiply (a study's [sensors]; default Table II)
         self.sensor_base = dict(TABLE_II_RESOLUTION if sensor_base is None else sensor_base)
-        specs = {**TUNING_DEFAULTS, **specs}
+        defaults = dict(TUNING_DEFAULTS)
+        table = None
+        if plant is not None:
+            if "actuator_lag_s" in specs:  # one τ for all three axes replaces the file's per-axis lags
+                plant = self.plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
+            defaults, base = plant_defaults(plant)
+            self.sensor_base = base if sensor_base is None else self.sensor_base
+            table = factors_within(plant.params.l_min, plant.params.l_max)
+        specs = {**defaults, **specs}
         period = specs.pop("control_period", 0.005)
-        self.factors = parse_factors(key, specs, SCENARIO_FACTORS, KINDS, renamed=OLD_NAMES)
+        self.factors = parse_factors(key, specs, SCENARIO_FACTORS, KINDS, renamed=OLD_NAMES, table=table)
         if "friction" in self.factors and self.factors["friction"].kind != "value":
             raise ConfigError(f"{key}.friction: must be a fixed true or false (one batch is one compiled rollout)")
         self.factors["control_period"] = parse_factors(key, {"control_period": period}, kinds=("value",))["control_period"]
@@ -75,6 +112,12 @@ class ScenarioDistribution:
         """Whether the plant has the paper's friction (one value for the whole batch)."""
         d = self.factors.get("friction")
         return bool(d.args[0]) if d is not None else FACTORS["friction"].default
+
+    @property
+    def max_delay(self) -> int:
+        """The longest measurement delay a draw can have, control periods (0: none)."""
+        d = self.factors.get("delay_periods")
+        return 0 if d is None else int(max(d.args))
 
     def to_dict(self) -> dict:
         return {n: d.to_dict() for n, d in self.factors.items()}
@@ -89,7 +132,7 @@ class ScenarioDistribution:
         """The factor table of ``n`` scenarios drawn from ``seed`` (an int or a
         sequence of ints, e.g. [run seed, iteration])."""
         n = number(1, MAX_SCENARIOS, integer=True)("batch size", n)
-        return ScenarioSet(*generate_columns(self.factors, seed, n), sensor_base=self.sensor_base)
+        return ScenarioSet(*generate_columns(self.factors, seed, n), sensor_base=self.sensor_base, plant=self.plant)
 
     def sample(self, n: int, seed) -> "cranejax.Scenario":  # noqa: F821
         """A batch of ``n`` scenarios (jax arrays, leading axis n) drawn from ``seed``."""

@@ -52,7 +52,8 @@ def tuned_for_record(cfg: dict, source: str | None = None) -> dict:
         envelope[name] = _range(d) if d is not None else _clean(factor.default)
     sim = cfg["simulation"]
     envelope["control_period"] = None if sim["continuous"] else float(sim["control_period"])
-    plant = cranejax.CraneParams()
+    desc = cfgmod.plant(cfg)
+    plant = cranejax.CraneParams() if desc is None else desc.params
     record = {"plant": {"m_t": envelope.get("m_t"), "J": envelope.get("J"), "g": float(plant.g),
                         "l_min": float(plant.l_min), "l_max": float(plant.l_max), "friction": dist.friction},
               "envelope": envelope}

@@ -39,6 +39,7 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
         TABLE_II_RESOLUTION,
         ConfigError,
         Distribution,
+        factors_within,
         generate_columns,
         parse_distribution,
         parse_factors,
@@ -60,7 +61,7 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
 
 __all__ = [
     "FACTORS", "MAX_SCENARIOS", "OLD_NAMES", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns",
-    "parse_distribution", "parse_factors", "table_size",
+    "parse_distribution", "parse_factors", "table_size", "factors_within",
     "METRICS", "DEFAULT_CRITERIA", "StudyConfig", "ControllerSpec", "load_config", "parse_config", "build_controller",
     "ScenarioSet", "GroupKey", "resolution_vector",
     "batch_metrics", "success", "describe", "percentile",

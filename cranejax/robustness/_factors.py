@@ -58,21 +58,28 @@ class Factor:
     high_closed: bool = False
     allow_inf: bool = False  # +inf allowed (no kick, no saturation)
     where: str = "in"  # how errors name the range: "must lie <where> (low, high) unit"
+    integer: bool = False  # whole numbers only (a delay in control periods)
 
     def range_text(self) -> str:
         lo = "[" if self.low_closed else "("
         hi = "]" if self.high_closed or self.allow_inf else ")"
-        return f"{lo}{self.low:g}, {self.high:g}{hi} {self.unit}".rstrip()
+        whole = " (a whole number)" if self.integer else ""
+        return f"{lo}{self.low:g}, {self.high:g}{hi} {self.unit}".rstrip() + whole
 
     def contains(self, v) -> np.ndarray:
         v = np.asarray(v, dtype=float)
         above = v >= self.low if self.low_closed else v > self.low
         below = v <= self.high if self.high_closed else v < self.high
         ok = above & below & ~np.isnan(v)
+        if self.integer:
+            ok &= v == np.round(v)
         if self.allow_inf:
             ok |= v == math.inf
         return ok
 
+
+#: The longest measurement delay a scenario may have, control periods (the delay buffer's length is the batch's largest).
+MAX_DELAY_PERIODS = 100
 
 #: Paper, Table II: encoder resolutions (θs 0.036°, x 0.013 mm, l 0.006 mm, θ1 = θ2 0.045°).
 TABLE_II_RESOLUTION = {"theta_s_deg": 0.036, "x_mm": 0.013, "l_mm": 0.006, "swing_deg": 0.045}
@@ -153,7 +160,32 @@ _F = [
         low=0.0,
         low_closed=True,
     ),
+    Factor(
+        "delay_periods",
+        "periods",
+        0.0,
+        "measurement delay in whole control periods: the controller at instant k reads the sample of instant k − d "
+        "(sampled control only)",
+        discrete=True,
+        low=0.0,
+        low_closed=True,
+        high=MAX_DELAY_PERIODS,
+        high_closed=True,
+        integer=True,
+    ),
+    Factor(
+        "actuator_lag_s",
+        "s",
+        0.0,
+        "first-order lag τ of all three actuators, u̇_a = (u_cmd − u_a)/τ (0: ideal; else ≥ simulation.dt; sampled "
+        "control only)",
+        low=0.0,
+        low_closed=True,
+    ),
 ]
+
+#: Factors added after scenario sets were first saved, with the value an older set stands for.
+ADDED_LATER = {"friction_scale": 1.0, "delay_periods": 0.0, "actuator_lag_s": 0.0}
 
 #: All factors by name, in the order of the per-scenario CSV columns.
 FACTORS = {f.name: f for f in _F}
@@ -287,15 +319,27 @@ def check_support(key: str, dist: Distribution, factor: Factor) -> None:
         raise ConfigError(f"{where}: {factor.name} must lie {factor.where} {factor.range_text()}, got {bad:g}")
 
 
-def parse_factors(key: str, specs: dict, names=tuple(FACTORS), kinds=DISTRIBUTIONS, renamed=None) -> dict:
+def parse_factors(key: str, specs: dict, names=tuple(FACTORS), kinds=DISTRIBUTIONS, renamed=None, table=None) -> dict:
     """{name: Distribution} of a table of factor specs at dotted ``key``
     (e.g. ``factors``): unknown names (``renamed``: old names → hint) and
-    values a distribution can push out of a factor's range are errors."""
+    values a distribution can push out of a factor's range are errors.
+    ``table``: the factors to check against (default ``FACTORS``; see
+    ``factors_within``)."""
+    table = FACTORS if table is None else table
     check_keys(f"{key}.", specs, names, renamed=renamed)
-    out = {n: parse_distribution(f"{key}.{n}", v, FACTORS[n], kinds) for n, v in specs.items()}
+    out = {n: parse_distribution(f"{key}.{n}", v, table[n], kinds) for n, v in specs.items()}
     for n, d in out.items():
-        check_support(f"{key}.{n}", d, FACTORS[n])
+        check_support(f"{key}.{n}", d, table[n])
     return out
+
+
+def factors_within(l_min: float, l_max: float) -> dict:
+    """``FACTORS`` with the cable lengths (``start_l``, ``target_l``) bounded
+    by a plant's (l_min, l_max), m, instead of the paper rig's."""
+    import dataclasses
+
+    return {**FACTORS, **{n: dataclasses.replace(FACTORS[n], low=float(l_min), high=float(l_max))
+                          for n in ("start_l", "target_l")}}
 
 
 def table_size(dists: dict, samples_per_cell: int, key: str = "factors") -> int:

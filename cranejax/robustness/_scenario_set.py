@@ -25,17 +25,18 @@ from ..common import jsonio
 from ..common.io import atomic_write_bytes
 from ..common.units import RAD_PER_DEG
 from ..sim.timing import whole_multiple
-from ._factors import FACTORS, TABLE_II_RESOLUTION, ConfigError
+from ._factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, ConfigError
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 
 
-def scaled_friction(scale):
-    """The paper's friction with f1 and f3 × ``scale`` (scalar or (N,): then (N, 3) leaves); f2 kept."""
+def scaled_friction(scale, base=None):
+    """``base`` friction (default the paper's) with f1 and f3 × ``scale``
+    (scalar or (N,): then (N, 3) leaves); f2 kept."""
     import cranejax as cj
 
     s = np.asarray(scale, dtype=float)[..., None]
-    f = cj.PAPER_FRICTION
+    f = cj.PAPER_FRICTION if base is None else base
     return cj.Friction(f1=np.asarray(f.f1) * s, f2=np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
                        f3=np.asarray(f.f3) * s)
 
@@ -47,6 +48,18 @@ def resolution_vector(base: dict) -> np.ndarray:
                      base["swing_deg"] * RAD_PER_DEG, base["swing_deg"] * RAD_PER_DEG])
 
 
+
+
+def _loop_dynamics(delay_periods, lag_s) -> dict:
+    """The ``delay`` and ``actuator_lag`` arguments of a scenario (batch) from
+    the factor columns: left out (None: the delay- and lag-free program)
+    where no row has any."""
+    out = {}
+    if np.any(delay_periods > 0):
+        out["delay"] = delay_periods.astype(np.int32)
+    if np.any(lag_s > 0):
+        out["actuator_lag"] = np.repeat(np.asarray(lag_s, float)[..., None], 3, axis=-1)
+    return out
 
 
 @dataclass(frozen=True)
@@ -79,10 +92,15 @@ class ScenarioSet:
     noise_seed: np.ndarray
     sensor_base: dict = field(default_factory=lambda: dict(TABLE_II_RESOLUTION))
     meta: dict = field(default_factory=dict)
+    #: the nominal crane (a ``cranejax.plant.PlantDescription``: g, cable bounds, friction that
+    #: ``friction_scale`` scales, actuator rate limits), or None for the paper's rig
+    plant: object = None
 
     def __post_init__(self):
-        if "friction_scale" not in self.columns:  # a set saved before that factor existed: the paper's friction
-            self.columns = {**self.columns, "friction_scale": np.ones(len(self.cell))}
+        # a set saved before a factor existed: the value it stood for (the paper's friction, no delay, no lag)
+        older = {n: np.full(len(self.cell), v) for n, v in ADDED_LATER.items() if n not in self.columns}
+        if older:
+            self.columns = {**self.columns, **older}
         missing = [n for n in FACTORS if n not in self.columns]
         if missing:
             raise ValueError(f"scenario set lacks factor column(s) {missing}")
@@ -129,6 +147,10 @@ class ScenarioSet:
         bad("control_period", whole[row.reshape(ts.shape)],
             f"must be a whole multiple of simulation.dt = {dt} s (or 0 for continuous control)")
         bad("noise", (c["noise"] == 0) | (ts > 0), "sensor noise needs sampled control (control_period > 0)")
+        bad("delay_periods", (c["delay_periods"] == 0) | (ts > 0), "a delay needs sampled control (control_period > 0)")
+        lag = c["actuator_lag_s"]
+        bad("actuator_lag_s", (lag == 0) | (ts > 0), "actuator lag needs sampled control (control_period > 0)")
+        bad("actuator_lag_s", (lag == 0) | (lag >= dt), f"must be 0 (ideal actuators) or >= simulation.dt = {dt} s")
 
     # ----------------------------------------------------------------- groups
     def groups(self) -> dict:
@@ -168,8 +190,7 @@ class ScenarioSet:
         fr = np.unique(c["friction"])
         if len(fr) != 1:
             raise ValueError("to_scenarios needs rows that share friction on/off (use groups())")
-        friction = scaled_friction(c["friction_scale"]) if fr[0] else None
-        plant = cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], friction=friction)
+        plant = self._params(c["m_c"], c["m_t"], c["J"], bool(fr[0]), c["friction_scale"])
         start = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
                           c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
         target = np.stack([c["target_theta_s_deg"] * RAD_PER_DEG, c["target_x"], c["target_l"]], axis=-1)
@@ -183,9 +204,42 @@ class ScenarioSet:
             plant=plant, start=start, target=target, kick_time=c["kick_time"], kick_dq=kick_dq,
             u_max=np.stack([c["u_max_tau_s"], c["u_max_F_x"], c["u_max_F_l"]], axis=-1),
             sensor_resolution=c["quantization"][:, None] * res[None, :],
-            sensor_noise_std=(c["noise"][:, None] * res[None, :]) if noisy else None,
-            seed=self.noise_seed[idx], batch=len(idx),
+            sensor_noise_std=(c["noise"][:, None] * self._noise_base()[None, :]) if noisy else None,
+            seed=self.noise_seed[idx], batch=len(idx), **self._loop_dynamics(c["delay_periods"], c["actuator_lag_s"]),
         )
+
+    def _params(self, m_c, m_t, J, friction: bool, scale):
+        """The true ``CraneParams`` of rows: masses and inertia from the columns,
+        g and the cable bounds from the nominal crane, its friction (the
+        paper's without a plant) × ``friction_scale`` where friction is on."""
+        import cranejax as cj
+
+        base = cj.CraneParams() if self.plant is None else self.plant.params
+        if friction and base.friction is None and self.plant is not None:
+            raise ConfigError("factors.friction: true, but the plant file has no [friction] table to scale")
+        fr = scaled_friction(scale, None if self.plant is None else base.friction) if friction else None
+        return cj.CraneParams(m_c=m_c, m_t=m_t, J=J, g=base.g, l_min=base.l_min, l_max=base.l_max, friction=fr)
+
+    def _noise_base(self) -> np.ndarray:
+        """What ``noise`` multiplies, (5,): the nominal crane's noise σ when it
+        has one, else the sensor resolutions (``sensor_base``)."""
+        if self.plant is not None and self.plant.sensor_noise_std is not None:
+            return np.asarray(self.plant.sensor_noise_std, float)
+        return resolution_vector(self.sensor_base)
+
+    def _loop_dynamics(self, delay_periods, lag_s) -> dict:
+        """``_loop_dynamics`` of the columns; with a nominal crane, a row whose
+        ``actuator_lag_s`` is 0 has the crane's own per-axis lags, and its
+        rate limits apply on the lagged axes."""
+        out = _loop_dynamics(delay_periods, lag_s)
+        if self.plant is None or not self.plant.has_actuator_dynamics:
+            return out
+        own = np.asarray(self.plant.actuator_lag, float)
+        lag = np.where(np.asarray(lag_s)[..., None] > 0, np.asarray(lag_s, float)[..., None], own)
+        if np.any(lag > 0):
+            out["actuator_lag"] = lag
+            out["rate_limit"] = np.where(lag > 0, np.asarray(self.plant.rate_limit, float), np.inf)
+        return out
 
     def scenario(self, i: int):
         """Scenario ``i`` alone, built (and validated) by ``cranejax.scenario``:
@@ -197,16 +251,15 @@ class ScenarioSet:
         res = resolution_vector(self.sensor_base)
         sp, dr = r["kick_speed_deg_s"] * RAD_PER_DEG, r["kick_direction_deg"] * RAD_PER_DEG
         sc = cj.scenario(
-            plant=cj.CraneParams(m_c=r["m_c"], m_t=r["m_t"], J=r["J"],
-                                 friction=scaled_friction(r["friction_scale"]) if r["friction"] else None),
+            plant=self._params(r["m_c"], r["m_t"], r["J"], r["friction"], r["friction_scale"]),
             start=(r["start_theta_s_deg"] * RAD_PER_DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * RAD_PER_DEG,
                    r["start_theta2_deg"] * RAD_PER_DEG),
             target=(r["target_theta_s_deg"] * RAD_PER_DEG, r["target_x"], r["target_l"]),
             kick_time=r["kick_time"], kick_dq=(0.0, 0.0, 0.0, sp * math.cos(dr), sp * math.sin(dr)),
             u_max=(r["u_max_tau_s"], r["u_max_F_x"], r["u_max_F_l"]),
             sensor_resolution=tuple(r["quantization"] * res),
-            sensor_noise_std=tuple(r["noise"] * res) if r["noise"] > 0 else None,
-            seed=r["seed"],
+            sensor_noise_std=tuple(r["noise"] * self._noise_base()) if r["noise"] > 0 else None,
+            seed=r["seed"], **self._loop_dynamics(np.asarray(r["delay_periods"]), np.asarray(r["actuator_lag_s"])),
         )
         return sc, r["control_period"]
 

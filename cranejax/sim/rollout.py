@@ -183,21 +183,28 @@ def _concrete(x):
         return None
 
 
-def features_of(sc: Scenario, per_device_batch: int | None = None) -> Features:
+def features_of(sc: Scenario, per_device_batch: int | None = None, max_delay: int | None = None) -> Features:
     """The ``Features`` a (batch of) scenario(s) needs; all on when traced.
     ``per_device_batch`` sets the compile settings: the tile of the batch
     simulated at a time (``_sharding.tile_size``) and the fusion barriers,
     which only pay off for a large enough tile (``_fusion.MIN_BATCH``: below
-    it the kernel count, not recomputation, sets the time)."""
+    it the kernel count, not recomputation, sets the time).  The delay
+    buffer's length is ``max_delay`` when given (a concrete batch must not
+    exceed it), else the batch's largest delay, which must then be concrete."""
     res, umax, kick = (_concrete(x) for x in (sc.sensor_resolution, sc.u_max, sc.kick_time))
     n = 1 if per_device_batch is None else per_device_batch
     tile = _sharding.tile_size(n)
     delay = 0
     if sc.delay is not None:
         d = _concrete(sc.delay)
-        if d is None:
-            raise ValueError("Scenario.delay must be concrete (it sizes the measurement buffer), not traced")
-        delay = int(np.max(d, initial=0))
+        if d is None and max_delay is None:
+            raise ValueError("Scenario.delay is traced (simulate under your jit or grad): give simulate(max_delay=D), "
+                             "the longest delay any batch may have, in control periods (it sizes the measurement buffer)")
+        delay = int(max_delay) if d is None else int(np.max(d, initial=0))
+        if max_delay is not None:
+            if delay > max_delay:
+                raise ValueError(f"Scenario.delay: {delay} control periods exceeds max_delay = {max_delay}")
+            delay = int(max_delay)
     return Features(
         quantise=res is None or bool(np.any(res != 0)),
         saturate=umax is None or bool(np.any(umax < np.inf)),
@@ -680,6 +687,7 @@ def simulate(
     record_every: float = 0.01,
     dtype=None,
     time: TimeSettings | None = None,
+    max_delay: int | None = None,
 ) -> Trajectory:
     """Simulate one scenario or a batch of them in closed loop.
 
@@ -700,6 +708,12 @@ def simulate(
         ``jax.config.update("jax_enable_x64", True)`` first).
       time: a ``TimeSettings`` instead of the five time keywords above
         (which must then keep their defaults).
+      max_delay: the measurement buffer's length, control periods, for
+        batches with ``Scenario.delay``: needed when the batch is traced
+        (``simulate`` under your own ``jit`` or ``grad``, as tuning does;
+        a traced delay above it reads the sample of ``max_delay`` periods
+        ago); with a concrete batch it is optional, must be ≥ the batch's
+        largest delay, and keeps one compiled program for every batch.
 
     Returns a ``Trajectory``.  One compilation per (controller type and
     options, scenario structure, time settings, batch shape, ``Features``);
@@ -735,7 +749,10 @@ def simulate(
         raise ValueError(f"scenario q0 must have shape (5,) or (B, 5), got {np.shape(scenarios.q0)}")
     batch = np.shape(scenarios.q0)[0] if ndim == 2 else 1
     n_shards = _sharding.shard_count(batch) if ndim == 2 else 1
-    feats = features_of(scenarios, -(-batch // n_shards))
+    if max_delay is not None and (isinstance(max_delay, bool) or not isinstance(max_delay, (int, np.integer))
+                                  or max_delay < 0):
+        raise ValueError(f"max_delay must be a whole number of control periods >= 0, got {max_delay!r}")
+    feats = features_of(scenarios, -(-batch // n_shards), max_delay)
     traj = _rollout_jit(_cast(controller, dtype), _cast(scenarios, dtype), cfg, ndim == 2, feats, n_shards)
     # exact sample times (float64 on the host), e.g. whole seconds are exact
     interval = cfg.n_per_record * cfg.period

@@ -35,6 +35,7 @@ from cranejax.robustness import (
     factors_within,
     generate_columns,
     parse_factors,
+    plant_defaults,
 )
 
 #: Factors a tuning distribution may name; the kinds of distribution it may use.
@@ -43,30 +44,6 @@ KINDS = ("value", "uniform", "loguniform", "normal", "choice")
 #: Where tuning's defaults differ from the vocabulary's.
 TUNING_DEFAULTS = {"m_c": {"uniform": [0.5, 3.0]}, "start_theta1_deg": {"uniform": [-15.0, 15.0]},
                    "start_theta2_deg": {"uniform": [-15.0, 15.0]}}
-
-
-def plant_defaults(plant) -> tuple[dict, dict]:
-    """(factor specs, sensor base) that a plant file sets where ``[scenarios]``
-    names nothing: its nominal cargo, m_t and J, whether it has friction
-    (``friction_scale`` then scales its own), its saturation, its delay
-    and its sensors (``quantization = 1``: the file's resolutions, θ1's
-    standing for both swing angles; ``noise = 1``: the file's noise σ when
-    it has one, else ``noise`` multiplies the resolutions as without a
-    plant).  Its per-axis actuator lags apply unless ``[scenarios]`` names
-    ``actuator_lag_s`` (one τ for all three).
-    The initial swings keep tuning's ±15°; the starts and targets the
-    vocabulary's defaults, which a crane of another size must name."""
-    p = plant.params
-    res = plant.sensor_resolution
-    specs = {"start_theta1_deg": TUNING_DEFAULTS["start_theta1_deg"], "start_theta2_deg": TUNING_DEFAULTS["start_theta2_deg"],
-             "m_c": float(p.m_c), "m_t": float(p.m_t), "J": float(p.J), "friction": p.friction is not None,
-             "u_max_tau_s": float(plant.u_max[0]), "u_max_F_x": float(plant.u_max[1]), "u_max_F_l": float(plant.u_max[2]),
-             "delay_periods": int(plant.delay),
-             "quantization": 1.0 if any(r > 0 for r in res) else 0.0}
-    if plant.sensor_noise_std is not None:  # noise = 1: the file's σ (``ScenarioSet`` multiplies it)
-        specs["noise"] = 1.0
-    base = {"theta_s_deg": res[0] / RAD_PER_DEG, "x_mm": res[1] * 1e3, "l_mm": res[2] * 1e3, "swing_deg": res[3] / RAD_PER_DEG}
-    return specs, base
 
 
 def _middle(d) -> float:
@@ -97,7 +74,8 @@ class ScenarioDistribution:
         if plant is not None:
             if "actuator_lag_s" in specs:  # one τ for all three axes replaces the file's per-axis lags
                 plant = self.plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
-            defaults, base = plant_defaults(plant)
+            specs_of_plant, base = plant_defaults(plant)
+            defaults = {n: TUNING_DEFAULTS[n] for n in ("start_theta1_deg", "start_theta2_deg")} | specs_of_plant
             self.sensor_base = base if sensor_base is None else self.sensor_base
             table = factors_within(plant.params.l_min, plant.params.l_max)
         specs = {**defaults, **specs}

@@ -43,6 +43,7 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
         generate_columns,
         parse_distribution,
         parse_factors,
+        plant_defaults,
         table_size,
     )
     from ._figures import heatmap_table, plot_cdfs, plot_heatmap, plot_swing_envelopes
@@ -61,7 +62,7 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
 
 __all__ = [
     "FACTORS", "MAX_SCENARIOS", "OLD_NAMES", "TABLE_II_RESOLUTION", "ConfigError", "Distribution", "generate_columns",
-    "parse_distribution", "parse_factors", "table_size", "factors_within",
+    "parse_distribution", "parse_factors", "table_size", "factors_within", "plant_defaults",
     "METRICS", "DEFAULT_CRITERIA", "StudyConfig", "ControllerSpec", "load_config", "parse_config", "build_controller",
     "ScenarioSet", "GroupKey", "resolution_vector",
     "batch_metrics", "success", "describe", "percentile",

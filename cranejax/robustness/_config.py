@@ -21,6 +21,7 @@ See ``docs/robustness.md`` for the full reference and examples.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import hashlib
 import json
 import math
@@ -31,7 +32,7 @@ from dataclasses import dataclass, field
 from ..common.config import REQUIRED, ConfigError, choice, either, load_toml, number, section, sections, string, vector
 from ..common.units import RAD_PER_DEG
 from ..sim.timing import TimeSettings
-from ._factors import FACTORS, TABLE_II_RESOLUTION, parse_factors, table_size
+from ._factors import FACTORS, TABLE_II_RESOLUTION, factors_within, parse_factors, plant_defaults, table_size
 
 #: Per-scenario metric columns (CSV) and their meaning.
 METRICS = {
@@ -186,6 +187,8 @@ class StudyConfig:
     heatmaps: list | None = None
     base_dir: str = "."
     raw: dict = field(default_factory=dict)
+    #: the nominal crane of ``[plant]`` (a ``cranejax.plant.PlantDescription``), None: the paper's rig
+    plant: object = None
 
     # ------------------------------------------------------------------ derived
     def time_settings(self, control_period: float) -> TimeSettings:
@@ -217,6 +220,8 @@ class StudyConfig:
         h = hashlib.sha256(json.dumps(raw, sort_keys=True, default=str).encode())
         files = [c.options["gains"] for c in self.controllers.values()
                  if isinstance(c.options.get("gains"), str) and c.options["gains"] != "paper"]
+        if self.plant is not None:  # the plant itself, inline or from its file
+            h.update(json.dumps(self.plant.to_dict(), sort_keys=True, default=str).encode())
         if self.scenario_file:
             files.append(self.scenario_file)
         for f in files:
@@ -266,10 +271,9 @@ def _param_option(law, name):
 
 
 def _design_target(key, v):
-    t = vector(3)(key, v)
-    if not 0.01 < t[2] < 1.0:
-        raise ConfigError(f"{key}: l_d must lie in (0.01, 1) m, got {t[2]!r}")
-    return t
+    """(θsd deg, x_d m, l_d m); l_d is checked against the cable bounds when
+    the plant is known (``parse_config``)."""
+    return vector(3)(key, v)
 
 
 def _file_controller(p, spec, base_dir):
@@ -319,15 +323,22 @@ def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
 
 def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     """Validate a config dict (the parsed TOML) into a ``StudyConfig``."""
-    sec = sections(data, SCHEMA, extra=("controllers", "factors"))
+    sec = sections(data, SCHEMA, extra=("controllers", "factors", "plant"))
     st, sim, run, fig = sec["study"], sec["simulation"], sec["run"], sec["figures"]
+    plant = None
+    if "plant" in data:
+        from ..plant.description import resolve_plant
+
+        plant = resolve_plant(data["plant"], base_dir)
+        if "dt" not in (data.get("simulation") or {}):
+            sim["dt"] = plant.dt
     cfg = StudyConfig(
         name=st["name"], seed=st["seed"], samples_per_cell=st["samples_per_cell"], scenario_file=st["scenario_file"],
         duration=sim["duration"], dt=sim["dt"], record_every=sim["record_every"], dtype=sim["dtype"],
         batch_size=run["batch_size"], max_memory_mb=run["max_memory_mb"], sensor_base=sec["sensors"],
         criteria=sec["criteria"], envelope_every=fig["envelope_every"],
         envelope_percentiles=tuple(fig["envelope_percentiles"]), cdf=list(fig["cdf"]), heatmaps=fig["heatmap"],
-        base_dir=base_dir, raw=copy.deepcopy(data))
+        base_dir=base_dir, raw=copy.deepcopy(data), plant=plant)
 
     ctrls = data.get("controllers", {"proposed": {"type": "proposed"}, "lqr": {"type": "lqr"}})
     if isinstance(ctrls, list):  # shorthand: controllers = ["proposed", "lqr"] (paper gains, default options)
@@ -348,7 +359,22 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     facs = data.get("factors", {})
     if not isinstance(facs, dict):
         raise ConfigError("factors: must be a table [factors]")
-    cfg.factors = parse_factors("factors", facs)
+    if plant is None:
+        cfg.factors = parse_factors("factors", facs)
+    else:  # the plant file's values where [factors] names nothing; lengths within its cable bounds
+        specs, base = plant_defaults(plant)
+        specs["control_period"] = plant.control_period
+        if "sensors" not in data:
+            cfg.sensor_base = base
+        if "actuator_lag_s" in facs:  # one τ for all three axes replaces the file's per-axis lags
+            cfg.plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
+        cfg.factors = parse_factors("factors", {**specs, **facs}, table=factors_within(plant.params.l_min,
+                                                                                        plant.params.l_max))
+        for spec in cfg.controllers.values():
+            t = spec.options.get("design_target")
+            if spec.type == "lqr" and t is not None and not plant.params.l_min < t[2] < plant.params.l_max:
+                raise ConfigError(f"controllers.{spec.name}.design_target: l_d must lie in ({plant.params.l_min:g}, "
+                                  f"{plant.params.l_max:g}) m (the plant's cable bounds), got {t[2]!r}")
     table_size(cfg.factors, cfg.samples_per_cell)
     if cfg.scenario_file and facs:
         raise ConfigError("study.scenario_file: give either a scenario file or [factors], not both")
@@ -412,12 +438,30 @@ def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
         if described:  # the file's law and options, as they are
             return ctrl
         o["gains"] = ctrl
+    p = cfg.plant
     if spec.type == "lqr":
-        t = o.pop("design_target", [45.0, 0.5, 0.5])
+        t = o.pop("design_target", [45.0, 0.5, 0.5] if p is None else _nominal_target_deg(cfg))
+        if p is not None:  # designed on the plant file's crane (no friction), its nominal cargo by default
+            o["params"] = p.params.replace(friction=None)
         return cj.build_controller("lqr", design_target=(t[0] * RAD_PER_DEG, t[1], t[2]),
-                                   nominal_m_c=float(o.pop("nominal_m_c", 1.0)), **o)
+                                   nominal_m_c=float(o.pop("nominal_m_c", 1.0 if p is None else p.params.m_c)), **o)
     if o.get("friction_feedforward") == "auto":
         o["friction_feedforward"] = friction
     if "mcp0" in o:
         o["mcp0"] = float(o["mcp0"])
+    if p is not None:  # the laws' g and barrier bounds are the plant's
+        o.update(l_min=p.params.l_min, l_max=p.params.l_max, g=p.params.g)
     return cj.build_controller(spec.type, **o)
+
+
+def _nominal_target_deg(cfg: StudyConfig) -> list:
+    """(θsd deg, x_d m, l_d m) at the middle of the study's target factors."""
+    out = []
+    for n in ("target_theta_s_deg", "target_x", "target_l"):
+        d = cfg.factors.get(n)
+        if d is None or d.kind == "value" or (d.kind == "normal" and d.clip is None):
+            out.append(float(FACTORS[n].default if d is None else d.args[0]))
+        else:
+            vals = d.grid_values() if d.swept else d.clip if d.kind == "normal" else d.args
+            out.append((float(min(vals)) + float(max(vals))) / 2)
+    return out

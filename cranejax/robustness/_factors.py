@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..common.config import ConfigError, boolean, check_keys, number, pair, vector
+from ..common.units import RAD_PER_DEG
 
 #: The most scenarios one factor table may hold (grid cells × samples per cell):
 #: 10⁶ rows are ~170 MB of factor columns and far more simulation than a study can run.
@@ -407,3 +408,26 @@ def generate_columns(dists: dict, seed: int, samples_per_cell: int):
             columns[name] = _draw(d, _rng(seed, name), n, f.kind).astype(dtype)
     noise_seed = _rng(seed, "__noise_seed__").integers(0, 2**31 - 1, n).astype(np.int32)
     return {name: columns[name] for name in FACTORS}, cell, noise_seed
+
+
+def plant_defaults(plant) -> tuple[dict, dict]:
+    """(factor specs, sensor base) that a plant file sets where ``[scenarios]``
+    (or a study's ``[factors]``) names nothing: its nominal cargo, m_t and J, whether it has friction
+    (``friction_scale`` then scales its own), its saturation, its delay
+    and its sensors (``quantization = 1``: the file's resolutions, θ1's
+    standing for both swing angles; ``noise = 1``: the file's noise σ when
+    it has one, else ``noise`` multiplies the resolutions as without a
+    plant).  Its per-axis actuator lags apply unless ``[scenarios]`` names
+    ``actuator_lag_s`` (one τ for all three).
+    The starts and targets keep the vocabulary's defaults, which a crane of
+    another size must name."""
+    p = plant.params
+    res = plant.sensor_resolution
+    specs = {"m_c": float(p.m_c), "m_t": float(p.m_t), "J": float(p.J), "friction": p.friction is not None,
+             "u_max_tau_s": float(plant.u_max[0]), "u_max_F_x": float(plant.u_max[1]), "u_max_F_l": float(plant.u_max[2]),
+             "delay_periods": int(plant.delay),
+             "quantization": 1.0 if any(r > 0 for r in res) else 0.0}
+    if plant.sensor_noise_std is not None:  # noise = 1: the file's σ (``ScenarioSet`` multiplies it)
+        specs["noise"] = 1.0
+    base = {"theta_s_deg": res[0] / RAD_PER_DEG, "x_mm": res[1] * 1e3, "l_mm": res[2] * 1e3, "swing_deg": res[3] / RAD_PER_DEG}
+    return specs, base

@@ -75,6 +75,7 @@ def make_scenario_set(cfg: StudyConfig) -> ScenarioSet:
         meta = {"study": cfg.name, "seed": cfg.seed, "samples_per_cell": cfg.samples_per_cell,
                 "factors": {n: d.to_dict() for n, d in cfg.factors.items()}}
         sset = ScenarioSet(cols, cell, seeds, dict(cfg.sensor_base), meta)
+    sset.plant = cfg.plant  # the nominal crane of [plant] (None: the paper's rig)
     sset.validate(cfg.dt)
     return sset
 
@@ -234,6 +235,7 @@ def run_study(cfg: StudyConfig, out: str, *, resume: bool = False, batch_size: i
         agree(lambda: None, "study setup")
         sset, bs, resumed = ScenarioSet.load(os.path.join(out, "scenarios.npz")), \
             int(jsonio.load(os.path.join(out, "plan.json"))["batch_size"]), True
+    sset.plant = cfg.plant  # not stored in scenarios.npz: the config's (its fingerprint covers it)
     jobs = plan(cfg, sset, bs)
     env_t = envelope_times(cfg)
     todo = [j for j in jobs if _load_batch(os.path.join(out, j["file"])) is None]

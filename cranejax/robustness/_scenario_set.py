@@ -25,7 +25,7 @@ from ..common import jsonio
 from ..common.io import atomic_write_bytes
 from ..common.units import RAD_PER_DEG
 from ..sim.timing import whole_multiple
-from ._factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, ConfigError
+from ._factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, ConfigError, factors_within
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 
@@ -138,7 +138,8 @@ class ScenarioSet:
                 i = int(np.flatnonzero(~np.asarray(ok))[0])
                 raise ConfigError(f"factors.{name}: {what}; got {c[name][i].item()!r} (scenario {i})")
 
-        for name, f in FACTORS.items():  # the ranges the vocabulary declares (inf only where allowed)
+        table = FACTORS if self.plant is None else factors_within(self.plant.params.l_min, self.plant.params.l_max)
+        for name, f in table.items():  # the ranges the vocabulary declares (inf only where allowed)
             if f.kind != "bool":
                 bad(name, f.contains(c[name]) & (np.isfinite(c[name]) | f.allow_inf), f"must lie {f.where} {f.range_text()}")
         ts = c["control_period"]

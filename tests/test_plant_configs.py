@@ -113,3 +113,55 @@ def test_the_baselines_are_built_for_the_plant(tower_cfg):
     base = evaluate.baseline_controllers(tower_cfg)
     assert list(base) == ["paper gains", "LQR (3000 kg nominal)"]
     assert float(base["paper gains"].l_max) == 45.0
+
+
+# ---------------------------------------------------------------- robustness studies
+STUDY = f"""
+[study]
+samples_per_cell = 3
+[plant]
+file = "{TOWER}"
+[factors]
+m_c = {{ uniform = [1000.0, 4000.0] }}
+start_l = 10.0
+start_x = 10.0
+target_theta_s_deg = 30.0
+target_x = 20.0
+target_l = {{ uniform = [15.0, 25.0] }}
+"""
+
+
+def test_a_study_on_the_plant_file():
+    import cranejax.robustness as rb
+
+    cfg = rb.load_config(STUDY)
+    assert cfg.dt == 0.004 and cfg.factors["control_period"].args == (0.02,)
+    sset = rb.make_scenario_set(cfg)
+    np.testing.assert_array_equal(sset.columns["m_t"], 500.0)
+    np.testing.assert_array_equal(sset.columns["delay_periods"], 2.0)
+    sc = sset.to_scenarios(np.arange(3))
+    np.testing.assert_array_equal(np.asarray(sc.plant.l_max), 45.0)
+    np.testing.assert_array_equal(np.asarray(sc.plant.friction.f1)[0], [1.0e4, 350.0, 900.0])
+    np.testing.assert_array_equal(np.asarray(sc.actuator_lag)[0], load_plant(TOWER).actuator_lag)
+    lqr = rb.build_controller(cfg.controllers["lqr"], cfg, friction=True)
+    adaptive = rb.build_controller(cfg.controllers["proposed"], cfg, friction=True)
+    assert float(adaptive.l_max) == 45.0 and float(adaptive.g) == 9.81
+    # designed at the plant's nominal 3 t cargo about the middle of the targets (l_d = 20 m)
+    design = load_plant(TOWER).params.replace(friction=None)
+    ref = __import__("cranejax").build_controller("lqr", design_target=(np.radians(30.0), 20.0, 20.0), params=design)
+    np.testing.assert_allclose(np.asarray(lqr.k), np.asarray(ref.k), rtol=1e-12)
+    assert float(lqr.m_nominal) == 3000.0 and float(lqr.g) == 9.81
+
+
+def test_a_study_refuses_lengths_outside_the_plants_cable_and_tracks_its_content(tmp_path):
+    import cranejax.robustness as rb
+
+    with pytest.raises(ConfigError, match=r"factors.start_l: start_l must lie inside the cable bounds \(2, 45\) m"):
+        rb.load_config(STUDY.replace("start_l = 10.0", "start_l = 0.5"))
+    with pytest.raises(ConfigError, match=r"controllers.lqr.design_target: l_d must lie in \(2, 45\) m"):
+        rb.load_config(STUDY + '[controllers]\nlqr = { type = "lqr", design_target = [30.0, 20.0, 0.5] }\n')
+    plant = tmp_path / "p.toml"
+    plant.write_text(open(TOWER).read())
+    a = rb.load_config(STUDY.replace(TOWER, str(plant))).fingerprint()
+    plant.write_text(open(TOWER).read().replace("m_t = 500.0", "m_t = 600.0"))
+    assert rb.load_config(STUDY.replace(TOWER, str(plant))).fingerprint() != a  # a resume would not mix the two

@@ -405,7 +405,7 @@ class Tuner:
             "controller": dict(self.cfg["controller"]), "parameters": self.space.size,
             "simulate_command": simulate_command(self.paths["best"], self.cfg),
         }
-        if self.cfg["evaluation"]["n"]:
+        if self.cfg["evaluation"]["n"] and distributed.is_writer():  # the others would repeat process 0's check
             from .evaluate import evaluate_run
 
             result["evaluation"] = evaluate_run(self.cfg, self.paths["best"], self.out)

@@ -14,11 +14,15 @@ import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HEAVY = ("jax", "matplotlib", "scipy", "cma", "optax")
+#: the variables through which tests/conftest.py gives every process the session's compilation cache
+SESSION_CACHE = ("CRANEJAX_CACHE", "CRANEJAX_CACHE_DIR", "JAX_COMPILATION_CACHE_DIR",
+                 "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "CRANEJAX_TEST_CACHE_DIR")
 
 
 def _python(code_or_args, env=None, **kw):
     base = dict(os.environ, PYTHONPATH=ROOT + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    base.pop("CRANEJAX_CACHE", None)
+    for name in SESSION_CACHE:  # the test session's shared cache (tests/conftest.py): these tests measure their own
+        base.pop(name, None)
     base.update(env or {})
     args = ["-c", code_or_args] if isinstance(code_or_args, str) else code_or_args
     return subprocess.run([sys.executable, *args], check=False, env=base, capture_output=True, text=True, cwd=ROOT, **kw)

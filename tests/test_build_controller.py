@@ -4,6 +4,7 @@
 
 import numpy as np
 import pytest
+from helpers import assert_same_tree
 
 import cranejax as cj
 from cranejax.common.config import ConfigError
@@ -12,13 +13,7 @@ from cranejax.control.build import LAWS, register_law
 
 
 def _same_tree(a, b):
-    import jax
-
-    la, ta = jax.tree.flatten(a)
-    lb, tb = jax.tree.flatten(b)
-    assert ta == tb
-    for x, y in zip(la, lb):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert_same_tree(a, b, dtypes=False)
 
 
 @pytest.fixture(scope="module")

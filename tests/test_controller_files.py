@@ -9,6 +9,7 @@ import json
 import jax
 import numpy as np
 import pytest
+from helpers import assert_same_tree
 
 import cranejax as cj
 from cranejax import robustness as rb
@@ -42,13 +43,9 @@ CONTROLLERS = {
 
 def assert_same_controller(a, b):
     """Same class, same static options, every leaf bit-identical in value and dtype."""
-    la, ta = jax.tree.flatten(a)
-    lb, tb = jax.tree.flatten(b)
-    assert type(a) is type(b) and ta == tb
-    for x, y in zip(la, lb):
-        x, y = np.asarray(x), np.asarray(y)
-        assert x.dtype == y.dtype == np.float64 and x.shape == y.shape
-        np.testing.assert_array_equal(x, y)
+    assert type(a) is type(b)
+    assert_same_tree(a, b)
+    assert all(np.asarray(x).dtype == np.float64 for x in jax.tree.leaves(a))
 
 
 @pytest.mark.parametrize("law", sorted(CONTROLLERS))

@@ -4,6 +4,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import same_leaves
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 from test_simulate import (
@@ -107,10 +108,6 @@ def plain_run():
     return ctrl, sc, cj.simulate(ctrl, sc, duration=1.0)
 
 
-def _leaves_equal(a, b):
-    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
-    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
-
 
 def test_off_is_bit_identical(plain_run):
     """No delay (None or 0) and no actuator dynamics: the arrays equal (==)
@@ -118,7 +115,7 @@ def test_off_is_bit_identical(plain_run):
     ctrl, sc, ref = plain_run
     for kw in ({"delay": 0}, {"delay": None, "actuator_lag": None, "rate_limit": None}):
         tr = cj.simulate(ctrl, sc.replace(**kw), duration=1.0)
-        assert _leaves_equal(tr, ref), kw
+        assert same_leaves(tr, ref), kw
 
 
 def test_delay_reads_an_older_sample():

@@ -212,7 +212,9 @@ def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-
     each entry equals the central difference with a relative step ``step``."""
     g = jax.jit(jax.grad(cost))(space)
     assert np.all(np.isfinite(np.asarray(g)))
-    f = jax.jit(cost)
+    # the cost itself not jitted around the rollout: each call runs simulate's own compiled program, the one a
+    # test's forward runs of the same structure already built (one compilation of the whole rollout fewer)
+    f = cost
     for i in range(len(space)):
         e = jnp.zeros(len(space)).at[i].set(step * space[i])
         fd = (f(space + e) - f(space - e)) / (2 * e[i])

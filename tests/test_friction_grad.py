@@ -191,14 +191,18 @@ W0 = {"q0": jnp.asarray([0.1, 0.3, 0.4, 0.05, -0.03], F64), "dq0": jnp.asarray([
       "theta": X0["theta"]}
 
 
-def _window_fns(iterations):
-    """(replay, its jacfwd, its VJP), traced with ``iterations`` sweeps per
-    friction stage (the simulator's ``solve_friction`` patched for the trace)."""
+def _window_fns(iterations, reverse=True):
+    """(replay, its jacfwd, its VJP or None), traced with ``iterations`` sweeps
+    per friction stage (the simulator's ``solve_friction`` patched for the
+    trace); ``reverse=False``: no VJP (not compiled)."""
     window = lambda x: _window(x)  # a new function: no trace shared with another sweep count
     fns = jax.jit(window), jax.jit(jax.jacfwd(window)), jax.jit(lambda x, u: jax.vjp(window, x)[1](u)[0])
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(fr_mod, "solve_friction", partial(fr_mod.solve_friction, iterations=iterations))
-        fns[0](W0), fns[1](W0), fns[2](W0, jnp.zeros((WINDOW, 10), F64))  # trace now, under the patch
+        fns[0](W0), fns[1](W0)  # trace now, under the patch
+        if not reverse:
+            return fns[0], fns[1], None
+        fns[2](W0, jnp.zeros((WINDOW, 10), F64))
     return fns
 
 
@@ -233,7 +237,7 @@ def test_window_jacfwd_matches_central_differences_with_converged_sweeps():
     (measured 2026-12-21: ≤ 9.9e-7, 17 columns; the slew's and hoist's f₃
     move this window too little for a difference to resolve),
     through a stop and a breakaway of the trolley and a creeping hoist."""
-    errs = _window_errors(_window_fns(10))
+    errs = _window_errors(_window_fns(10, reverse=False))  # forward mode only: no VJP compiled
     assert len(errs) >= 17 and max(errs.values()) <= 1e-6, {k: v for k, v in errs.items() if v > 1e-6}
 
 

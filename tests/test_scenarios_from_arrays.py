@@ -6,22 +6,12 @@ from __future__ import annotations
 
 import math
 
-import jax
 import numpy as np
 import pytest
+from helpers import assert_same_tree
 
 import cranejax as cj
 from cranejax.robustness import ScenarioSet, generate_columns, parse_factors
-
-
-def _same(a, b):
-    la, ta = jax.tree.flatten(a)
-    lb, tb = jax.tree.flatten(b)
-    assert ta == tb
-    for x, y in zip(la, lb):
-        x, y = np.asarray(x), np.asarray(y)
-        assert x.dtype == y.dtype and x.shape == y.shape
-        np.testing.assert_array_equal(x, y)
 
 
 def test_equals_stack_of_single_scenarios():
@@ -37,9 +27,9 @@ def test_equals_stack_of_single_scenarios():
     got = cj.scenarios_from_arrays(plant=plant, **per, **shared)
     singles = [cj.scenario(plant=cj.CraneParams(m_t=plant.m_t[i], friction=cj.PAPER_FRICTION),
                            **{k: v[i] for k, v in per.items()}, **shared) for i in range(n)]
-    _same(got, cj.stack_scenarios(singles))
+    assert_same_tree(got, cj.stack_scenarios(singles))
     assert got.batch_shape == (n,)
-    _same(cj.scenarios_from_arrays(batch=3), cj.stack_scenarios([cj.scenario()] * 3))
+    assert_same_tree(cj.scenarios_from_arrays(batch=3), cj.stack_scenarios([cj.scenario()] * 3))
 
 
 def test_robustness_set_equals_its_single_scenarios():
@@ -52,7 +42,7 @@ def test_robustness_set_equals_its_single_scenarios():
              "friction": True}
     sset = ScenarioSet(*generate_columns(parse_factors("factors", specs), 5, 9))
     idx = np.arange(len(sset))
-    _same(sset.to_scenarios(idx), cj.stack_scenarios([sset.scenario(i)[0] for i in idx]))
+    assert_same_tree(sset.to_scenarios(idx), cj.stack_scenarios([sset.scenario(i)[0] for i in idx]))
 
 
 BAD = [  # one bad value for scenario(), placed in row 2 of a batch of 4

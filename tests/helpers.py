@@ -1,0 +1,26 @@
+"""Shared test helpers: comparing pytrees (controllers, scenarios, trajectories)."""
+
+from __future__ import annotations
+
+import jax
+import numpy as np
+
+
+def assert_same_tree(a, b, *, dtypes=True):
+    """``a`` and ``b`` have the same tree structure (static fields included)
+    and every leaf the same values (``==``, NaN equal to NaN); with
+    ``dtypes`` also the same dtype and shape leaf by leaf."""
+    la, ta = jax.tree.flatten(a)
+    lb, tb = jax.tree.flatten(b)
+    assert ta == tb, (ta, tb)
+    for x, y in zip(la, lb, strict=True):
+        x, y = np.asarray(x), np.asarray(y)
+        if dtypes:
+            assert x.dtype == y.dtype and x.shape == y.shape, (x.dtype, x.shape, y.dtype, y.shape)
+        np.testing.assert_array_equal(x, y)
+
+
+def same_leaves(a, b) -> bool:
+    """Whether ``a`` and ``b`` have as many leaves, each equal (``==``) to its counterpart."""
+    la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
+    return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))

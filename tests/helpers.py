@@ -24,3 +24,21 @@ def same_leaves(a, b) -> bool:
     """Whether ``a`` and ``b`` have as many leaves, each equal (``==``) to its counterpart."""
     la, lb = jax.tree.leaves(a), jax.tree.leaves(b)
     return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
+
+
+def run_main(argv):
+    """(exit code, stderr) of ``cranejax ARGV`` run in this process through
+    ``cranejax.cli.main`` (argparse's SystemExit caught; any other exception
+    propagates: a traceback is a test failure)."""
+    import contextlib
+    import io
+
+    from cranejax.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = main(argv)
+        except SystemExit as exc:
+            rc = 0 if exc.code is None else exc.code
+    return rc, err.getvalue()

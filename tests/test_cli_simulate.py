@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import run_main
 
 from cranejax.cli import main
 
@@ -99,12 +100,16 @@ def test_x64_continuous_with_options(tmp_path):
     (["--target", "45", "0.5"], "--target"),
 ])
 def test_bad_arguments_exit_2_with_one_line(args, needle):
-    proc = subprocess.run([sys.executable, "-m", "cranejax", "simulate", "--no-plots", "--duration", "0.1", "--out",
-                           "/tmp/cranejax_bad_args"] + args, capture_output=True, text=True)
-    assert proc.returncode == 2, proc.stderr
-    lines = [ln for ln in proc.stderr.strip().splitlines() if ln.strip()]
+    argv = ["simulate", "--no-plots", "--duration", "0.1", "--out", "/tmp/cranejax_bad_args"] + args
+    if args[0] == "--experiment":  # one through a real `python -m cranejax` process, the rest in process (no start-up)
+        proc = subprocess.run([sys.executable, "-m", "cranejax", *argv], capture_output=True, text=True)
+        rc, stderr = proc.returncode, proc.stderr
+    else:
+        rc, stderr = run_main(argv)
+    assert rc == 2, stderr
+    lines = [ln for ln in stderr.strip().splitlines() if ln.strip()]
     assert needle in lines[-1]
-    assert "Traceback" not in proc.stderr
+    assert "Traceback" not in stderr
 
 
 def test_kick_flag_reproduces_exp3b_and_plant_flags(tmp_path):

@@ -10,6 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import run_main
 
 import cranejax as cj
 from cranejax.common.config import ConfigError
@@ -101,14 +102,20 @@ def test_old_gains_files_still_load(tmp_path):
     np.testing.assert_array_equal(g.kp, cj.PAPER_GAINS.kp)
 
 
-def _cli(args, tmp_path):
+def _cli(args, tmp_path, process=False):
+    """stderr of ``cranejax simulate ARGS``, refused: in process, or with
+    ``process`` through a real ``python -m cranejax`` process."""
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cranejax", "simulate", "--no-plots", "--duration", "0.1",
-                           "--out", str(out)] + args, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2, proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    argv = ["simulate", "--no-plots", "--duration", "0.1", "--out", str(out)] + args
+    if process:
+        proc = subprocess.run([sys.executable, "-m", "cranejax", *argv], capture_output=True, text=True, timeout=300)
+        rc, stderr = proc.returncode, proc.stderr
+    else:
+        rc, stderr = run_main(argv)
+    assert rc == 2, stderr
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr
     assert not out.exists()
-    return proc.stderr.strip()
+    return stderr.strip()
 
 
 @pytest.mark.parametrize("text,message", [
@@ -122,5 +129,5 @@ def test_cli_refuses_bad_gains_files(tmp_path, text, message):
 
 
 def test_cli_refuses_empty_gains(tmp_path):
-    assert _cli(["--gains", ""], tmp_path) == ("cranejax simulate: error: --gains: expected the path of a gains "
+    assert _cli(["--gains", ""], tmp_path, process=True) == ("cranejax simulate: error: --gains: expected the path of a gains "
                                                "JSON file, got an empty string")

@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import run_main
 
 import cranejax as cj
 from cranejax import TimeSettings
@@ -181,9 +182,13 @@ def test_tuning_config_uses_the_rule_and_names_its_keys():
 ])
 def test_cli_time_errors_exit_2_with_one_line(tmp_path, args, message):
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "cranejax", "simulate", "--no-plots", "--out", str(out)] + args,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 2, proc.stderr
-    assert message in proc.stderr
-    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    argv = ["simulate", "--no-plots", "--out", str(out)] + args
+    if args[0] == "--duration":  # one through a real `python -m cranejax` process, the rest in process (no start-up)
+        proc = subprocess.run([sys.executable, "-m", "cranejax", *argv], capture_output=True, text=True, timeout=300)
+        rc, stderr = proc.returncode, proc.stderr
+    else:
+        rc, stderr = run_main(argv)
+    assert rc == 2, stderr
+    assert message in stderr
+    assert len(stderr.strip().splitlines()) == 1 and "Traceback" not in stderr
     assert not out.exists()  # refused before anything was written

@@ -74,6 +74,7 @@ def _check(J, dJ, x0, directions):
     assert max(errs) < RTOL, errs
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_lam_gradient_matches_central_differences(enhanced):
     _check(*enhanced, [-0.3, -0.1], np.eye(2))
 

@@ -158,6 +158,7 @@ def test_bad_values_are_one_line_errors():
         cj.simulate(cj.build_controller("lqr"), cj.scenario(delay=1), duration=0.1, continuous=True)
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_gradient_through_lag_is_finite_and_matches_differences():
     """d(final trolley error)/dτ_x through the lagged loop against central differences."""
     ctrl = cj.build_controller("lqr")
@@ -173,6 +174,7 @@ def test_gradient_through_lag_is_finite_and_matches_differences():
     assert np.isfinite(g) and abs(g - fd) <= 1e-5 * max(1.0, abs(fd)), (g, fd)
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_gradient_finite_with_a_failed_lagged_scenario():
     """A lagged, delayed scenario that fails beside one that does not: the batch gradient stays finite."""
     ctrl = cj.AdaptiveController(gains=cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]}))

@@ -161,6 +161,7 @@ def test_redo_of_a_few_rows_equals_single_runs_and_differentiates(monkeypatch):
     assert_gradient_matches_central_differences(cost, jnp.asarray([86.0, 220.0]))
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_friction_solve_solves_the_implicit_equation():
     """``solve_friction`` returns v with v = z − c M(q)⁻¹ P f(Pᵀv) (dense solve
     of the residual) at random states, sticking and sliding velocities and the

@@ -35,6 +35,7 @@ def test_value_is_exactly_the_rounded_position_and_derivative_the_identity(dtype
     np.testing.assert_array_equal(np.asarray(jac), np.eye(5))
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_closed_loop_gradient_through_quantised_sensors():
     """d/d(k_swing, kp) of a swing + error integral, 2 s, swing feedback: with Table II quantisation
     within 2 % of the exact-sensor gradient (whose loop is a 0.045° perturbation of it)."""

@@ -180,6 +180,7 @@ def assert_same_study(a, b, rtol=1e-4):
     assert {c: r["n_success"] for c, r in sa["results"].items()} == {c: r["n_success"] for c, r in sb["results"].items()}
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_two_process_study_equals_one_process(study, env, tmp_path):
     cfg, one = study
     two = tmp_path / "two"
@@ -189,6 +190,7 @@ def test_two_process_study_equals_one_process(study, env, tmp_path):
     assert not glob.glob(str(two / "batches" / "*" / "*.claim"))  # claims cleared once assembled
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_batches_side_by_side_on_two_devices_equal_one_device(study, env, tmp_path):
     """Two devices in one process run whole batches side by side (a thread
     each): the same bytes as one device."""

@@ -240,6 +240,7 @@ def test_sampled_mode_matches_independent_sampled_data_loop(law, extra):
     assert err < 1e-9
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_friction_integration_matches_stiff_reference():
     """Open-loop plant with the paper's stiff friction: the IMEX plant step
     (friction implicit) against scipy's Radau at tight tolerance over 1 s.
@@ -290,6 +291,7 @@ def test_kick_changes_swing_rate_at_kick_time():
     assert jump[3] > 0.2 and jump[4] < -0.2
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_sensor_quantisation():
     from cranejax.internal import measurement as _measure
 
@@ -314,6 +316,7 @@ def test_saturation_limits_input():
     assert float(np.abs(np.asarray(tr.u[:, 0])).max()) == pytest.approx(5.0)
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_sampled_converges_to_continuous_as_period_shrinks():
     ctrl = cj.AdaptiveController(gains=DAMPED)
     cont = cj.simulate(ctrl, cj.scenario(), duration=2.0, continuous=True, dtype=F64, record_every=0.01)

@@ -13,6 +13,7 @@ simulator itself, forward (``jax.jacfwd``) and reverse."""
 
 from __future__ import annotations
 
+import zlib
 from functools import partial
 
 import jax
@@ -135,7 +136,7 @@ def test_stage_jvp_matches_central_differences(group, stage_fns):
     central difference of the converged solve, ≤ 1e-6 relative per regime
     (row), and is finite (also at v = 0 exactly)."""
     f, jvp, _ = stage_fns
-    d = _group_direction(group, jax.random.PRNGKey(hash(group) % 1000))
+    d = _group_direction(group, jax.random.PRNGKey(zlib.crc32(group.encode()) % 1000))  # not hash(): salted per process
     _, t = jvp(X0, d)
     fd = _central(f, X0, d)
     t, fd = np.asarray(t), np.asarray(fd)

@@ -161,6 +161,7 @@ def test_redo_of_a_few_rows_equals_single_runs_and_differentiates(monkeypatch):
     assert_gradient_matches_central_differences(cost, jnp.asarray([86.0, 220.0]))
 
 
+@pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_friction_solve_solves_the_implicit_equation():
     """``solve_friction`` returns v with v = z − c M(q)⁻¹ P f(Pᵀv) (dense solve
     of the residual) at random states, sticking and sliding velocities and the
@@ -212,7 +213,9 @@ def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-
     each entry equals the central difference with a relative step ``step``."""
     g = jax.jit(jax.grad(cost))(space)
     assert np.all(np.isfinite(np.asarray(g)))
-    f = jax.jit(cost)
+    # the cost itself not jitted around the rollout: each call runs simulate's own compiled program, the one a
+    # test's forward runs of the same structure already built (one compilation of the whole rollout fewer)
+    f = cost
     for i in range(len(space)):
         e = jnp.zeros(len(space)).at[i].set(step * space[i])
         fd = (f(space + e) - f(space - e)) / (2 * e[i])

@@ -26,10 +26,12 @@ def same_leaves(a, b) -> bool:
     return len(la) == len(lb) and all(np.array_equal(np.asarray(x), np.asarray(y)) for x, y in zip(la, lb))
 
 
-def run_main(argv):
+def run_main(argv, stop=()):
     """(exit code, stderr) of ``cranejax ARGV`` run in this process through
     ``cranejax.cli.main`` (argparse's SystemExit caught; any other exception
-    propagates: a traceback is a test failure)."""
+    propagates: a traceback is a test failure).  ``stop``: exception
+    class(es) a test raises to end a run once its checks have passed; the
+    exit code is then "started"."""
     import contextlib
     import io
 
@@ -41,4 +43,6 @@ def run_main(argv):
             rc = main(argv)
         except SystemExit as exc:
             rc = 0 if exc.code is None else exc.code
+        except stop:
+            rc = "started"
     return rc, err.getvalue()

@@ -27,19 +27,18 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import io
 import json
 import os
 import shlex
 import tempfile
 
 import pytest
+from helpers import run_main
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import cranejax
 import tuning.optimize
-from cranejax.cli import main
 
 # ------------------------------------------------------------ workspace
 STUDY = {"study": {"name": "fuzz", "seed": 1, "samples_per_cell": 1},
@@ -129,15 +128,7 @@ def _started(*args, **kwargs):
 def run_cli(argv):
     """(exit code or "started", stderr) of ``cranejax ARGV`` run in process;
     any other exception propagates (a traceback is a test failure)."""
-    err = io.StringIO()
-    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-        try:
-            rc = main(argv)
-        except SystemExit as exc:
-            rc = 0 if exc.code is None else exc.code
-        except Started:
-            rc = "started"
-    return rc, err.getvalue()
+    return run_main(argv, stop=Started)
 
 
 def assert_one_line_error(rc, err, *names):

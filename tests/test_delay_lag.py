@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from helpers import same_leaves
 from scipy.integrate import solve_ivp
-from scipy.linalg import expm
 from test_simulate import (
     FAST_FILTER,
+    _exact_filter_maps,
     _gains_arrays,
     _independent_law,
     _independent_plant,
@@ -31,10 +31,7 @@ def _independent_delayed_lagged_loop(gains, m_c, q0, target, seconds, period, de
     p = cj.CraneParams(m_c=m_c)
     G = _gains_arrays(gains)
     qd = np.asarray(target, dtype=float)
-    K = G["kv1"] + G["kv2"]
-    A = [np.array([[-G["phi"][i] / G["mv"][i], 1.0 / G["mv"][i], 0.0], [-K[i], 0.0, 1.0], [0.0, 0.0, 0.0]])
-         for i in range(3)]
-    E = [expm(a * period) for a in A]
+    E = _exact_filter_maps(G, period)
     tau, rate = np.asarray(tau, float), np.asarray(rate, float)
     z = np.concatenate([q0, np.zeros(5)])
     qv, xi, I, l0 = np.array([0.0, 0.0, q0[2]]), np.zeros(3), 0.0, q0[2]

@@ -154,6 +154,18 @@ def _independent_closed_loop(gains, m_c, q0, target, t_eval):
     return sol.y[:5].T
 
 
+def _exact_filter_maps(G, period):
+    """Per axis, the exact one-period map of the filter of eq. (6) with the
+    sample held: ``scipy.linalg.expm`` of its augmented 3 × 3 matrix on
+    [q_v, ξ, w], w = k_v1 s + k_v2 q_d held (``G``: ``_gains_arrays``)."""
+    from scipy.linalg import expm
+
+    K = G["kv1"] + G["kv2"]
+    A = [np.array([[-G["phi"][i] / G["mv"][i], 1.0 / G["mv"][i], 0.0], [-K[i], 0.0, 1.0], [0.0, 0.0, 0.0]])
+         for i in range(3)]
+    return [expm(a * period) for a in A]
+
+
 def _independent_sampled_loop(gains, m_c, q0, target, seconds, period, k_swing=(0.0, 0.0), lam=(0.0, 0.0)):
     """The sampled-data closed loop, independently: at each instant k·Ts the
     law above reads the positions; its input is held while scipy's DOP853
@@ -161,15 +173,10 @@ def _independent_sampled_loop(gains, m_c, q0, target, seconds, period, k_swing=(
     filter of eq. (6) is advanced exactly, by ``scipy.linalg.expm`` of its
     augmented matrix per axis, with the sample held.  Positions (5,) at the
     whole ``seconds``."""
-    from scipy.linalg import expm
-
     p = cj.CraneParams(m_c=m_c)
     G = _gains_arrays(gains)
     qd = np.asarray(target, dtype=float)
-    K = G["kv1"] + G["kv2"]
-    A = [np.array([[-G["phi"][i] / G["mv"][i], 1.0 / G["mv"][i], 0.0], [-K[i], 0.0, 1.0], [0.0, 0.0, 0.0]])
-         for i in range(3)]
-    E = [expm(a * period) for a in A]  # [q_v, ξ, w] → after one period, w = k_v1 s + k_v2 q_d held
+    E = _exact_filter_maps(G, period)
     z = np.concatenate([q0, np.zeros(5)])
     qv, xi, I, l0 = np.array([0.0, 0.0, q0[2]]), np.zeros(3), 0.0, q0[2]
     per_second = round(1.0 / period)

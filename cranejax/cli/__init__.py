@@ -38,7 +38,8 @@ import re
 import sys
 from importlib.metadata import entry_points
 
-BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli", "cranejax.export.cli", "cranejax.cli.plot")
+BUILTIN = ("cranejax.cli.simulate", "cranejax.robustness.cli", "cranejax.export.cli", "cranejax.cli.plot",
+           "cranejax.fit.cli")
 
 
 CACHE_HELP = ("compiled programs are cached in $XDG_CACHE_HOME/cranejax (else ~/.cache/cranejax), so that a second "

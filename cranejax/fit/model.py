@@ -1,0 +1,390 @@
+"""The fit's model: windows of a log replayed open loop, residuals, Jacobian, Levenberg–Marquardt, covariance.
+
+A *window* is a stretch of one log (``Window`` arrays, stacked over all
+windows of all logs): its start position is the logged one, its start
+velocity is a free parameter (initialised by central differences of the
+logged positions), and the plant is integrated open loop through the logged
+inputs, each held from its row to the next (zero-order hold), with
+``plant_steps_rows`` (the simulator's own step: RK4, or the IMEX step when
+the plant has friction, whose derivative is the implicit function theorem's).
+The residual of a window is (simulated − measured) positions at its samples,
+each coordinate divided by its sensor scale σ_i (``residual_scale``).
+
+Parameters (``Problem``):
+
+- the *global* ones, shared by the windows: any of m_t, J, m_c (shared, or
+  one per log) and the friction coefficients f1, f2, f3 of each axis, as an
+  unconstrained vector z_g mapped to bounded positive values by the tuning
+  package's constraint layer (``tuning.constraints.ParamSpace``, transform
+  "exp": bounded entries are log-sigmoid onto [lo, hi]);
+- the *window* ones: the start velocity of each window,
+  dq0 = dq_fd + s·z_v, s the per-coordinate velocity scale.
+
+Jacobian.  A start velocity acts on its own window only, so the Jacobian is
+block sparse: per window an (n_r × n_g) block for the globals and an
+(n_r × 5) block for its velocity.  ``residuals`` is a ``jax.custom_jvp``
+whose rule computes those blocks with one forward-mode pass per window
+(n_g + 5 tangents, windows mapped with ``vmap``) and applies them; the
+solver's dense Jacobian (``jax.linearize`` then one product per column) then
+costs one such pass, not one per column.
+
+Solver: ``optimistix.least_squares`` with ``optimistix.LevenbergMarquardt``:
+maintained, JAX-native (it runs jitted on our residual and takes its
+Jacobian through ``jax.linearize``, so it uses the block rule above), and
+Levenberg–Marquardt's damping copes with the weakly identified directions
+that friction fits have.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..plant.params import CraneParams, Friction
+from ..sim.integrate import plant_steps_rows
+
+#: The residual given to a window whose simulation went non-finite.
+DIVERGED = 1e6
+#: Names of the global parameters a fit may free (per axis friction: ``AXIS_fK``).
+AXES = ("slew", "trolley", "hoist")
+MECHANICS = ("m_t", "J", "m_c")
+FRICTION_NAMES = tuple(f"{a}_f{k}" for a in AXES for k in (1, 2, 3))
+NAMES = MECHANICS + FRICTION_NAMES
+#: Units of each parameter (for tables).
+UNITS = {"m_t": "kg", "J": "kg·m²", "m_c": "kg",
+         **{f"{a}_f1": ("N·m" if a == "slew" else "N") for a in AXES},
+         **{f"{a}_f2": ("s/rad" if a == "slew" else "s/m") for a in AXES},
+         **{f"{a}_f3": ("N·m·s²/rad²" if a == "slew" else "N·s²/m²") for a in AXES}}
+
+
+@dataclasses.dataclass(frozen=True)
+class Windows:
+    """Windows of all logs, stacked (NumPy float64).
+
+    q0: (W, 5) logged start positions; dq_fd: (W, 5) finite-difference start
+    velocities; u: (W, n, 3) the input held over each sample interval;
+    y: (W, n, 5) logged positions at the n samples after the start;
+    log: (W,) index of the window's log; start_row: (W,) its first row in that log.
+    """
+
+    q0: np.ndarray
+    dq_fd: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    log: np.ndarray
+    start_row: np.ndarray
+
+    @property
+    def count(self) -> int:
+        return int(self.q0.shape[0])
+
+
+def fd_velocity(q, dt_sample, i, half=2):
+    """Central-difference velocity of the positions ``q`` (T, 5) at row ``i``
+    over ±``half`` rows (one-sided at the ends)."""
+    a, b = max(i - half, 0), min(i + half, len(q) - 1)
+    return (q[b] - q[a]) / ((b - a) * dt_sample)
+
+
+def make_windows(logs, window_rows: int) -> Windows:
+    """Split each log (``t``: (T,), ``q``: (T, 5), ``u``: (T, 3)) into
+    consecutive windows of ``window_rows`` sample intervals (a trailing
+    remainder shorter than a window is dropped)."""
+    q0, dq, us, ys, which, starts = [], [], [], [], [], []
+    for k, log in enumerate(logs):
+        t, q, u = log["t"], log["q"], log["u"]
+        h = float(t[1] - t[0])
+        n_win = (len(t) - 1) // window_rows
+        for w in range(n_win):
+            s = w * window_rows
+            q0.append(q[s])
+            dq.append(fd_velocity(q, h, s))
+            us.append(u[s:s + window_rows])
+            ys.append(q[s + 1:s + window_rows + 1])
+            which.append(k)
+            starts.append(s)
+    return Windows(*(np.asarray(a, dtype=float) for a in (q0, dq, us, ys)), np.asarray(which, int),
+                   np.asarray(starts, int))
+
+
+class _Box:
+    """The constraint layer's view of the fit's global parameters: one
+    positive leaf ``theta`` (``tuning.constraints`` reads ``PARAMS``)."""
+
+    PARAMS = {"theta": "positive"}
+
+    def __init__(self, theta):
+        self.theta = theta
+
+    def replace(self, **kw):
+        return _Box(kw.get("theta", self.theta))
+
+
+@dataclasses.dataclass
+class Spec:
+    """One free global parameter: ``name`` (``NAMES``), ``log`` (None: shared;
+    else the log index of a per-log m_c), start, lo, hi (physical units)."""
+
+    name: str
+    start: float
+    lo: float
+    hi: float
+    log: int | None = None
+
+    @property
+    def label(self) -> str:
+        return self.name if self.log is None else f"{self.name}[{self.log}]"
+
+
+class Problem:
+    """A fit problem: the base plant, the free globals, the windows, the
+    sensor scales; builds the jitted residual and solves it.
+
+    base: ``CraneParams`` (every value not freed); specs: list of ``Spec``;
+    windows: ``Windows``; n_logs: number of logs; sub: plant steps per sample
+    interval; h: the plant step, s; scale: (5,) σ of each coordinate;
+    every: use every k-th sample of a window in the residual.
+    """
+
+    def __init__(self, base: CraneParams, specs, windows: Windows, n_logs: int, sub: int, h: float, scale,
+                 every: int = 1, vel_scale=None):
+        from tuning.constraints import ParamSpace
+
+        self.base, self.specs, self.windows, self.n_logs = base, list(specs), windows, n_logs
+        self.sub, self.h, self.every = int(sub), float(h), int(every)
+        self.scale = np.asarray(scale, float)
+        self.vel_scale = np.asarray(vel_scale if vel_scale is not None else [0.05, 0.05, 0.05, 0.05, 0.05], float)
+        self.n_g = len(self.specs)
+        if self.n_g:
+            start = np.array([s.start for s in self.specs])
+            self.space = ParamSpace(base=_Box(start), transform="exp", floor=min(1e-9, *[s.lo for s in self.specs]) or 1e-9,
+                                    lower={f"theta[{i}]": s.lo for i, s in enumerate(self.specs)},
+                                    upper={f"theta[{i}]": s.hi for i, s in enumerate(self.specs)})
+        else:
+            self.space = None
+        fr = base.friction
+        self._f0 = (np.zeros((3, 3)) if fr is None else np.stack([np.asarray(fr.f1), np.asarray(fr.f2),
+                                                                    np.asarray(fr.f3)]).astype(float))
+        self._has_friction = fr is not None or any(s.name in FRICTION_NAMES for s in self.specs)
+        self.evaluations = 0
+        self.wmask = jnp.ones((windows.count,))
+        self.gmask = jnp.ones((self.n_g,))
+        self._consts = jax.tree.map(jnp.asarray, self.consts())
+        self._build()
+
+    # ------------------------------------------------------------ parameters
+    def z_start(self) -> np.ndarray:
+        return self.space.start() if self.n_g else np.zeros(0)
+
+    def values(self, zg):
+        """Physical values (n_g,) of the unconstrained globals ``zg``."""
+        return self.space.to_controller(zg).theta if self.n_g else jnp.zeros(0)
+
+    def z_of(self, values) -> np.ndarray:
+        return self.space.from_controller(_Box(np.asarray(values, float))) if self.n_g else np.zeros(0)
+
+    def consts(self) -> dict:
+        """The arrays the compiled residual reads as arguments (not as
+        constants, so that the same shapes reuse one compiled program)."""
+        b, w = self.base, self.windows
+        return {"q0": w.q0, "dqfd": w.dq_fd, "u": w.u, "y": w.y, "log": w.log,
+                "mech": np.array([float(b.m_t), float(b.J), float(b.g), float(b.l_min), float(b.l_max)]),
+                "m_c": np.full((self.n_logs,), float(b.m_c)), "f0": self._f0}
+
+    def plant_of(self, vals, c, k):
+        """The ``CraneParams`` of window ``k`` from the physical globals ``vals``."""
+        m_t, J, g, l_min, l_max = (c["mech"][i] for i in range(5))
+        m_c = c["m_c"]
+        f = c["f0"]
+        for i, s in enumerate(self.specs):
+            v = vals[i]
+            if s.name == "m_t":
+                m_t = v
+            elif s.name == "J":
+                J = v
+            elif s.name == "m_c":
+                m_c = m_c.at[s.log].set(v) if s.log is not None else jnp.full_like(m_c, 1.0) * v
+            else:
+                axis, k_ = AXES.index(s.name.split("_")[0]), int(s.name[-1]) - 1
+                f = f.at[k_, axis].set(v)
+        fric = Friction.__new__(Friction) if self._has_friction else None
+        if fric is not None:
+            object.__setattr__(fric, "f1", f[0])
+            object.__setattr__(fric, "f2", f[1])
+            object.__setattr__(fric, "f3", f[2])
+        p = CraneParams.__new__(CraneParams)  # traced values: the constructor's checks are for users' numbers
+        for name, v in (("m_c", m_c[c["log"][k]]), ("m_t", m_t), ("J", J), ("g", g), ("l_min", l_min),
+                        ("l_max", l_max), ("friction", fric)):
+            object.__setattr__(p, name, v)
+        return p
+
+    def plant_values(self, vals, log: int = 0) -> CraneParams:
+        """The checked ``CraneParams`` of log ``log`` at the physical globals ``vals`` (NumPy)."""
+        c = self.consts()
+        c["log"] = np.array([log])
+        p = self.plant_of(jnp.asarray(vals, jnp.float64), jax.tree.map(jnp.asarray, c), 0)
+        fr = None if p.friction is None else Friction(*(np.asarray(getattr(p.friction, k), float) for k in ("f1", "f2", "f3")))
+        return CraneParams(m_c=float(p.m_c), m_t=float(p.m_t), J=float(p.J), g=float(p.g), l_min=float(p.l_min),
+                           l_max=float(p.l_max), friction=fr)
+
+    # ------------------------------------------------------------ residuals
+    def _build(self):
+        sub, h, every = self.sub, self.h, self.every
+        scale = jnp.asarray(self.scale)
+        vs = jnp.asarray(self.vel_scale)
+        win = self.windows
+
+        def one_window(params, q0, dq0, u, y):
+            def body(carry, uk):
+                q, dq = carry
+                q, dq = plant_steps_rows(params, q, dq, tuple(uk[i] for i in range(3)), h, sub)
+                return (q, dq), jnp.stack(q)
+
+            _, qs = jax.lax.scan(body, (tuple(q0[i] for i in range(5)), tuple(dq0[i] for i in range(5))), u)
+            return ((qs - y) / scale)[every - 1::every].ravel()
+
+        def window(zg, zvw, q0, dqfd, u, y, k, c):
+            p = self.plant_of(self.values(zg), c, k)
+            return one_window(p, q0, dqfd + vs * zvw, u, y)
+
+        def raw(zg, zv, c):
+            """Scaled residuals (W, n_r)."""
+            return jax.vmap(lambda zvw, q0, dqfd, u, y, k: window(zg, zvw, q0, dqfd, u, y, k, c))(
+                zv, c["q0"], c["dqfd"], c["u"], c["y"], jnp.arange(zv.shape[0]))
+
+        def blocks(zg, zv, wmask, gmask, c):
+            """(r (W, n_r), Jg (W, n_r, n_g), Jv (W, n_r, 5)): one forward-mode
+            pass per window with n_g + 5 tangents, the windows mapped;
+            ``wmask`` (W,) weighs each window's residuals (0: left out),
+            ``gmask`` (n_g,) each global's column (0: held fixed)."""
+            def jac_w(zvw, q0, dqfd, u, y, k):
+                return _value_and_jacfwd(lambda a, b: window(a, b, q0, dqfd, u, y, k, c), zg, zvw)
+
+            r, jg, jv = jax.vmap(jac_w)(zv, c["q0"], c["dqfd"], c["u"], c["y"], jnp.arange(zv.shape[0]))
+            m = wmask[:, None]
+            return r * m, jg * m[..., None] * gmask, jv * m[..., None]
+
+        self.blocks = jax.jit(blocks)
+        W, n_r, n_g = win.count, self.n_r, self.n_g
+        shapes = (jax.ShapeDtypeStruct((W, n_r), jnp.float64), jax.ShapeDtypeStruct((W, n_r, n_g), jnp.float64),
+                  jax.ShapeDtypeStruct((W, n_r, 5), jnp.float64))
+
+        def host_blocks(zg, zv):
+            r, jg, jv = (np.array(a) for a in self.blocks(zg, zv, self.wmask, self.gmask, self._consts))
+            self.evaluations += 1
+            bad = ~np.all(np.isfinite(r), axis=1) | ~np.all(np.isfinite(jg), axis=(1, 2)) | ~np.all(np.isfinite(jv), axis=(1, 2))
+            if bad.any():  # a window that diverged: a large residual, no slope, so that the step is refused
+                r[bad], jg[bad], jv[bad] = DIVERGED, 0.0, 0.0
+            return r, jg, jv
+
+        def callback(zg, zv):
+            return jax.pure_callback(host_blocks, shapes, zg, zv, vmap_method="sequential")
+
+        @jax.custom_jvp
+        def residuals(zg, zv):
+            return callback(zg, zv)[0].ravel()
+
+        @residuals.defjvp
+        def residuals_jvp(primals, tangents):
+            zg, zv = primals
+            dzg, dzv = tangents
+            r, jg, jv = callback(zg, zv)
+            out = jnp.einsum("wrg,g->wr", jg, dzg) + jnp.einsum("wrv,wv->wr", jv, dzv)
+            return r.ravel(), out.ravel()
+
+        self.residuals = residuals
+
+    @property
+    def n_r(self) -> int:
+        """Residuals per window."""
+        return len(range(self.every - 1, self.windows.y.shape[1], self.every)) * 5
+
+    # ------------------------------------------------------------ solving
+    def solve(self, zg0=None, zv0=None, max_steps: int = 60, rtol: float = 1e-8, atol: float = 1e-8,
+              wmask=None, gmask=None):
+        """Levenberg–Marquardt on (z_g, z_v) from (zg0, zv0) (default: the
+        start, finite-difference velocities).  ``wmask`` (W,): windows in the
+        residual (default all); ``gmask`` (n_g,): globals free (default all);
+        the others keep their start (their Jacobian columns are zero, so the
+        damped step leaves them).  Returns (zg, zv, info)."""
+        import optimistix as optx
+
+        self.wmask = jnp.ones((self.windows.count,)) if wmask is None else jnp.asarray(wmask, jnp.float64)
+        self.gmask = jnp.ones((self.n_g,)) if gmask is None else jnp.asarray(gmask, jnp.float64)
+        zg0 = jnp.asarray(self.z_start() if zg0 is None else zg0, jnp.float64)
+        zv0 = jnp.zeros((self.windows.count, 5)) if zv0 is None else jnp.asarray(zv0, jnp.float64)
+        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+        fn = lambda y, args: self.residuals(y[0], y[1])
+        before = self.evaluations
+        sol = optx.least_squares(fn, solver, (zg0, zv0), max_steps=max_steps, throw=False)
+        info = {"steps": int(sol.stats["num_steps"]), "evaluations": self.evaluations - before,
+                "converged": bool(sol.result == optx.RESULTS.successful),
+                "message": "" if sol.result == optx.RESULTS.successful else str(sol.result).split(">")[0].split("<")[-1]}
+        return np.asarray(sol.value[0]), np.asarray(sol.value[1]), info
+
+    def residual_array(self, zg, zv) -> np.ndarray:
+        """Scaled residuals (W, n_r) (through the compiled Jacobian pass, so
+        that nothing else is compiled)."""
+        return np.asarray(self.blocks(jnp.asarray(zg, jnp.float64), jnp.asarray(zv, jnp.float64), self.wmask,
+                                      self.gmask, self._consts)[0])
+
+    def cost(self, zg, zv) -> float:
+        """½ Σ r² (the solver's objective)."""
+        r = self.residual_array(zg, zv)
+        return 0.5 * float(np.sum(r * r))
+
+
+def _value_and_jacfwd(f, a, b):
+    """(f(a, b), ∂f/∂a, ∂f/∂b) by forward mode (one pass with len(a)+len(b) tangents)."""
+    na, nb = a.shape[0], b.shape[0]
+    basis = jnp.eye(na + nb, dtype=jnp.result_type(a, b))
+
+    def push(e):
+        return jax.jvp(f, (a, b), (e[:na], e[na:]))
+
+    r, jt = jax.vmap(push, out_axes=(None, 0))(basis)
+    return r, jt[:na].T, jt[na:].T
+
+
+def covariance(problem: Problem, zg, zv):
+    """Gauss–Newton covariance of the physical globals: σ² (JᵀJ)⁻¹ with
+    σ² = Σr²/(N − p), the window velocities eliminated (Schur complement).
+    Returns (values (n_g,), cov (n_g, n_g), sigma2, weak) where ``weak`` is
+    the list of (eigenvalue ratio, direction) of near-singular directions."""
+    vals = np.asarray(problem.values(jnp.asarray(zg)))
+    r, jg, jv = (np.asarray(a) for a in problem.blocks(jnp.asarray(zg), jnp.asarray(zv), problem.wmask,
+                                                      problem.gmask, problem._consts))
+    keep_w = np.asarray(problem.wmask) > 0
+    keep_g = np.asarray(problem.gmask) > 0
+    r, jg, jv = r[keep_w], jg[keep_w][:, :, keep_g], jv[keep_w]
+    n_r = r.size
+    p = int(keep_g.sum()) + jv.shape[0] * 5
+    sigma2 = float(np.sum(r * r) / max(n_r - p, 1))
+    # dz -> physical: J_phys = J_z / (dθ/dz)
+    dtheta = np.asarray(jax.jacfwd(problem.values)(jnp.asarray(zg))).diagonal()[keep_g] if problem.n_g else np.zeros(0)
+    dtheta = np.where(np.abs(dtheta) > 0, dtheta, np.nan)
+    jgp = jg / dtheta[None, None, :]
+    jgp = np.nan_to_num(jgp, nan=0.0, posinf=0.0, neginf=0.0)
+    # Schur complement of the window blocks: A = Σ_w Jg_wᵀ (I − Jv_w (Jv_wᵀJv_w)⁻¹ Jv_wᵀ) Jg_w
+    vals = vals[keep_g]
+    A = np.zeros((jgp.shape[2], jgp.shape[2]))
+    for w in range(jv.shape[0]):
+        V, G = jv[w], jgp[w]
+        VtV = V.T @ V
+        proj = G - V @ np.linalg.lstsq(VtV, V.T @ G, rcond=None)[0]
+        A += G.T @ proj
+    d = np.sqrt(np.maximum(np.diag(A), 1e-300))
+    An = A / np.outer(d, d)
+    ev, evec = np.linalg.eigh(An)
+    weak = [(float(ev[i] / ev[-1]), evec[:, i]) for i in range(len(ev)) if ev[i] < 1e-8 * ev[-1]]
+    cov = sigma2 * np.linalg.pinv(A, rcond=1e-14)
+    return vals, cov, sigma2, weak
+
+
+def rms(problem: Problem, zg, zv) -> float:
+    r = problem.residual_array(zg, zv)
+    return float(math.sqrt(np.mean(r * r)))

@@ -1,0 +1,187 @@
+"""``cranejax fit``: recovery of a different plant from short synthetic logs, the output plant file, bad inputs.
+
+One fit (2 logs × 6 s of the worked example's true crane, one held-out log)
+runs once for the module; the bad-input cases fail before anything compiles.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shutil
+import sys
+
+import numpy as np
+import pytest
+
+from cranejax.cli import main
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+EXAMPLE = os.path.join(ROOT, "configs", "fit_example")
+TRUE = {"m_t": 9.2, "J": 7.6, "slew_f1": 2.0, "trolley_f1": 3.0, "hoist_f1": 2.5}
+CARGO = [0.7, 1.3]
+
+FIT_TOML = """plant = "{base}"
+[logs]
+fit = ["{logs}/run_0.csv", "{logs}/run_1.csv"]
+validate = ["{logs}/validate_0.csv"]
+[windows]
+length = 0.5
+[params]
+m_t = {{lo = 1.0, hi = 100.0}}
+J = {{lo = 0.5, hi = 100.0}}
+m_c = {{start = "hoist", per_log = true, lo = 0.05, hi = 20.0}}
+slew_f1 = {{lo = 0.0, hi = 50.0}}
+trolley_f1 = {{lo = 0.0, hi = 50.0}}
+hoist_f1 = {{lo = 0.0, hi = 50.0}}
+hoist_f3 = {{lo = 0.0, hi = 50.0}}
+"""
+
+
+def _run(argv):
+    try:
+        return main(argv)
+    except SystemExit as exc:  # argparse
+        return exc.code
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    sys.path.insert(0, EXAMPLE)
+    try:
+        import make_logs
+    finally:
+        sys.path.remove(EXAMPLE)
+    folder = str(tmp_path_factory.mktemp("logs"))
+    make_logs.make(folder, duration=6.0, move_time=3.0, names=("run_0", "run_1", "validate_0"))
+    return folder
+
+
+def _config(folder, logs, text=None):
+    path = os.path.join(folder, "fit.toml")
+    with open(path, "w") as fh:
+        fh.write(text if text is not None else FIT_TOML.format(base=os.path.join(EXAMPLE, "base_plant.toml"),
+                                                                  logs=logs))
+    return path
+
+
+@pytest.fixture(scope="module")
+def fitted(logs, tmp_path_factory):
+    folder = str(tmp_path_factory.mktemp("fit"))
+    out = os.path.join(folder, "out")
+    assert _run(["fit", "--config", _config(folder, logs), "--out", out]) == 0
+    with open(os.path.join(out, "fit.json")) as fh:
+        return out, json.load(fh)
+
+
+def test_recovers_a_different_plant(fitted):
+    _, body = fitted
+    rows = {r["name"]: r for r in body["parameters"]}
+    for name, true in [*TRUE.items(), *((f"m_c[{i}]", m) for i, m in enumerate(CARGO))]:
+        r = rows[name]
+        tol = 0.05 if name.startswith(("m_", "J")) else 0.15  # short logs: looser than the 20 s targets
+        assert abs(r["value"] - true) <= tol * true, (name, r)
+        assert abs(r["value"] - true) <= 3 * r["se"] + 1e-12 or r["warning"], (name, r)
+    assert body["validation"]["fitted"]["rms"] < body["validation"]["start"]["rms"]
+
+
+def test_outputs_and_plant_file_simulates(fitted, tmp_path):
+    out, body = fitted
+    for name in ("plant.toml", "parameters.csv", "fit.json", "fit.png"):
+        assert os.path.getsize(os.path.join(out, name)) > 0
+    with open(os.path.join(out, "parameters.csv")) as fh:
+        table = list(csv.DictReader(fh))
+    assert {r["name"] for r in table} == {r["name"] for r in body["parameters"]}
+    from cranejax.plant.description import load_plant
+
+    d = load_plant(os.path.join(out, "plant.toml"))
+    assert abs(float(d.params.m_t) - body["parameters"][0]["value"]) < 1e-6 * float(d.params.m_t)
+    sim_out = str(tmp_path / "sim")
+    assert _run(["simulate", "--plant", os.path.join(out, "plant.toml"), "--duration", "0.2", "--no-plots",
+                 "--out", sim_out]) == 0
+    assert os.path.exists(os.path.join(sim_out, "trajectory.csv"))
+
+
+# ---------------------------------------------------------------- bad inputs
+def _bad_log(src, dst, edit):
+    with open(src) as fh:
+        rows = list(csv.reader(fh))
+    rows = edit(rows)
+    with open(dst, "w", newline="") as fh:
+        csv.writer(fh).writerows(rows)
+
+
+def _drop(col):
+    def edit(rows):
+        j = rows[0].index(col)
+        return [r[:j] + r[j + 1:] for r in rows]
+    return edit
+
+
+def _set(row, col, value):
+    def edit(rows):
+        rows[row][rows[0].index(col)] = value
+        return rows
+    return edit
+
+
+def _short(rows):
+    return rows[:40]
+
+
+BAD_LOGS = {
+    "missing column": (_drop("F_l"), ["'F_l'", "missing"]),
+    "t not increasing": (_set(10, "t", "0.0"), ["row 11", "'t'", "does not increase"]),
+    "NaN row": (_set(5, "x", "nan"), ["row 6", "'x'", "NaN"]),
+    "uneven sampling": (_set(20, "t", "0.0962"), ["row 21", "uneven sampling"]),
+    "shorter than a window": (_short, ["shorter than one window"]),
+    "not a number": (_set(7, "tau_s", "abc"), ["row 8", "'tau_s'", "not a number"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_LOGS))
+def test_bad_log_exit_2_one_line(case, logs, tmp_path, capsys):
+    edit, words = BAD_LOGS[case]
+    bad = str(tmp_path / "bad.csv")
+    _bad_log(os.path.join(logs, "run_0.csv"), bad, edit)
+    shutil.copy(os.path.join(logs, "run_1.csv"), tmp_path / "run_1.csv")
+    text = FIT_TOML.format(base=os.path.join(EXAMPLE, "base_plant.toml"), logs=str(tmp_path)).replace(
+        f"{tmp_path}/run_0.csv", bad).replace(f'validate = ["{tmp_path}/validate_0.csv"]', "validate = []")
+    out = str(tmp_path / "out")
+    assert _run(["fit", "--config", _config(str(tmp_path), logs, text), "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert "bad.csv" in err, err
+    for w in words:
+        assert w in err, (w, err)
+    assert not os.path.exists(out)
+
+
+BAD_CONFIGS = {
+    "unknown parameter": ("m_t = {lo = 1.0, hi = 100.0}", "m_tt = {lo = 1.0}", ["params.m_tt", "unknown parameter"]),
+    "lo >= hi": ("J = {lo = 0.5, hi = 100.0}", "J = {lo = 5.0, hi = 1.0}", ["params.J", "lo", "hi"]),
+    "start outside bounds": ("J = {lo = 0.5, hi = 100.0}", "J = {start = 200.0, lo = 0.5, hi = 100.0}",
+                             ["params.J.start", "outside the bounds"]),
+    "unknown section": ("[windows]", "[window]", ["window", "unknown"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_CONFIGS))
+def test_bad_config_exit_2_one_line(case, logs, tmp_path, capsys):
+    old, new, words = BAD_CONFIGS[case]
+    text = FIT_TOML.format(base=os.path.join(EXAMPLE, "base_plant.toml"), logs=logs)
+    assert old in text
+    out = str(tmp_path / "out")
+    assert _run(["fit", "--config", _config(str(tmp_path), logs, text.replace(old, new)), "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "fit.toml" in err, err
+    for w in words:
+        assert w in err, (w, err)
+
+
+def test_residual_scale_combines_quantisation_and_noise():
+    from cranejax.fit.run import residual_scale
+
+    s = residual_scale([1.2e-3, 0, 0, 0, 0], [0, 0, 0, 0, 1e-3])
+    assert np.isclose(s[0], 1.2e-3 / np.sqrt(12)) and np.isclose(s[4], 1e-3) and s[1] > 0

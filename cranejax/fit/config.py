@@ -43,8 +43,13 @@ from .model import NAMES
 FLOOR = 1e-9
 _POS = number(0.0, lo_open=True)
 _PARAM_KEYS = ("start", "lo", "hi", "per_log")
+def _paths(key, v):
+    """A list of paths (empty allowed)."""
+    return [] if v == [] else vector(None, string)(key, v)
+
+
 SCHEMAS = {
-    "logs": {"fit": (vector(None, string), REQUIRED), "validate": (vector(None, string), [])},
+    "logs": {"fit": (vector(None, string), REQUIRED), "validate": (_paths, [])},
     "windows": {"length": (_POS, 0.5), "residual_every": (number(1, 10_000, integer=True), 1)},
     "sensors": {"resolution": (vector(5, number(0.0)), None), "noise_std": (vector(5, number(0.0)), None)},
     "solver": {"max_steps": (number(1, 100_000, integer=True), 60), "rtol": (_POS, 1e-8), "atol": (_POS, 1e-8)},

@@ -269,6 +269,7 @@ class Problem:
             return r * m, jg * m[..., None] * gmask, jv * m[..., None]
 
         self.blocks = jax.jit(blocks)
+        self.forward = jax.jit(lambda zg, zv, wmask, c: raw(zg, zv, c) * wmask[:, None])  # no Jacobian (baselines)
         W, n_r, n_g = win.count, self.n_r, self.n_g
         shapes = (jax.ShapeDtypeStruct((W, n_r), jnp.float64), jax.ShapeDtypeStruct((W, n_r, n_g), jnp.float64),
                   jax.ShapeDtypeStruct((W, n_r, 5), jnp.float64))
@@ -297,6 +298,7 @@ class Problem:
             return r.ravel(), out.ravel()
 
         self.residuals = residuals
+        self._fn = lambda y, args: residuals(y[0], y[1])  # one object: optimistix compiles its loop once
 
     @property
     def n_r(self) -> int:
@@ -318,9 +320,8 @@ class Problem:
         zg0 = jnp.asarray(self.z_start() if zg0 is None else zg0, jnp.float64)
         zv0 = jnp.zeros((self.windows.count, 5)) if zv0 is None else jnp.asarray(zv0, jnp.float64)
         solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
-        fn = lambda y, args: self.residuals(y[0], y[1])
         before = self.evaluations
-        sol = optx.least_squares(fn, solver, (zg0, zv0), max_steps=max_steps, throw=False)
+        sol = optx.least_squares(self._fn, solver, (zg0, zv0), max_steps=max_steps, throw=False)
         info = {"steps": int(sol.stats["num_steps"]), "evaluations": self.evaluations - before,
                 "converged": bool(sol.result == optx.RESULTS.successful),
                 "message": "" if sol.result == optx.RESULTS.successful else str(sol.result).split(">")[0].split("<")[-1]}

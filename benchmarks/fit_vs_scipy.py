@@ -1,0 +1,104 @@
+"""``cranejax fit`` against ``scipy.optimize.least_squares`` on the same problem, in one process.
+
+    python -m benchmarks.fit_vs_scipy --config configs/fit_example/fit.toml --out FILE.json
+
+Both minimise the same scaled windowed residual from the same start (the
+config's), over the same unconstrained variables (the fit's z: globals
+through the constraint layer, window start velocities): ours with
+optimistix's Levenberg–Marquardt and the block forward-mode Jacobian;
+scipy's ``least_squares`` (trust-region reflective, ``jac="2-point"``: a
+finite-difference Jacobian, one residual evaluation per variable) calling
+the same compiled residual as NumPy.  Writes both final costs (½Σr²), wall
+times (solve only, and the first compile of each residual apart) and the
+ratio of wall times; ``reached`` says whether our final cost is at most
+scipy's (+1e-6 relative).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", default="configs/fit_example/fit.toml")
+    ap.add_argument("--out", default="out/fit_vs_scipy.json")
+    ap.add_argument("--max-nfev", type=int, default=None, help="scipy's evaluation limit (default: its own)")
+    a = ap.parse_args(argv)
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    from scipy.optimize import least_squares
+
+    from cranejax.common import jsonio
+    from cranejax.fit.config import load_fit_config
+    from cranejax.fit.run import prepare
+
+    cfg = load_fit_config(a.config)
+    _, logs, _, specs, pb = prepare(cfg)
+    n_fit = len(logs)
+    wmask = (pb.windows.log < n_fit).astype(float)
+    gmask = np.array([1.0 if s.log is None or s.log < n_fit else 0.0 for s in specs])
+    keep = gmask > 0
+    W = pb.windows.count
+    z0 = pb.z_start()
+    zv0 = np.zeros((W, 5))
+    fit_rows = wmask > 0
+    # ours (the compile timed apart: the first evaluation of the Jacobian pass)
+    t0 = time.perf_counter()
+    pb.wmask, pb.gmask = jnp.asarray(wmask), jnp.asarray(gmask)
+    cost0 = pb.cost(z0, zv0)
+    ours_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    zg, zv, info = pb.solve(z0, zv0, cfg.max_steps, cfg.rtol, cfg.atol, wmask, gmask)
+    ours_s = time.perf_counter() - t0
+    ours_cost = pb.cost(zg, zv)
+    # scipy: the same residual (forward only), the free variables only
+    c = pb._consts
+    wm = jnp.asarray(wmask)
+
+    def unpack(x):
+        g = z0.copy()
+        g[keep] = x[: keep.sum()]
+        v = zv0.copy()
+        v[fit_rows] = x[keep.sum():].reshape(-1, 5)
+        return g, v
+
+    def fun(x):
+        g, v = unpack(x)
+        r = np.asarray(pb.forward(jnp.asarray(g), jnp.asarray(v), wm, c))
+        return r[fit_rows].ravel()
+
+    x0 = np.concatenate([z0[keep], zv0[fit_rows].ravel()])
+    t0 = time.perf_counter()
+    f0 = fun(x0)
+    scipy_compile = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    sol = least_squares(fun, x0, jac="2-point", method="trf", x_scale="jac", max_nfev=a.max_nfev)
+    scipy_s = time.perf_counter() - t0
+    scipy_cost = float(sol.cost)
+    body = {"config": a.config, "variables": int(x0.size), "residuals": int(f0.size),
+            "start_cost": float(cost0), "ours": {"cost": ours_cost, "solve_s": ours_s, "compile_s": ours_compile,
+                                                 "steps": info["steps"], "jacobians": info["evaluations"],
+                                                 "solver": "optimistix.LevenbergMarquardt, block forward-mode Jacobian"},
+            "scipy": {"cost": scipy_cost, "solve_s": scipy_s, "compile_s": scipy_compile, "nfev": int(sol.nfev),
+                      "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message),
+                      "solver": "scipy.optimize.least_squares trf, jac='2-point'"},
+            "time_ratio_ours_over_scipy": ours_s / scipy_s,
+            "reached": bool(ours_cost <= scipy_cost * (1 + 1e-6)),
+            "values": {"ours": dict(zip([s.label for s in specs if s.log is None or s.log < n_fit],
+                                        np.asarray(pb.values(zg))[keep].tolist())),
+                       "scipy": dict(zip([s.label for s in specs if s.log is None or s.log < n_fit],
+                                         np.asarray(pb.values(jnp.asarray(unpack(sol.x)[0])))[keep].tolist()))}}
+    jsonio.write(a.out, body)
+    print(f"ours: cost {ours_cost:.6g} in {ours_s:.1f} s; scipy: cost {scipy_cost:.6g} in {scipy_s:.1f} s; "
+          f"ratio {ours_s / scipy_s:.3f}; wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -72,6 +72,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tune gains for your crane: tune-your-crane.md
+  - Fit your crane: fit.md
   - Guides:
       - The simulator from Python: simulator.md
       - Gain tuning in depth: tuning.md

@@ -30,6 +30,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import jax
 
+    import cranejax
+
+    cranejax.enable_cache()  # the compiled Jacobian pass of a cranejax fit of the same shapes is reused
     jax.config.update("jax_enable_x64", True)
     import jax.numpy as jnp
     from scipy.optimize import least_squares

@@ -44,6 +44,9 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     import jax
 
+    import cranejax
+
+    cranejax.enable_cache()  # the compiled Jacobian pass of a cranejax fit of the same shapes is reused
     jax.config.update("jax_enable_x64", True)
     from cranejax.common import jsonio
     from cranejax.fit.config import load_fit_config

@@ -50,5 +50,6 @@ if __name__ == "__main__":
     ap.add_argument("--out", default="out/fit_example/logs")
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--move-time", type=float, default=4.0)
+    ap.add_argument("--skip-run-2", action="store_true", help="only run_0, run_1, validate_0 (the small problem)")
     a = ap.parse_args()
-    make(a.out, a.duration, a.move_time)
+    make(a.out, a.duration, a.move_time, names=None if not a.skip_run_2 else ("run_0", "run_1", "validate_0"))

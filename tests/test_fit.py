@@ -36,6 +36,8 @@ slew_f1 = {{lo = 0.0, hi = 50.0}}
 trolley_f1 = {{lo = 0.0, hi = 50.0}}
 hoist_f1 = {{lo = 0.0, hi = 50.0}}
 hoist_f3 = {{lo = 0.0, hi = 50.0}}
+[solver]
+max_steps = 300
 """
 
 

@@ -18,7 +18,7 @@
     resolution = [0.036, 1.3e-5, 6e-6, 0.045, 0.045]   # θs deg, x m, l m, θ1 deg, θ2 deg
     noise_std = [0.0, 0.0, 0.0, 0.0, 0.0]
     [solver]
-    max_steps = 60
+    max_steps = 300
     rtol = 1e-8
     atol = 1e-8
 
@@ -52,7 +52,7 @@ SCHEMAS = {
     "logs": {"fit": (vector(None, string), REQUIRED), "validate": (_paths, [])},
     "windows": {"length": (_POS, 0.5), "residual_every": (number(1, 10_000, integer=True), 1)},
     "sensors": {"resolution": (vector(5, number(0.0)), None), "noise_std": (vector(5, number(0.0)), None)},
-    "solver": {"max_steps": (number(1, 100_000, integer=True), 60), "rtol": (_POS, 1e-8), "atol": (_POS, 1e-8)},
+    "solver": {"max_steps": (number(1, 100_000, integer=True), 300), "rtol": (_POS, 1e-8), "atol": (_POS, 1e-8)},
 }
 
 

@@ -298,7 +298,8 @@ class Problem:
             return r.ravel(), out.ravel()
 
         self.residuals = residuals
-        self._fn = lambda y, args: residuals(y[0], y[1])  # one object: optimistix compiles its loop once
+        # one object, the column scales as arguments: optimistix compiles its loop once per problem
+        self._fn = lambda y, args: residuals(y[0] * args[0], y[1] * args[1])
 
     @property
     def n_r(self) -> int:
@@ -313,19 +314,31 @@ class Problem:
         residual (default all); ``gmask`` (n_g,): globals free (default all);
         the others keep their start (their Jacobian columns are zero, so the
         damped step leaves them).  Returns (zg, zv, info)."""
+        import lineax as lx
         import optimistix as optx
 
         self.wmask = jnp.ones((self.windows.count,)) if wmask is None else jnp.asarray(wmask, jnp.float64)
         self.gmask = jnp.ones((self.n_g,)) if gmask is None else jnp.asarray(gmask, jnp.float64)
         zg0 = jnp.asarray(self.z_start() if zg0 is None else zg0, jnp.float64)
         zv0 = jnp.zeros((self.windows.count, 5)) if zv0 is None else jnp.asarray(zv0, jnp.float64)
-        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol)
+        # columns scaled to unit norm at the start (a diagonal preconditioner): the damped
+        # least-squares steps are solved by LSMR on the block Jacobian, never a dense QR of it
+        _, jg, jv = (np.asarray(x) for x in self.blocks(zg0, zv0, self.wmask, self.gmask, self._consts))
+        dg = np.sqrt(np.sum(jg * jg, axis=(0, 1)))
+        dv = np.sqrt(np.sum(jv * jv, axis=1))
+        dg = np.where(dg > 0, 1.0 / np.where(dg > 0, dg, 1.0), 1.0)
+        dv = np.where(dv > 0, 1.0 / np.where(dv > 0, dv, 1.0), 1.0)
+        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=lx.LSMR(rtol=1e-12, atol=1e-12,
+                                                                                     max_steps=20_000))
         before = self.evaluations
-        sol = optx.least_squares(self._fn, solver, (zg0, zv0), max_steps=max_steps, throw=False)
+        args = (jnp.asarray(dg), jnp.asarray(dv))
+        sol = optx.least_squares(self._fn, solver, (zg0 / args[0], zv0 / args[1]), args=args, max_steps=max_steps,
+                                 throw=False)
+        zg, zv = sol.value[0] * args[0], sol.value[1] * args[1]
         info = {"steps": int(sol.stats["num_steps"]), "evaluations": self.evaluations - before,
                 "converged": bool(sol.result == optx.RESULTS.successful),
                 "message": "" if sol.result == optx.RESULTS.successful else str(sol.result).split(">")[0].split("<")[-1]}
-        return np.asarray(sol.value[0]), np.asarray(sol.value[1]), info
+        return np.asarray(zg), np.asarray(zv), info
 
     def residual_array(self, zg, zv) -> np.ndarray:
         """Scaled residuals (W, n_r) (through the compiled Jacobian pass, so

@@ -32,7 +32,12 @@ Solver: ``optimistix.least_squares`` with ``optimistix.LevenbergMarquardt``:
 maintained, JAX-native (it runs jitted on our residual and takes its
 Jacobian through ``jax.linearize``, so it uses the block rule above), and
 Levenberg–Marquardt's damping copes with the weakly identified directions
-that friction fits have.
+that friction fits have.  Its damped steps are solved by ``lineax.LSMR``
+(Jacobian products only: the columns grow with the windows, and a dense QR
+of the whole Jacobian cost minutes per step at 160 windows), on variables
+scaled to unit Jacobian column norms at the start.  The block pass runs on
+the host through ``jax.pure_callback`` (compiled once, also used for the
+covariance and the validation), so the solver's program stays small.
 """
 
 from __future__ import annotations

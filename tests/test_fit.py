@@ -9,7 +9,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import sys
 
 import numpy as np
@@ -170,7 +169,6 @@ def test_bad_log_exit_2_one_line(case, logs, tmp_path, capsys):
     edit, words = BAD_LOGS[case]
     bad = str(tmp_path / "bad.csv")
     _bad_log(os.path.join(logs, "run_0.csv"), bad, edit)
-    shutil.copy(os.path.join(logs, "run_1.csv"), tmp_path / "run_1.csv")
     text = FIT_TOML.format(base=os.path.join(EXAMPLE, "base_plant.toml"), logs=str(tmp_path)).replace(
         f"{tmp_path}/run_0.csv", bad).replace(f'validate = ["{tmp_path}/validate_0.csv"]', "validate = []")
     out = str(tmp_path / "out")
@@ -184,10 +182,12 @@ def test_bad_log_exit_2_one_line(case, logs, tmp_path, capsys):
 
 
 BAD_CONFIGS = {
-    "unknown parameter": ("m_t = {lo = 1.0, hi = 100.0}", "m_tt = {lo = 1.0}", ["params.m_tt", "unknown parameter"]),
-    "lo >= hi": ("J = {lo = 0.5, hi = 100.0}", "J = {lo = 5.0, hi = 1.0}", ["params.J", "lo", "hi"]),
-    "start outside bounds": ("J = {lo = 0.5, hi = 100.0}", "J = {start = 200.0, lo = 0.5, hi = 100.0}",
-                             ["params.J.start", "outside the bounds"]),
+    "unknown parameter": ("trolley_f1 = {lo = 0.0, hi = 50.0}", "trolley_f11 = {lo = 0.0}",
+                          ["params.trolley_f11", "unknown parameter"]),
+    "lo >= hi": ("trolley_f1 = {lo = 0.0, hi = 50.0}", "trolley_f1 = {lo = 5.0, hi = 1.0}",
+                 ["params.trolley_f1", "lo", "hi"]),
+    "start outside bounds": ("trolley_f1 = {lo = 0.0, hi = 50.0}", "trolley_f1 = {start = 200.0, lo = 0.0, hi = 50.0}",
+                             ["params.trolley_f1.start", "outside the bounds"]),
     "unknown section": ("[windows]", "[window]", ["window", "unknown"]),
 }
 

@@ -4,8 +4,6 @@ and write trajectory CSV, metrics JSON and figures."""
 from __future__ import annotations
 
 import argparse
-import csv
-import io
 import math
 import os
 import shlex
@@ -15,7 +13,7 @@ import time as _time
 import numpy as np
 
 from ..common import jsonio
-from ..common.io import atomic_write_bytes, check_out_dir, make_out_dir
+from ..common.io import check_out_dir, make_out_dir, write_table
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 from .explain import CHECK_FAILED, failure_lines
 
@@ -311,13 +309,7 @@ def write_csv(path, traj) -> None:
         data += [np.asarray(cs.qv), np.asarray(cs.xi), np.asarray(cs.I)[:, None]]
     cols.append("failed")  # 1 from the failure on: those rows hold the frozen last good state
     data.append((np.asarray(traj.t) >= float(np.asarray(traj.fail_time)))[:, None])
-    table = np.concatenate([d.astype(float) for d in data], axis=1)
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(cols)
-    for row in table:
-        w.writerow([f"{v:.17g}" for v in row])
-    atomic_write_bytes(path, buf.getvalue().encode())
+    write_table(path, cols, np.concatenate([d.astype(float) for d in data], axis=1))
 
 
 def metrics_dict(traj, ctrl, sc, residual_after=5.0, sway_tolerance=None) -> dict:

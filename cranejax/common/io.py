@@ -134,3 +134,18 @@ def current_umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def write_table(path, columns, table) -> None:
+    """Write a header ``columns`` and the rows of the 2-D float array
+    ``table`` as CSV, 17 significant digits (floats round-trip), atomically
+    (``atomic_write_bytes``)."""
+    import csv
+    import io
+
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf)
+    w.writerow(columns)
+    for row in table:
+        w.writerow([f"{v:.17g}" for v in row])
+    atomic_write_bytes(path, buf.getvalue().encode())

@@ -13,12 +13,9 @@ column names.
 
 from __future__ import annotations
 
-import csv
-import io
-
 import numpy as np
 
-from ..common.io import atomic_write_bytes
+from ..common.io import write_table
 
 #: The logged columns, as ``cranejax simulate`` names them in trajectory.csv.
 POSITION_COLUMNS = ("theta_s", "x", "l", "theta_1", "theta_2")
@@ -74,10 +71,4 @@ def write_log(path, log) -> None:
     """Write ``log`` as a CSV with trajectory.csv's column names (t,
     positions, velocities, inputs), 17 significant digits."""
     cols = ["t", *POSITION_COLUMNS, *VELOCITY_COLUMNS, *INPUT_COLUMNS]
-    table = np.concatenate([log["t"][:, None], log["q"], log["dq"], log["u"]], axis=1)
-    buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(cols)
-    for row in table:
-        w.writerow([f"{v:.17g}" for v in row])
-    atomic_write_bytes(path, buf.getvalue().encode())
+    write_table(path, cols, np.concatenate([log["t"][:, None], log["q"], log["dq"], log["u"]], axis=1))

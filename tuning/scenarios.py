@@ -18,8 +18,6 @@ is one compiled rollout.
 
 from __future__ import annotations
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -72,9 +70,8 @@ class ScenarioDistribution:
         defaults = dict(TUNING_DEFAULTS)
         table = None
         if plant is not None:
-            if "actuator_lag_s" in specs:  # one τ for all three axes replaces the file's per-axis lags
-                plant = self.plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
-            specs_of_plant, base = plant_defaults(plant)
+            plant, specs_of_plant, base = plant_defaults(plant, specs)
+            self.plant = plant
             defaults = {n: TUNING_DEFAULTS[n] for n in ("start_theta1_deg", "start_theta2_deg")} | specs_of_plant
             self.sensor_base = base if sensor_base is None else self.sensor_base
             table = factors_within(plant.params.l_min, plant.params.l_max)

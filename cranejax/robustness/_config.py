@@ -21,7 +21,6 @@ See ``docs/robustness.md`` for the full reference and examples.
 from __future__ import annotations
 
 import copy
-import dataclasses
 import hashlib
 import json
 import math
@@ -362,12 +361,10 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     if plant is None:
         cfg.factors = parse_factors("factors", facs)
     else:  # the plant file's values where [factors] names nothing; lengths within its cable bounds
-        specs, base = plant_defaults(plant)
+        cfg.plant, specs, base = plant_defaults(plant, facs)
         specs["control_period"] = plant.control_period
         if "sensors" not in data:
             cfg.sensor_base = base
-        if "actuator_lag_s" in facs:  # one τ for all three axes replaces the file's per-axis lags
-            cfg.plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
         cfg.factors = parse_factors("factors", {**specs, **facs}, table=factors_within(plant.params.l_min,
                                                                                         plant.params.l_max))
         for spec in cfg.controllers.values():

@@ -31,6 +31,7 @@ factor leaves the draws of the others unchanged.  A grid larger than
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import zlib
 from dataclasses import dataclass
@@ -410,17 +411,20 @@ def generate_columns(dists: dict, seed: int, samples_per_cell: int):
     return {name: columns[name] for name in FACTORS}, cell, noise_seed
 
 
-def plant_defaults(plant) -> tuple[dict, dict]:
-    """(factor specs, sensor base) that a plant file sets where ``[scenarios]``
+def plant_defaults(plant, named=()) -> tuple:
+    """(plant, factor specs, sensor base) that a plant file sets where ``[scenarios]``
     (or a study's ``[factors]``) names nothing: its nominal cargo, m_t and J, whether it has friction
     (``friction_scale`` then scales its own), its saturation, its delay
     and its sensors (``quantization = 1``: the file's resolutions, θ1's
     standing for both swing angles; ``noise = 1``: the file's noise σ when
     it has one, else ``noise`` multiplies the resolutions as without a
-    plant).  Its per-axis actuator lags apply unless ``[scenarios]`` names
-    ``actuator_lag_s`` (one τ for all three).
+    plant).  Its per-axis actuator lags apply unless ``named`` (the factors
+    the config names) holds ``actuator_lag_s``, one τ for all three axes:
+    the plant returned then has no lags of its own.
     The starts and targets keep the vocabulary's defaults, which a crane of
     another size must name."""
+    if "actuator_lag_s" in named:
+        plant = dataclasses.replace(plant, actuator_lag=(0.0, 0.0, 0.0))
     p = plant.params
     res = plant.sensor_resolution
     specs = {"m_c": float(p.m_c), "m_t": float(p.m_t), "J": float(p.J), "friction": p.friction is not None,
@@ -430,4 +434,4 @@ def plant_defaults(plant) -> tuple[dict, dict]:
     if plant.sensor_noise_std is not None:  # noise = 1: the file's σ (``ScenarioSet`` multiplies it)
         specs["noise"] = 1.0
     base = {"theta_s_deg": res[0] / RAD_PER_DEG, "x_mm": res[1] * 1e3, "l_mm": res[2] * 1e3, "swing_deg": res[3] / RAD_PER_DEG}
-    return specs, base
+    return plant, specs, base

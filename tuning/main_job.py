@@ -180,8 +180,8 @@ def main(argv=None) -> int:
         runs.append((["tune", "--config", cfg_path, "--out", tune_dir] + resume, os.path.join(tune_dir, "log.txt")))
         evaluate += ["--controller", f"{label}={os.path.join(tune_dir, 'best_gains.json')}"]
     _tune_side_by_side(runs)
-    for (law, label, _), (run_args, _) in zip(LAWS, runs):
-        tuning[label] = jsonio.load(os.path.join(run_args[4], "result.json"))
+    for (law, label, _) in LAWS:
+        tuning[label] = jsonio.load(os.path.join(out, f"tune_{law}", "result.json"))
 
     from tuning.evaluate import main as evaluate_main
 

@@ -9,6 +9,9 @@ what cranejax's controller output for the same samples:
   closed-loop runs (quantised, noisy sensors; friction; saturation), every law,
   recorded by ``cranejax.export.record.closed_loop_sequences``.
 
+``friction_swing`` runs with k_i / i_limit small enough that its integral
+clamp is reached (asserted from the measurements alone, ``_integral_clamp``).
+
 Bounds (docs/export.md): double, max |Δu| ≤ 1e-9 N (N·m); float,
 max_k |Δu_k,i| ≤ 1e-4 · max_k |u_k,i| per axis; looser for the friction
 feed-forward option (see the tests).
@@ -61,7 +64,32 @@ def _controllers():
         ("enhanced_coupling", cranejax.load_controller(f"{SWING}/enhanced_coupling.json"), None),
         ("scheduled", cranejax.load_controller(f"{SWING}/scheduled.json"), None),
         ("lqr", cranejax.LQRController.design(), (60.0, 60.0, 60.0)),
+        ("friction_swing", _friction_swing(), None),
     ]
+
+
+def _friction_swing():
+    """The shipped robust file with non-default compensation and an integral
+    whose clamp (0.5 rad·s, 0.2 m·s) a move reaches within a second or two."""
+    c = cranejax.load_controller("docs/tuning/robust/friction_swing.json")
+    return c.replace(f_c=np.array([2.0, 50.0, 30.0]), eps=np.array([0.004, 0.006, 0.01]),
+                     k_i=np.array([4.0, 40.0]), i_limit=np.array([2.0, 8.0]))
+
+
+def _integral_clamp(meas, target, k_i, i_limit, period=5e-3):
+    """From the measurements alone (not the code under test): the samples at
+    which the clamped integral I_a of (θs, x) sits at its bound i_limit/k_i,
+    and the largest |Δu| (N·m, N) the clamp makes in −k_i·I_a against an
+    unclamped integral, per axis."""
+    e = np.asarray(meas)[:, :2] - np.asarray(target)[:2]
+    lim = np.asarray(i_limit) / np.asarray(k_i)
+    clamped, free = np.zeros(2), np.zeros(2)
+    at_bound, gap = np.zeros(2, int), np.zeros(2)
+    for e_k in e:  # I_a used at sample k is the one from before it
+        at_bound += np.abs(clamped) >= lim
+        gap = np.maximum(gap, np.abs(np.asarray(k_i) * (free - clamped)))
+        clamped, free = np.clip(clamped + period * e_k, -lim, lim), free + period * e_k
+    return at_bound, gap
 
 
 def _build(tmp, controller, u_max):
@@ -139,6 +167,9 @@ def test_export_matches_controller_on_random_walks(case, tmp_path):
     q = q0 + steps + np.linspace(0, 1, n)[:, None] * np.r_[target, 0, 0] * np.r_[1, 1, 0.4, 0, 0]
     meas = np.concatenate([q, np.gradient(q, 5e-3, axis=0)], axis=1) if controller.reads_velocity else q
     u_ref = _reference(controller, q0, jnp.asarray(target), meas, 5e-3, u_max)
+    if case == "friction_swing":
+        at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
+        assert np.all(at_bound > 0) and np.all(gap > 1.0), (at_bound, gap)
     exes, mod = _build(tmp_path, controller, u_max)
     _check(u_ref, exes, mod, q0, target, meas, 1e-9, 5e-4 if case.endswith("_ff") else 1e-4)
 
@@ -151,12 +182,15 @@ def test_export_matches_closed_loop_30s(case, tmp_path):
     noise; friction for the feed-forward case; saturation where u_max is set):
     the exported code fed the recorded measurements reproduces the applied u."""
     _, controller, u_max = next(c for c in _controllers() if c[0] == case)
-    plant = cranejax.CraneParams(friction=cranejax.PAPER_FRICTION) if case in ("proposed_paper", "proposed_tuned_ff") \
-        else cranejax.CraneParams()
+    friction = case in ("proposed_paper", "proposed_tuned_ff", "friction_swing")
+    plant = cranejax.CraneParams(friction=cranejax.PAPER_FRICTION) if friction else cranejax.CraneParams()
     sc = cranejax.scenario(plant=plant, start=(0.0, 0.0, 0.3, 0.1, -0.12), u_max=u_max or (math.inf,) * 3,
                            sensor_resolution=TABLE_II, sensor_noise_std=tuple(r / 2 for r in TABLE_II), seed=11)
     meas, u, q0, target = closed_loop_sequences(controller, sc, duration=30.0)
     assert meas.shape == (6000, 10 if controller.reads_velocity else 5)
+    if case == "friction_swing":  # the clamp is reached on both axes and changes u by far more than the bounds
+        at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
+        assert np.all(at_bound >= 50) and np.all(gap > 1.0), (at_bound, gap)
     exes, mod = _build(tmp_path, controller, u_max)
     # The friction feed-forward f1·tanh(f2·v) at the virtual velocity v (trolley f1·f2 ≈ 2.9e5 N·s/m)
     # amplifies the rounding of v where v ≈ 0, as in a stall under friction: double agrees to 3.7e-8 N

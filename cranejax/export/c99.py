@@ -51,6 +51,8 @@ def header(spec: Spec, name: str) -> str:
               "    real_t integ;       /* I = ∫ e_l dt, m·s (eq. 14) */\n"
               "    real_t l0;          /* l(0), m */\n"
               "    real_t qd[3];       /* target (θsd rad, x_d m, l_d m) */\n")
+    if spec.flags.get("coulomb_integral"):
+        fields += "    real_t ia[2];       /* clamped integrals (∫e_θs dt rad·s, ∫e_x dt m·s) */\n"
     return f"""/* {name}.h: the cranejax controller law "{spec.law}", exported by `cranejax export`.
  * C99, no allocation, no dependencies beyond <tgmath.h>.  Units SI, angles in rad.
  * Build with -D{up}_REAL=float for single precision (default double). */
@@ -121,6 +123,11 @@ def _adaptive_source(spec: Spec, name: str) -> str:
         consts.append(_array("ZOH", z.reshape(3, 4), "real"))
     if fl["friction_ff"]:
         consts += [_array(k.upper(), v[k], "real") for k in ("ff_f1", "ff_f2", "ff_f3")]
+    ci = fl.get("coulomb_integral", False)
+    if ci:
+        consts.append("/* Coulomb compensation −F_C tanh(e/EPS) on (θs, x, l); clamped integral −K_I I_a on (θs, x),\n"
+                      " * |K_I I_a| <= I_LIMIT */")
+        consts += [_array(k.upper(), v[k], "real") for k in ("f_c", "eps", "k_i", "i_limit")]
     if fl["filter_init"] == "paper":
         init = ("    for (i = 0; i < 3; ++i) { s->qv[i] = R(0.0); s->xi[i] = R(0.0); }\n"
                 "    s->qv[2] = q0[2];\n")
@@ -174,13 +181,26 @@ def _adaptive_source(spec: Spec, name: str) -> str:
         u[i] = u[i] + (FF_F1[i] * tanh(FF_F2[i] * vv) + FF_F3[i] * fabs(vv) * vv);
     }
 """
+    comp, ia_step, ia_init = "", "", ""
+    if ci:
+        comp = """    for (i = 0; i < 3; ++i)     /* Coulomb compensation on the position error */
+        u[i] = u[i] + -F_C[i] * tanh((q[i] - qd[i]) / EPS[i]);
+    for (i = 0; i < 2; ++i)     /* clamped integral, the value from before this sample */
+        u[i] = u[i] - K_I[i] * s->ia[i];
+"""
+        ia_step = """    for (i = 0; i < 2; ++i) {   /* I_a <- clip(I_a + H e_a, -I_LIMIT/K_I, I_LIMIT/K_I) */
+        real lim = I_LIMIT[i] / K_I[i], ia = s->ia[i] + H * (q[i] - qd[i]);
+        s->ia[i] = ia < -lim ? -lim : (ia > lim ? lim : ia);
+    }
+"""
+        ia_init = "    s->ia[0] = R(0.0); s->ia[1] = R(0.0);\n"
     body = f"""void {name}_init({name}_state *s, const real q0[5], const real qd[3])
 {{
     int i;
 {init}    for (i = 0; i < 3; ++i) s->qd[i] = qd[i];
     s->integ = R(0.0);
     s->l0 = q0[2];
-}}
+{ia_init}}}
 
 void {name}_step({name}_state *s, const real meas[5], real u[3])
 {{
@@ -202,7 +222,7 @@ void {name}_step({name}_state *s, const real meas[5], real u[3])
         real y = -KL * nm / (a * a * b * b) * el * el + R(2.0) * KL * el / (a * b);
         u[2] = u[2] + (-y - mhat * G_C);
     }}
-{ff}    for (i = 0; i < 3; ++i)
+{ff}{comp}    for (i = 0; i < 3; ++i)
         u[i] = u[i] < -U_MAX[i] ? -U_MAX[i] : (u[i] > U_MAX[i] ? U_MAX[i] : u[i]);
 
     /* the filter over one period with the sample held: exact ZOH (eq. 6) */
@@ -214,7 +234,7 @@ void {name}_step({name}_state *s, const real meas[5], real u[3])
         s->xi[i] = phi[i] * qs + c21 * dqv + c22 * dxi;
     }}
     s->integ = s->integ + H * el;
-}}
+{ia_step}}}
 """
     parts = [_EXPM] if fl["scheduled"] else []
     return "\n".join(consts) + "\n" + "".join(parts) + "\n" + body

@@ -47,6 +47,11 @@ def _adaptive(spec: Spec) -> str:
         lines.append(f"ZOH = {_vec(v['zoh'].reshape(3, 4))}")
     if fl["friction_ff"]:
         lines += [f"{k.upper()} = {_vec(v[k])}" for k in ("ff_f1", "ff_f2", "ff_f3")]
+    ci = fl.get("coulomb_integral", False)
+    if ci:
+        lines.append("# Coulomb compensation -F_C tanh(e/EPS) on (θs, x, l); clamped integral -K_I I_a on (θs, x),\n"
+                     "# |K_I I_a| <= I_LIMIT")
+        lines += [f"{k.upper()} = {_vec(v[k])}" for k in ("f_c", "eps", "k_i", "i_limit")]
     consts = "\n".join(lines)
     if fl["filter_init"] == "paper":
         init = "    qv = (0.0, 0.0, float(q0[2]))\n    xi = (0.0, 0.0, 0.0)\n"
@@ -106,19 +111,35 @@ def _expm_terms(th, d2):
         vv = (xi[i] - phi[i] * qv[i]) / mv[i]
         u[i] = u[i] + (FF_F1[i] * math.tanh(FF_F2[i] * vv) + FF_F3[i] * abs(vv) * vv)
 """
+    comp, ia_step = "", ""
+    if ci:
+        comp = """    for i in range(3):  # Coulomb compensation on the position error
+        u[i] = u[i] + -F_C[i] * math.tanh((q[i] - qd[i]) / EPS[i])
+    for i in range(2):  # clamped integral, the value from before this sample
+        u[i] = u[i] - K_I[i] * ia[i]
+"""
+        ia_step = """    nia = []
+    for i in range(2):  # I_a <- clip(I_a + H e_a, -I_LIMIT/K_I, I_LIMIT/K_I)
+        lim = I_LIMIT[i] / K_I[i]
+        nia.append(min(max(ia[i] + H * (q[i] - qd[i]), -lim), lim))
+"""
+    unpack = "qv, xi, I, l0, qd, ia = state" if ci else "qv, xi, I, l0, qd = state"
+    doc_state = "(qv, xi, I, l0, qd, Ia)" if ci else "(qv, xi, I, l0, qd)"
+    init_extra = ", (0.0, 0.0)" if ci else ""
+    ret_extra = ", tuple(nia)" if ci else ""
     return f"""{consts}
 N_MEAS = 5
 {expm}
 
 def init(q0, qd):
-    \"\"\"The state at t = 0: (qv, xi, I, l0, qd) for positions q0 (5) and target qd (3).\"\"\"
-{init}    return (qv, xi, 0.0, float(q0[2]), tuple(float(x) for x in qd))
+    \"\"\"The state at t = 0: {doc_state} for positions q0 (5) and target qd (3).\"\"\"
+{init}    return (qv, xi, 0.0, float(q0[2]), tuple(float(x) for x in qd){init_extra})
 
 
 def step(state, meas):
     \"\"\"One control period: (state one period later, u = (τs, Fx, Fl) to hold).
     meas: the measured (θs, x, l, θ1, θ2), rad and m.\"\"\"
-    qv, xi, I, l0, qd = state
+    {unpack}
     q = [float(x) for x in meas]
     l = q[2]
     el = l - qd[2]
@@ -131,7 +152,7 @@ def step(state, meas):
     nm = b / (1.0 + (l - L_MIN) * (l - L_MIN)) - a / (1.0 + (L_MAX - l) * (L_MAX - l))
     y = -KL * nm / (a * a * b * b) * el * el + 2.0 * KL * el / (a * b)  # barrier, eq. (15)
     u[2] = u[2] + (-y - mhat * G_C)
-{ff}    u = tuple(min(max(u[i], -U_MAX[i]), U_MAX[i]) for i in range(3))
+{ff}{comp}    u = tuple(min(max(u[i], -U_MAX[i]), U_MAX[i]) for i in range(3))
     nqv, nxi = [], []
     for i in range(3):  # the filter over one period with the sample held: exact ZOH (eq. 6)
         K = kv1[i] + kv2[i]
@@ -141,7 +162,7 @@ def step(state, meas):
         dxi = xi[i] - phi[i] * qs
 {zoh}        nqv.append(qs + c11 * dqv + c12 * dxi)
         nxi.append(phi[i] * qs + c21 * dqv + c22 * dxi)
-    return (tuple(nqv), tuple(nxi), I + H * el, l0, qd), u
+{ia_step}    return (tuple(nqv), tuple(nxi), I + H * el, l0, qd{ret_extra}), u
 """
 
 

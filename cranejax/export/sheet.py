@@ -15,6 +15,8 @@ UNITS = {
     "g_c": "m/s²", "l_min": "m", "l_max": "m", "mcp0": "kg", "lam": ("rad/rad (θ2 into θs)", "m/rad (θ1 into x)"),
     "k_swing": ("N·m/rad (θ2 into τs)", "N/rad (θ1 into Fx)"), "m_nominal": "kg", "k": ("see below",) * 10,
     "l_center": "m", "l_scale": "m", "m_center": "kg", "m_scale": "kg",
+    "f_c": ("N·m", "N", "N"), "eps": ("rad", "m", "m"), "k_i": ("N·m/(rad·s) on θs", "N/(m·s) on x"),
+    "i_limit": ("N·m on θs", "N on x"),
     "ff_f1": ("N·m", "N", "N"), "ff_f2": ("s/rad", "s/m", "s/m"), "ff_f3": ("N·m·s²/rad²", "N·s²/m²", "N·s²/m²"),
 }
 DESCRIPTION = {
@@ -23,6 +25,9 @@ DESCRIPTION = {
     "swing_feedback": "the paper's law plus swing-angle feedback τs += k_swing[0]·θ2, Fx += k_swing[1]·θ1",
     "enhanced_coupling": "the paper's law on composite signals θs + lam[0]·θ2, x + lam[1]·θ1",
     "scheduled": "swing feedback with its 17 gains scheduled on (l, m̂_c): g = g₀·exp(W·φ(l, m̂_c))",
+    "friction_swing": "swing feedback plus an error-driven Coulomb compensation u += −f_c·tanh(e/eps) on "
+                      "(θs, x, l) and a clamped integral (τs, Fx) += −k_i·I_a, I_a ← clip(I_a + T_s·e, ±i_limit/k_i) "
+                      "on (θs, x), e = q − q_d (positions only)",
     "lqr": "the full-state LQR of the paper's Section IV (reads velocities)",
 }
 LQR_NAMES = ("k1 e_θs (N·m/rad)", "k2 θ̇s (N·m·s/rad)", "k3 θ2 (N·m/rad)", "k4 θ̇2 (N·m·s/rad)", "k5 e_x (N/m)",
@@ -86,6 +91,12 @@ def sheet(spec: Spec, name: str, tuned_for=None) -> str:
             lines += ["**Build in double.** The friction feed-forward f1·tanh(f2·v) at the virtual velocity v is "
                       "ill-conditioned near v = 0 (trolley f1·f2 ≈ 2.9·10⁵ N·s/m): in a stalled run under friction "
                       "a float build was off by a third of the peak input, the double build by 4·10⁻⁸ N.", ""]
+    if spec.flags.get("coulomb_integral"):
+        lim = np.asarray(spec.values["i_limit"]) / np.asarray(spec.values["k_i"])
+        lines += ["Coulomb compensation f_c (N·m, N, N) over the error width eps (rad, m, m) on (θs, x, l); "
+                  "integral gains k_i on (θs, x) with the clamp |k_i·I_a| ≤ i_limit (N·m, N), i.e. "
+                  f"|I_a| ≤ ({_fmt(lim[0])} rad·s, {_fmt(lim[1])} m·s). The integral term uses I_a from before "
+                  "the sample; the step then updates and clamps it.", ""]
     lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
     lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
     if "zoh" in spec.values:

@@ -16,8 +16,10 @@ is described in exactly one place: its entry in ``SPECS`` (law name ->
       gains = scheduled at (l, m̂_c) when a schedule W is given, else fixed
       u   = −k_p (s − q_d) + k_v1 (q_v − s) + (k_sw,1 θ2, k_sw,2 θ1, 0)
             + (0, 0, −y(l) − m̂_c g) [+ friction feed-forward f(q̇_v)]
+            [− f_c tanh((q − q_d)/ε) − (k_i I_a, 0)]   (``friction_swing`` only)
       (q_v, ξ) ← the exact zero-order-hold step over the period (eq. 6),
       I ← I + T_s (l − l_d)
+      [I_a ← clip(I_a + T_s (q − q_d)[θs, x], ∓ i_limit/k_i)]   (``friction_swing`` only)
 
   For fixed gains the 2×2 transition matrix of each axis's filter is
   evaluated here, once, with the very code the simulator uses
@@ -52,7 +54,8 @@ class Spec:
     period: control period T_s, s.
     u_max: (3,) actuator limits |u_i| ≤ u_max_i (N·m, N, N), inf for none.
     values: name -> float or array (see ``adaptive_values``, ``lqr_values``).
-    flags: name -> str or bool (estimator, filter_init, scheduled, friction_ff).
+    flags: name -> str or bool (estimator, filter_init, scheduled, friction_ff,
+    coulomb_integral).
     """
 
     law: str
@@ -106,7 +109,17 @@ def adaptive_values(c, period):
     if ff is not None:
         values.update(ff_f1=_f(ff.f1), ff_f2=_f(ff.f2), ff_f3=_f(ff.f3))
     flags = {"estimator": c.estimator, "filter_init": c.filter_init, "scheduled": scheduled,
-             "friction_ff": ff is not None}
+             "friction_ff": ff is not None, "coulomb_integral": False}
+    return values, flags
+
+
+def friction_swing_values(c, period):
+    """(values, flags) of a ``FrictionSwingController``: the adaptive family's
+    plus the Coulomb compensation (f_c, eps on θs, x, l) and the clamped
+    integral (k_i, i_limit on θs, x); flag ``coulomb_integral``."""
+    values, flags = adaptive_values(c, period)
+    values.update(f_c=_f(c.f_c), eps=_f(c.eps), k_i=_f(c.k_i), i_limit=_f(c.i_limit))
+    flags["coulomb_integral"] = True
     return values, flags
 
 
@@ -121,6 +134,7 @@ SPECS: dict[str, tuple[str, Callable]] = {
     "swing_feedback": ("adaptive", adaptive_values),
     "enhanced_coupling": ("adaptive", adaptive_values),
     "scheduled": ("adaptive", adaptive_values),
+    "friction_swing": ("adaptive", friction_swing_values),
     "lqr": ("lqr", lqr_values),
 }
 

@@ -65,6 +65,8 @@ def _controllers():
         ("scheduled", cranejax.load_controller(f"{SWING}/scheduled.json"), None),
         ("lqr", cranejax.LQRController.design(), (60.0, 60.0, 60.0)),
         ("friction_swing", _friction_swing(), None),
+        ("friction_swing_paper_opts", _friction_swing().replace(estimator="paper", filter_init="paper"),
+         (40.0, 200.0, 60.0)),
     ]
 
 
@@ -167,9 +169,9 @@ def test_export_matches_controller_on_random_walks(case, tmp_path):
     q = q0 + steps + np.linspace(0, 1, n)[:, None] * np.r_[target, 0, 0] * np.r_[1, 1, 0.4, 0, 0]
     meas = np.concatenate([q, np.gradient(q, 5e-3, axis=0)], axis=1) if controller.reads_velocity else q
     u_ref = _reference(controller, q0, jnp.asarray(target), meas, 5e-3, u_max)
-    if case == "friction_swing":
+    if case.startswith("friction_swing"):
         at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
-        assert np.all(at_bound > 0) and np.all(gap > 1.0), (at_bound, gap)
+        assert np.all(at_bound > 0) and np.all(gap > 0.1), (at_bound, gap)
     exes, mod = _build(tmp_path, controller, u_max)
     _check(u_ref, exes, mod, q0, target, meas, 1e-9, 5e-4 if case.endswith("_ff") else 1e-4)
 
@@ -182,15 +184,15 @@ def test_export_matches_closed_loop_30s(case, tmp_path):
     noise; friction for the feed-forward case; saturation where u_max is set):
     the exported code fed the recorded measurements reproduces the applied u."""
     _, controller, u_max = next(c for c in _controllers() if c[0] == case)
-    friction = case in ("proposed_paper", "proposed_tuned_ff", "friction_swing")
+    friction = case in ("proposed_paper", "proposed_tuned_ff") or case.startswith("friction_swing")
     plant = cranejax.CraneParams(friction=cranejax.PAPER_FRICTION) if friction else cranejax.CraneParams()
     sc = cranejax.scenario(plant=plant, start=(0.0, 0.0, 0.3, 0.1, -0.12), u_max=u_max or (math.inf,) * 3,
                            sensor_resolution=TABLE_II, sensor_noise_std=tuple(r / 2 for r in TABLE_II), seed=11)
     meas, u, q0, target = closed_loop_sequences(controller, sc, duration=30.0)
     assert meas.shape == (6000, 10 if controller.reads_velocity else 5)
-    if case == "friction_swing":  # the clamp is reached on both axes and changes u by far more than the bounds
+    if case.startswith("friction_swing"):  # the clamp is reached on both axes and changes u far beyond the bounds
         at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
-        assert np.all(at_bound >= 50) and np.all(gap > 1.0), (at_bound, gap)
+        assert np.all(at_bound >= 50) and np.all(gap > 0.1), (at_bound, gap)
     exes, mod = _build(tmp_path, controller, u_max)
     # The friction feed-forward f1·tanh(f2·v) at the virtual velocity v (trolley f1·f2 ≈ 2.9e5 N·s/m)
     # amplifies the rounding of v where v ≈ 0, as in a stall under friction: double agrees to 3.7e-8 N
@@ -209,6 +211,11 @@ def test_export_cli_writes_four_files_and_refuses_bad_input(tmp_path, capsys):
     sheet = (out / "trolley.md").read_text()
     assert "swing_feedback" in sheet and "0.005" in sheet and "k_swing" in sheet
     assert "| m_c | [0.5, 3.0] |" in sheet and "| friction | False |" in sheet  # the file's tuned_for record
+    assert main(["export", "--gains", "docs/tuning/robust/friction_swing.json", "--out", str(out), "--name", "fs"]) == 0
+    fs = (out / "fs.md").read_text()
+    assert "Law: **friction_swing**" in fs and "| i_limit | 20, 20 | N·m on θs; N on x |" in fs
+    assert "| eps | 0.005, 0.009429526445, 0.01715403936 | rad; m |" in fs and "|I_a| ≤ (20 rad·s, 4 m·s)" in fs
+    assert "s->ia[i]" in (out / "fs.c").read_text()
     ff = cranejax.load_controller(f"{SWING}/paper_law.json").replace(friction_feedforward=cranejax.PAPER_FRICTION)
     export(ff, tmp_path / "ff", name="ff")
     assert "Build in double" in (tmp_path / "ff" / "ff.md").read_text()

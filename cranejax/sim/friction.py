@@ -409,12 +409,30 @@ def imex_step(explicit, implicit, y, h):
     return out[:1] + (_axpy_tree(out[1], [(h * WEIGHTS[j + 1], Phi[j]) for j in range(3)]),) + out[2:]
 
 
+def _rematerialised(step):
+    """``step`` under ``jax.checkpoint`` with nothing saved: reverse mode
+    keeps only a step's inputs and runs the step again inside the backward
+    pass.  Measured (``benchmarks/friction_grad.py``, 2 × 1 s): without it,
+    JAX's linearisation of an IMEX step keeps 472 residual rows, which the
+    period's backward pass stacks (one copy kernel each) and reads back; the
+    recomputation costs less than that traffic (gradient best call 0.134 →
+    0.066 s, compile 39 → 26 s, peak RSS 1.17 → 0.91 GB).  Forward values
+    and forward-mode derivatives are unchanged (``jax.checkpoint`` is the
+    identity for them)."""
+    return jax.checkpoint(step, policy=jax.checkpoint_policies.nothing_saveable, prevent_cse=False)
+
+
 def imex_plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
     """One ARS(3,4,3) step of length ``h`` (s) of the plant with friction,
     M(q) q̈ + h(q, q̇) = U − P f(Pᵀq̇), the actuator input ``u`` (3 rows)
     held.  ``q``, ``dq``: 5-tuples of rows.  The stage sines/cosines are the
     step's exact ones rotated by the stage offsets (``cranejax.plant.trig.rotate``);
-    ``barrier`` materialises each stage's trig and acceleration core."""
+    ``barrier`` materialises each stage's trig and acceleration core.
+    Rematerialised in reverse mode (``_rematerialised``)."""
+    return _rematerialised(partial(_imex_plant_step_rows, h=h, barrier=barrier))(params, q, dq, u)
+
+
+def _imex_plant_step_rows(params, q, dq, u, h, barrier):
     trig0 = barrier(_trig(q))
     memo = [q, trig0]  # the last positions' trig: a stage's solve and F_E share it
 
@@ -444,7 +462,12 @@ def imex_plant_step_rows(params, q, dq, u, h, barrier=lambda t: t):
 
 def closed_loop_step(rates, params, y, h):
     """One ARS(3,4,3) step of the continuous closed loop y = (q (5,), q̇ (5,),
-    controller state); ``rates(y)`` is its right-hand side without friction."""
+    controller state); ``rates(y)`` is its right-hand side without friction.
+    Rematerialised in reverse mode (``_rematerialised``)."""
+    return _rematerialised(partial(_closed_loop_step, rates, h=h))(params, y)
+
+
+def _closed_loop_step(rates, params, y, h):
     rows = lambda v: tuple(v[..., i] for i in range(v.shape[-1]))
 
     last = [None]  # f at the previous stage's velocities

@@ -262,3 +262,34 @@ def test_window_jacfwd_of_the_simulator_differs_by_the_newton_residual_only():
     for key in W0:
         np.testing.assert_allclose(np.asarray(g[key]), np.einsum("ti,ti...->...", np.asarray(u), np.asarray(J[key])),
                                    rtol=1e-9, atol=1e-12 * float(np.abs(np.asarray(g[key])).max()))
+
+
+
+
+def test_rematerialised_step_keeps_values_bit_identical(monkeypatch):
+    """The friction step runs under ``jax.checkpoint`` (nothing saved,
+    ``prevent_cse`` off: ``friction._rematerialised``), which only changes
+    what reverse mode keeps: reverse mode traces the checkpoint, and two
+    plant steps' values are bit-identical to the step without it.  (With
+    ``prevent_cse`` on, XLA fused the forward differently and values moved by
+    ~5e-16, measured 2026-12-21, which ``array_equal`` catches.)  That the
+    rematerialised VJP is right is checked by the window tests above (VJP
+    against the transposed ``jacfwd``, which ``jax.checkpoint`` leaves alone)."""
+
+    def two_steps(x):
+        p = _plant(BASE.m_c, BASE.m_t, BASE.J, x["theta"])
+        q, dq = x["q0"], x["dq0"]
+        for force in ([20.0, 10.0, -12.0], [35.0, -60.0, 0.0]):  # the trolley slides, then reverses
+            q, dq = plant_step(p, q, dq, jnp.asarray(force, F64), 1e-3)
+        return jnp.concatenate([q, dq])
+
+    def run():
+        fn = lambda x: two_steps(x)  # a new function: traced again under the patch
+        pullback = str(jax.make_jaxpr(lambda x: jax.vjp(fn, x)[1](jnp.ones(10, F64)))(W0))
+        return np.asarray(jax.jit(fn)(W0)), pullback.count("differentiated=True")
+
+    value, marks = run()
+    monkeypatch.setattr(fr_mod, "_rematerialised", lambda step: step)
+    value0, marks0 = run()
+    assert np.array_equal(value, value0)
+    assert marks >= 2 and marks0 == 0, (marks, marks0)

@@ -24,7 +24,7 @@ CARGO = [0.7]
 # One 6 s fit log (12 windows) and a 2 s held-out log of a crane that differs from the base plant in the cargo and
 # the trolley's and hoist's Coulomb levels f1 (every other value is the base plant's, so the model can match it),
 # fitted with those three free: small enough for the suite, and a mismatch-free check of the ±3 SE claim. The
-# recovery of m_t and J is not covered here (docs/fit.md: measured by hand on larger logs).
+# recovery of m_t and J is not covered here (docs/fit.md: measured on larger logs).
 FIT_TOML = """plant = "{base}"
 [logs]
 fit = ["{logs}/run_0.csv"]
@@ -95,17 +95,41 @@ def test_the_fit_improves_on_the_start(fitted):
         assert abs(rows[name]["value"] - true) < 0.5 * abs(1.0 - true), rows[name]
 
 
-@pytest.mark.xfail(strict=True, reason="known weakness: Levenberg–Marquardt has not converged after 100 steps "
-                   "from a start 2.5× off (hoist f1 ends 11 % low, m_c 4 %), see docs/fit.md")
 def test_recovers_a_different_plant(fitted):
-    """The issue's targets on a model-matched problem: m_c within 3 %, f1 within 5 %, truth inside ±3 SE."""
+    """The issue's targets on a model-matched problem: m_c within 3 %, f1 within 5 %, truth inside ±3 SE
+    (none of these three may be flagged: the log identifies them), and the solve converged."""
     _, body = fitted
+    assert body["converged"], body["message"]
     rows = {r["name"]: r for r in body["parameters"]}
     for name, true in [*TRUE.items(), *((f"m_c[{i}]", m) for i, m in enumerate(CARGO))]:
         r = rows[name]
         tol = 0.03 if name.startswith("m_") else 0.05
         assert abs(r["value"] - true) <= tol * true, (name, r)
-        assert abs(r["value"] - true) <= 3 * r["se"] + 1e-12 or r["warning"], (name, r)
+        assert not r["warning"], (name, r)
+        assert 0 < r["se"] and abs(r["value"] - true) <= 3 * r["se"], (name, r)
+
+
+def test_synthetic_log_inputs_are_the_applied_ones():
+    """Each row of a synthetic log, its input held over one control period from the true state, gives the next
+    row's true state, at the joins of the set-point moves too (the input logged at a join is the next move's)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from cranejax.fit import synth
+    from cranejax.plant.description import load_plant
+    from cranejax.sim.integrate import plant_steps_rows
+
+    true = load_plant(os.path.join(EXAMPLE, "true_plant.toml"))
+    plant = true.params.replace(m_c=0.9)
+    log = synth.make_log(plant, [(0.3, 0.5, 0.4), (-0.2, 0.3, 0.6), (0.1, 0.6, 0.5)], 0.1,
+                         control_period=true.control_period, dt=true.dt)
+    n_sub = round(true.control_period / true.dt)
+    step = jax.jit(lambda q, dq, u: plant_steps_rows(plant, tuple(q), tuple(dq), tuple(u), true.dt, n_sub)[0])
+    rows = len(log["t"])
+    assert rows == 3 * 20 + 1 and np.allclose(np.diff(log["t"]), true.control_period)
+    for k in (0, 19, 20, 21, 39, 40, 41, rows - 2):  # the joins are rows 20 and 40
+        q_next = np.array(step(log["q_true"][k], log["dq"][k], log["u"][k]))
+        assert np.allclose(q_next, log["q_true"][k + 1], rtol=0, atol=1e-12), k
 
 
 def test_outputs_and_plant_file_simulates(fitted, tmp_path):

@@ -52,6 +52,13 @@ import numpy as np
 from ..plant.params import CraneParams, Friction
 from ..sim.integrate import plant_steps_rows
 
+#: Levenberg–Marquardt's first step size 1/λ (unit-scaled columns): nearly a Gauss–Newton step (``_nielsen_lm``).
+INITIAL_STEP_SIZE = 1e4
+#: Refused steps in a row (λ × 4 each) after which the solve stops: no decrease with a step 4²⁰ ≈ 1e12 times
+#: shorter than the last accepted one's (``_nielsen_lm``; far from the optimum 9 in a row were seen).
+STALL_REFUSALS = 20
+#: A step whose cost change and predicted change are both below this fraction of the cost is taken (round-off).
+ROUND_OFF = 1e-12
 #: The residual given to a window whose simulation went non-finite.
 DIVERGED = 1e6
 #: Names of the global parameters a fit may free (per axis friction: ``AXIS_fK``).
@@ -333,16 +340,17 @@ class Problem:
         dv = np.sqrt(np.sum(jv * jv, axis=1))
         dg = np.where(dg > 0, 1.0 / np.where(dg > 0, dg, 1.0), 1.0)
         dv = np.where(dv > 0, 1.0 / np.where(dv > 0, dv, 1.0), 1.0)
-        solver = optx.LevenbergMarquardt(rtol=rtol, atol=atol, linear_solver=lx.LSMR(rtol=1e-12, atol=1e-12,
-                                                                                     max_steps=20_000))
+        solver = _nielsen_lm(rtol, atol, lx.LSMR(rtol=1e-12, atol=1e-12, max_steps=20_000))
         before = self.evaluations
         args = (jnp.asarray(dg), jnp.asarray(dv))
         sol = optx.least_squares(self._fn, solver, (zg0 / args[0], zv0 / args[1]), args=args, max_steps=max_steps,
                                  throw=False)
         zg, zv = sol.value[0] * args[0], sol.value[1] * args[1]
-        info = {"steps": int(sol.stats["num_steps"]), "evaluations": self.evaluations - before,
-                "converged": bool(sol.result == optx.RESULTS.successful),
-                "message": "" if sol.result == optx.RESULTS.successful else str(sol.result).split(">")[0].split("<")[-1]}
+        ok = bool(sol.result == optx.RESULTS.successful)
+        stalled = ok and int(sol.state.num_steps_since_acceptance) >= STALL_REFUSALS
+        info = {"steps": int(sol.stats["num_steps"]), "evaluations": self.evaluations - before, "converged": ok,
+                "message": (f"stopped after {STALL_REFUSALS} refused steps in a row (no decrease left)" if stalled
+                            else "" if ok else str(sol.result).split(">")[0].split("<")[-1])}
         return np.asarray(zg), np.asarray(zv), info
 
     def residual_array(self, zg, zv) -> np.ndarray:
@@ -355,6 +363,66 @@ class Problem:
         """½ Σ r² (the solver's objective)."""
         r = self.residual_array(zg, zv)
         return 0.5 * float(np.sum(r * r))
+
+
+def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False):
+    """optimistix's Levenberg–Marquardt (``AbstractGaussNewton`` with its
+    ``DampedNewtonDescent``, λ = 1/step size) with Nielsen's damping update
+    instead of ``ClassicalTrustRegion``'s defaults.
+
+    Why: ``optimistix.LevenbergMarquardt`` takes ``ClassicalTrustRegion()``,
+    which grows the step size only when the gain ratio ρ (actual over
+    predicted reduction) exceeds 0.99.  On the fit's problem ρ sits in
+    0.1–0.9 for many steps while the friction and mass columns are far from
+    their linear regime, so λ stayed at 256 (unit-scaled columns) for 60 of
+    100 steps, each cutting the cost by 2 %, and the solve ran out of steps
+    (measured on the suite's problem).  Nielsen's rule (H. B. Nielsen,
+    "Damping parameter in Marquardt's method", IMM-REP-1999-05) accepts a step
+    with ρ > 1e-4 and scales λ by max(1/3, 1 − (2ρ − 1)³): λ/3 at ρ ≈ 1,
+    unchanged at ρ = ½, larger below; a refused step multiplies λ by 4."""
+    import optimistix as optx
+
+    class NielsenTrustRegion(optx.ClassicalTrustRegion):
+        initial: float = INITIAL_STEP_SIZE
+
+        def init(self, y, f_info_struct):
+            state = super().init(y, f_info_struct)
+            return type(state)(step_size=jnp.asarray(self.initial, jnp.result_type(float)))
+
+        def step(self, first_step, y, y_eval, f_info, f_eval_info, state):
+            y_diff = jax.tree.map(lambda a, b: a - b, y_eval, y)
+            pred = self.predict_reduction(y_diff, f_info)  # negative for a descent step
+            actual = f_eval_info.as_min() - f_info.as_min()
+            rho = jnp.where(pred < 0, actual / jnp.where(pred < 0, pred, -1.0), -1.0)
+            # at the optimum the cost changes by round-off only: such a step is not worse, take it (and shrink
+            # λ), so that the Cauchy test, which optimistix makes on accepted steps only, can stop the solve
+            level = ROUND_OFF * jnp.abs(f_info.as_min())
+            flat = (jnp.abs(actual) <= level) & (jnp.abs(pred) <= level)
+            rho = jnp.where(flat, 1.0, rho)
+            accept = (rho > self.low_cutoff) | first_step
+            grow = 1.0 / jnp.maximum(1.0 / 3.0, 1.0 - (2.0 * jnp.clip(rho, 0.0, 1.0) - 1.0) ** 3)
+            mul = jnp.where(first_step, 1.0, jnp.where(accept, grow, self.low_constant))
+            new = mul * state.step_size
+            return new, accept, optx.RESULTS.successful, type(state)(step_size=new)
+
+    class LM(optx.AbstractGaussNewton):
+        rtol: float
+        atol: float
+        norm: object
+        descent: object
+        search: object
+        verbose: object
+
+        def terminate(self, fn, y, args, options, state, tags):
+            # optimistix tests convergence on accepted steps only; at the optimum every step is refused (the
+            # cost changes by round-off), λ grows and the loop would run to max_steps: stop after STALL_REFUSALS
+            done, result = super().terminate(fn, y, args, options, state, tags)
+            return done | (state.num_steps_since_acceptance >= STALL_REFUSALS), result
+
+    vb = verbose if callable(verbose) else (lambda **kw: None)
+    return LM(rtol=rtol, atol=atol, norm=optx.max_norm, descent=optx.DampedNewtonDescent(linear_solver=linear_solver),
+              search=NielsenTrustRegion(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
+              verbose=vb)
 
 
 def _value_and_jacfwd(f, a, b):

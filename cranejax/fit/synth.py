@@ -47,7 +47,9 @@ def make_log(plant, targets, move_time: float, *, start=(0.0, 0.3, 0.3, 0.0, 0.0
         if bool(tr.failed):
             raise RuntimeError(f"synthetic move {k} to {target} failed ({cj.FAIL_REASONS[int(tr.fail_reason)]})")
         t, q, dq, u = (np.asarray(a, float) for a in (tr.t, tr.q, tr.dq, tr.u))
-        cut = slice(0 if k == 0 else 1, None)  # a move's first row is the previous move's last
+        # a move's last row is the next move's first: same state, but its recorded input is the one the old
+        # target asks for, not the one applied over the next period (the next move's first row has that one)
+        cut = slice(None, -1 if k < len(targets) - 1 else None)
         ts.append(t[cut] + k * move_time)
         qs.append(q[cut])
         dqs.append(dq[cut])

@@ -134,6 +134,11 @@ def test_synthetic_log_inputs_are_the_applied_ones():
 
 def test_outputs_and_plant_file_simulates(fitted, tmp_path):
     out, body = fitted
+    names = [r["name"] for r in body["parameters"]]
+    cov, corr = np.array(body["covariance"]["matrix"]), np.array(body["correlation"])
+    assert body["covariance"]["names"] == names and cov.shape == corr.shape == (len(names), len(names))
+    assert np.allclose(np.sqrt(np.diag(cov)), [r["se"] for r in body["parameters"]], rtol=1e-9)
+    assert np.allclose(cov, cov.T) and np.allclose(np.diag(corr), 1.0) and np.all(np.abs(corr) <= 1 + 1e-9)
     for name in ("plant.toml", "parameters.csv", "fit.json", "fit.png"):
         assert os.path.getsize(os.path.join(out, name)) > 0
     with open(os.path.join(out, "parameters.csv")) as fh:

@@ -28,11 +28,13 @@ whose rule computes those blocks with one forward-mode pass per window
 solver's dense Jacobian (``jax.linearize`` then one product per column) then
 costs one such pass, not one per column.
 
-Solver: ``optimistix.least_squares`` with ``optimistix.LevenbergMarquardt``:
-maintained, JAX-native (it runs jitted on our residual and takes its
-Jacobian through ``jax.linearize``, so it uses the block rule above), and
-Levenberg–Marquardt's damping copes with the weakly identified directions
-that friction fits have.  Its damped steps are solved by ``lineax.LSMR``
+Solver: ``optimistix.least_squares`` with Levenberg–Marquardt assembled from
+optimistix's parts (``_nielsen_lm``: its Gauss–Newton loop and damped
+Newton descent, Nielsen's damping update, a near-Gauss–Newton first step,
+a stop at round-off): maintained, JAX-native (it runs jitted on our residual
+and takes its Jacobian through ``jax.linearize``, so it uses the block rule
+above), and Levenberg–Marquardt's damping copes with the weakly identified
+directions that friction fits have.  Its damped steps are solved by ``lineax.LSMR``
 (Jacobian products only: the columns grow with the windows, and a dense QR
 of the whole Jacobian cost minutes per step at 160 windows), on variables
 scaled to unit Jacobian column norms at the start.  The block pass runs on

@@ -40,6 +40,7 @@ def write_outputs(out, result, cfg, figure: bool = True) -> list:
             "sigma2": result["sigma2"], "steps": info["steps"], "converged": info["converged"],
             "message": info["message"], "compile_s": result["t_compile"], "solve_s": result["t_solve"],
             "not_identified": [r["name"] for r in result["table"] if r["warning"]],
+            **covariance_body(result),
             "validation": result["validation"], "residual_scale": result["problem"].scale.tolist(),
             "delay": "not fitted (the plant file's sensors.delay is kept; see docs/fit.md)"}
     p = os.path.join(out, "fit.json")
@@ -50,6 +51,21 @@ def write_outputs(out, result, cfg, figure: bool = True) -> list:
         draw(p, result)
         paths.append(p)
     return paths
+
+
+def covariance_body(result) -> dict:
+    """The Gauss–Newton covariance of the fitted parameters (physical units, window velocities eliminated),
+    its correlation matrix and the near-singular directions of JᵀJ, for fit.json."""
+    names = [r["name"] for r in result["table"]]
+    cov = np.asarray(result["cov"], float)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    safe = np.where(se > 0, se, 1.0)
+    corr = np.where(np.outer(se, se) > 0, cov / np.outer(safe, safe), 0.0)
+    return {"covariance": {"names": names, "matrix": cov.tolist(),
+                           "note": "sigma2 (J^T J)^-1 in the parameters' units, window start velocities eliminated"},
+            "correlation": corr.tolist(),
+            "weak_directions": [{"eigenvalue_ratio": ratio, "direction": dict(zip(names, np.asarray(vec).tolist()))}
+                                for ratio, vec in result.get("weak", [])]}
 
 
 def draw(path, result, log_index: int = 0) -> None:

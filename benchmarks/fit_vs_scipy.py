@@ -5,7 +5,8 @@
 Both minimise the same scaled windowed residual from the same start (the
 config's), over the same unconstrained variables (the fit's z: globals
 through the constraint layer, window start velocities): ours with
-optimistix's Levenberg–Marquardt and the block forward-mode Jacobian;
+Levenberg–Marquardt from optimistix's parts (``cranejax.fit.model``) and the block
+forward-mode Jacobian;
 scipy's ``least_squares`` (trust-region reflective, ``jac="2-point"``: a
 finite-difference Jacobian, one residual evaluation per variable) calling
 the same compiled residual as NumPy.  Writes both final costs (½Σr²), wall
@@ -87,7 +88,7 @@ def main(argv=None) -> int:
     body = {"config": a.config, "variables": int(x0.size), "residuals": int(f0.size),
             "start_cost": float(cost0), "ours": {"cost": ours_cost, "solve_s": ours_s, "compile_s": ours_compile,
                                                  "steps": info["steps"], "jacobians": info["evaluations"],
-                                                 "solver": "optimistix.LevenbergMarquardt, block forward-mode Jacobian"},
+                                                 "solver": "LM (optimistix parts), block Jacobian"},
             "scipy": {"cost": scipy_cost, "solve_s": scipy_s, "compile_s": scipy_compile, "nfev": int(sol.nfev),
                       "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message),
                       "solver": "scipy.optimize.least_squares trf, jac='2-point'"},

@@ -27,7 +27,9 @@ the JSON records the size used).
 The fit's case: ``jax.jacfwd`` of a windowed replay, 20 control periods of
 5 ms (5 plant steps of 1 ms each, ``cranejax.internal.plant_step``, logged
 inputs held) with friction, with respect to the 9 friction parameters
-(f₁, f₂, f₃ of the three axes), against the replay itself ("window_primal").
+(f₁, f₂, f₃ of the three axes), against the replay itself ("window_primal");
+"window_jvp1" and "window_jvp3" are ``jax.vmap`` of ``jax.jvp`` over the first
+1 and 3 unit tangents (how the cost grows with the directions).
 
 ``--baseline-rev REV`` runs every variant also on revision REV of this
 repository (exported with ``git archive`` into a temporary folder, which the
@@ -63,6 +65,9 @@ VARIANTS = {
     "tuning_gradient_friction": ("gradient", True, "tuning"),
     "window_primal": ("window", True, "window"),
     "window_jacfwd": ("jacfwd", True, "window"),
+    # jax.vmap of jax.jvp over the first k unit tangents: how the jacfwd's cost grows with its directions
+    "window_jvp1": ("jvp1", True, "window"),
+    "window_jvp3": ("jvp3", True, "window"),
 }
 
 #: the replay window: control periods, plant steps per period, step (s)
@@ -158,7 +163,11 @@ def worker(name: str, batch: int, duration: float, repeats: int) -> dict:
     kind, friction, scale = VARIANTS[name]
     if scale == "window":
         replay, arg = window_replay()
-        fn = jax.jit(replay if kind == "window" else jax.jacfwd(replay))
+        if kind.startswith("jvp"):
+            tangents = jax.numpy.eye(9, dtype=arg.dtype)[:int(kind[3:])]
+            fn = jax.jit(lambda t: jax.vmap(lambda v: jax.jvp(replay, (t,), (v,))[1])(tangents))
+        else:
+            fn = jax.jit(replay if kind == "window" else jax.jacfwd(replay))
         size = {"periods": WINDOW_PERIODS, "substeps": WINDOW_SUBSTEPS, "dt": WINDOW_DT, "parameters": 9}
     else:
         fn, arg = _rollout_case(kind, friction, batch, duration)
@@ -209,9 +218,11 @@ def ratios(rows: dict) -> dict:
             if a and b and "first_call_s" in a and "first_call_s" in b:
                 out[f"{prefix}{kind}"] = {k: a[k] / b[k] for k in ("first_call_s", "second_call_s", "best_call_s",
                                                                     "peak_rss_gb")}
-    a, b = rows.get("window_jacfwd"), rows.get("window_primal")
-    if a and b and "first_call_s" in a and "first_call_s" in b:
-        out["window_jacfwd_over_primal"] = {k: a[k] / b[k] for k in ("first_call_s", "second_call_s", "best_call_s")}
+    b = rows.get("window_primal")
+    for name in ("window_jacfwd", "window_jvp1", "window_jvp3"):
+        a = rows.get(name)
+        if a and b and "first_call_s" in a and "first_call_s" in b:
+            out[f"{name}_over_primal"] = {k: a[k] / b[k] for k in ("first_call_s", "second_call_s", "best_call_s")}
     return out
 
 

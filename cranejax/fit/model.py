@@ -45,6 +45,7 @@ covariance and the validation), so the solver's program stays small.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -384,6 +385,24 @@ def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False):
     unchanged at ρ = ½, larger below; a refused step multiplies λ by 4."""
     import optimistix as optx
 
+    trust_region, lm = _lm_classes()
+    return lm(rtol=rtol, atol=atol, norm=optx.max_norm, descent=optx.DampedNewtonDescent(linear_solver=linear_solver),
+              search=trust_region(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
+              verbose=verbose if callable(verbose) else _quiet)
+
+
+def _quiet(**_):
+    """optimistix's ``verbose`` callback that prints nothing (one function, so the solver compares equal)."""
+
+
+@functools.cache
+def _lm_classes():
+    """(trust region, solver) classes of ``_nielsen_lm``, made once: optimistix
+    compiles its loop once per solver type and problem, so classes made per
+    solve would compile it again for every solve (the fit's and both
+    held-out ones)."""
+    import optimistix as optx
+
     class NielsenTrustRegion(optx.ClassicalTrustRegion):
         initial: float = INITIAL_STEP_SIZE
 
@@ -421,10 +440,7 @@ def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False):
             done, result = super().terminate(fn, y, args, options, state, tags)
             return done | (state.num_steps_since_acceptance >= STALL_REFUSALS), result
 
-    vb = verbose if callable(verbose) else (lambda **kw: None)
-    return LM(rtol=rtol, atol=atol, norm=optx.max_norm, descent=optx.DampedNewtonDescent(linear_solver=linear_solver),
-              search=NielsenTrustRegion(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
-              verbose=vb)
+    return NielsenTrustRegion, LM
 
 
 def _value_and_jacfwd(f, a, b):

@@ -51,8 +51,9 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
       title: figure title.
       trail: seconds of cargo trail shown in the vertical view.
       dpi: resolution (80 gives a 800×400-pixel GIF).
-    The legend sits below the panels; a failed run shows "FAILED at t s"
-    from its failure on (the simulator froze it there).
+    The legend sits below the panels; a failed run shows a ✕ on the cargo
+    (named in the legend) and "FAILED at t s" from its failure on (the
+    simulator froze it there).
     Returns ``path``.  Frames sample the recorded times (nearest sample).
     """
     from matplotlib import animation
@@ -97,6 +98,9 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
     trolley_top, = top.plot([], [], "s", color="tab:orange", ms=8, label="trolley")
     trail_top, = top.plot([], [], "-", color="tab:red", lw=1, alpha=0.6, label=f"cargo trail ({trail:g} s)")
     cargo_top, = top.plot([], [], "o", color="tab:red", ms=7, label="cargo")
+    # a failed run: a ✕ on the cargo from its failure on, as in every other figure
+    fail_top, = top.plot([], [], "X", color="k", ms=10, label=f"failed at {fail_time:.2f} s (frozen)") if failed \
+        else top.plot([], [])
 
     side.set_xlim(-0.1, max(jib_len, float(np.max(p[:, 0] ** 2 + p[:, 1] ** 2) ** 0.5)) + 0.1)
     side.set_ylim(-lmax - 0.15, 0.15)
@@ -111,6 +115,7 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
     trolley_side, = side.plot([], [], "s", color="tab:orange", ms=8)
     cable_side, = side.plot([], [], "-", color="k", lw=1)
     cargo_side, = side.plot([], [], "o", color="tab:red", ms=8)
+    fail_side, = side.plot([], [], "X", color="k", ms=10)
     text = side.text(0.02, 0.02, "", transform=side.transAxes, fontsize=8, family="monospace", va="bottom")
     if title:
         fig.suptitle(title)
@@ -133,10 +138,13 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
         trolley_side.set_data([x], [0])
         cable_side.set_data([x, r], [0, z])
         cargo_side.set_data([r], [z])
-        status = f"  FAILED at {fail_time:.2f} s (frozen)" if failed and t[k] >= fail_time else ""
+        gone = failed and t[k] >= fail_time
+        fail_top.set_data([p[k, 0]] if gone else [], [p[k, 1]] if gone else [])
+        fail_side.set_data([r] if gone else [], [z] if gone else [])
+        status = f"  FAILED at {fail_time:.2f} s (frozen)" if gone else ""
         text.set_text(f"t = {t[k]:5.2f} s{status}\nθs = {s * DEG_PER_RAD:6.1f}°  x = {x:.3f} m  l = {l:.3f} m\n"
                       f"θ1 = {t1 * DEG_PER_RAD:6.2f}°  θ2 = {t2 * DEG_PER_RAD:6.2f}°")
-        return jib_top, trolley_top, trail_top, cargo_top, trolley_side, cable_side, cargo_side, text
+        return jib_top, trolley_top, trail_top, cargo_top, fail_top, trolley_side, cable_side, cargo_side, fail_side, text
 
     anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
     anim.save(path, writer=writer, dpi=dpi)

@@ -254,3 +254,52 @@ def test_animation_frames(tmp_path, saved):
     animate(a, tmp_path / "run.gif", index=0, fps=1, speed=4.0, dpi=40, title="test")  # 4 frames; failed at 3 s
     _no_overlaps(saved, at_least=3)
     assert "top view (seen from above)" in saved[0]["texts"]
+    assert any(t.startswith("failed at 3.00 s") for t in saved[0]["texts"])  # the ✕ is named in the legend
+    for frame in saved:  # the ✕ (marker X) holds a point from the failure on, and only then
+        marks = [x for _, x, _, mk in frame["lines"] if mk == "X" and len(x)]
+        assert len(marks) in (0, 2)
+    counts = [len([1 for _, x, _, mk in f["lines"] if mk == "X" and len(x)]) for f in saved]
+    assert counts[0] == 0 and counts[-1] == 2, counts  # t = 0 s: not yet; t = 12 s: failed (at 3 s)
+
+
+def test_plot_redraws_a_tune_run_from_its_history(tmp_path, saved):
+    """``cranejax plot`` on a tune folder (the ``cranejax.plotters`` entry
+    point of the tuning package) draws the training curve of its
+    ``history.jsonl``, torn last line skipped; a folder with no history is
+    refused with exit 2."""
+    from cranejax.common import jsonio
+
+    run = tmp_path / "tune_run"
+    run.mkdir()
+    costs = [4.2, 2.5, 1.7, 1.3, 1.1]
+    lines = [jsonio.dumps({"iteration": i, "stage": int(i >= 3), "cost": c}) for i, c in enumerate(costs)]
+    (run / "history.jsonl").write_text("\n".join(lines) + '\n{"iteration": 5, "co')
+    assert main(["plot", str(run), "--out", str(tmp_path / "again")]) == 0
+    assert os.path.isfile(tmp_path / "again" / "training_curves.png")
+    _no_overlaps(saved, at_least=1)
+    (_label, x, y, _mk), = [ln for ln in saved[0]["lines"] if ln[0] == "tune_run"]
+    assert list(x) == [0, 1, 2, 3, 4] and np.allclose(y, costs)
+    (tmp_path / "empty").mkdir()
+    assert main(["plot", str(tmp_path / "empty")]) == 2
+
+
+def test_title_names_each_runs_own_start_when_the_runs_differ():
+    """``--controller both`` on Exp. 3a: the LQR starts from other swings than
+    the proposed law, and the title says so per run instead of showing the
+    first run's start for both."""
+    from cranejax.cli.simulate import title
+
+    def scen(th1, th2):
+        return {"m_c_kg": 1.0, "m_t_kg": 8.0, "J_kg_m2": 6.8, "kick": None, "friction": False, "u_max": None,
+                "start": {"theta_s_deg": 0.0, "x_m": 0.0, "l_m": 0.3, "theta1_deg": th1, "theta2_deg": th2},
+                "target": {"theta_s_deg": 45.0, "x_m": 0.5, "l_m": 0.5}}
+
+    settings = {"time": {"continuous": False, "control_period": 0.005}}
+    both = title(settings, {"proposed": scen(13.78, -16.99), "lqr": scen(11.16, -10.22)})
+    assert "$\\theta_1(0)$ = 13.8°, $\\theta_2(0)$ = -17° (proposed); " in both
+    assert "$\\theta_1(0)$ = 11.2°, $\\theta_2(0)$ = -10.2° (lqr)" in both
+    assert both.count("$m_c$ = 1 kg") == 1 and both.endswith("($T_s$ = 5 ms)")
+    same = title(settings, {"proposed": scen(5.0, 0.0), "lqr": scen(5.0, 0.0)})
+    assert "(proposed)" not in same and same.count("$\\theta_1(0)$ = 5°") == 1
+    one_at_rest = title(settings, {"proposed": scen(5.0, 0.0), "lqr": scen(0.0, 0.0)})
+    assert "no initial swing (lqr)" in one_at_rest

@@ -29,7 +29,7 @@ def test_residual_swing_of_a_run_that_ends_too_early_is_nan():
 
 
 def _config(tmp_path, duration, n=4):
-    text = main_job.QUICK_TUNE.format(iterations=1, law="proposed", params="")
+    text = main_job.task_config("proposed", iterations=1)
     text = text.replace("[evaluation]\nn = 0\n", f"[evaluation]\nn = {n}\n").replace("duration = 20.0", f"duration = {duration}")
     path = tmp_path / "tune.toml"
     path.write_text(text)

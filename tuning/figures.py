@@ -139,6 +139,21 @@ def training_curves_figure(histories: dict, path) -> None:
     _finish(fig, ax, path, "iteration (dotted: curriculum stage changes, longer horizon)", "training objective")
 
 
+def redraw_tune_run(folder, out):
+    """``cranejax plot`` for a ``cranejax tune`` folder (entry point of the
+    ``cranejax.plotters`` group): ``training_curves.png`` in ``out`` from
+    the run's ``history.jsonl``; the paths written, or None when ``folder``
+    holds no history (not a tune run)."""
+    import os
+
+    hist = os.path.join(folder, "history.jsonl")
+    if not os.path.isfile(hist):
+        return None
+    path = os.path.join(out, "training_curves.png")
+    training_curves_figure({os.path.basename(os.path.abspath(folder)): hist}, path)
+    return [path]
+
+
 def swing_envelope_figure(trajs: dict, path) -> None:
     """The swing envelope per controller: max over the batch (solid) and median
     (dashed) of max(|θ1|, |θ2|) against time, log scale.  A failed run counts

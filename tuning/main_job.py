@@ -13,7 +13,13 @@ on one task, then compared with the paper's gains and the LQR on held-out moves.
    paper's gains, the LQR and both tuned controllers → ``OUT/heldout/``
    (``results.md``, ``swing_envelope.png``: the swing of every move over time,
    one panel per controller);
-3. ``OUT/summary.md`` and ``OUT/summary.json``.
+3. the same held-out moves with the paper's identified friction in the plant
+   (``OUT/heldout_friction/``): the tuned swing-feedback law, tuned without
+   friction, beside the shipped ``friction_swing`` controller file
+   (``docs/tuning/robust/friction_swing.json``: Coulomb compensation and a
+   clamped integral on top of the swing feedback, found under friction), so
+   the summary shows what a frictionless tuning leaves undone on a real rig;
+4. ``OUT/summary.md`` and ``OUT/summary.json``.
 
 Everything goes through the command lines.  The two tuning runs go side by
 side, each in its own ``python -m cranejax tune`` process with its output in
@@ -53,6 +59,7 @@ target_theta_s_deg = {{ uniform = [30.0, 60.0] }}
 target_x = {{ uniform = [0.4, 0.6] }}
 target_l = {{ uniform = [0.45, 0.55] }}
 quantization = 1.0
+friction = {friction}
 
 [simulation]
 duration = 6.0
@@ -109,6 +116,20 @@ LAWS = (
 )
 
 
+def task_config(law: str, params: str = "", iterations: int = 20, friction: bool = False) -> str:
+    """``QUICK_TUNE`` for ``law`` (its extra ``[controller.params]`` text
+    ``params``), with the paper's friction in every move when ``friction``."""
+    return QUICK_TUNE.format(iterations=iterations, law=law, params=params, friction=str(friction).lower())
+
+
+#: The shipped law for a plant with friction (docs/friction_laws.md), judged in stage 3.
+FRICTION_LAW = ("friction_swing (shipped)",
+                os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                             "docs", "tuning", "robust", "friction_swing.json"))
+#: The frictionless-tuned law judged beside it under friction (a label of ``LAWS``).
+FRICTION_BESIDE = "swing feedback, tuned"
+
+
 def _tail(path, n=3) -> str:
     with open(path, errors="replace") as fh:
         return "".join(fh.readlines()[-n:])
@@ -135,8 +156,9 @@ def _pct(r):
     return f"{100 * r['residual_swing_10s_deg']['share_below_0.5deg']:.0f} %"
 
 
-def summary_lines(heldout: dict, n: int, duration: float, tuning: dict) -> list[str]:
-    """The summary's markdown: the held-out table, the best controller, the files."""
+def summary_lines(heldout: dict, n: int, duration: float, tuning: dict, friction: dict | None = None) -> list[str]:
+    """The summary's markdown: the held-out table, the best controller, the
+    same moves with friction (``friction``: its ``results.json``), the files."""
     res = heldout["results"]
     runs = "; ".join(f"{label}: best training cost {r['best_cost']:.4g} after {r['iterations_done']} iterations"
                      for label, r in tuning.items())
@@ -151,11 +173,43 @@ def summary_lines(heldout: dict, n: int, duration: float, tuning: dict) -> list[
         lines.append(f"| {label} | {r['failed']} of {r['n']} | {_pct(r)} |")
     best = max(res, key=lambda k: res[k]["residual_swing_10s_deg"]["share_below_0.5deg"])
     lines += ["", (f"Best here: **{best}**. The paper's law never reads the swing angles, so no gains can damp "
-              "the swing of every mass quickly; the swing-aware law reads them (still no velocity)."), "",
-              ("Figure: `heldout/swing_envelope.png` (swing of every held-out move over time, one panel per "
-              "controller); full table `heldout/results.md`; tuned controllers `tune_*/best_gains.json` "
-              "(replay: `cranejax simulate --gains FILE`).")]
+              "the swing of every mass quickly; the swing-aware law reads them (still no velocity).")]
+    if friction is not None:
+        lines += friction_lines(friction)
+    lines += ["", ("Figures: `heldout/swing_envelope.png` (swing of every held-out move over time, one panel per "
+              "controller)" + (", the same under friction in `heldout_friction/`" if friction is not None else "")
+              + "; full tables `heldout*/results.md`; tuned controllers `tune_*/best_gains.json` "
+              "(replay: `cranejax simulate --gains FILE`, with `--friction` for the paper's friction).")]
     return lines
+
+
+def friction_lines(friction: dict) -> list[str]:
+    """The summary's section on the same held-out moves with the paper's friction."""
+    res = friction["results"]
+    tol = next(iter(res.values()))["share_within_tolerance"]["tolerance"]
+    lines = ["", "## The same moves with the paper's friction", "",
+             ("The plant now has the Coulomb and viscous friction the paper identified on its rig. A law tuned "
+              "without friction stalls short of its target; `friction_swing` adds Coulomb compensation and a "
+              "clamped integral of the error to the swing feedback (docs/friction_laws.md); its price is the trolley "
+              "force in the last column, more than a real drive of this rig gives."), "",
+             (f"| controller | failed | swing below 0.5° after 10 s | worst final abs(e_x) | all three targets within "
+              f"{tol['theta_s_deg']:g}°, {1000 * tol['x_m']:g} mm, {1000 * tol['l_m']:g} mm | peak abs(F_x) |"),
+             "|---|---|---|---|---|---|"]
+    for label, r in res.items():
+        lines.append(f"| {label} | {r['failed']} of {r['n']} | {_pct(r)} | "
+                     f"{1000 * r['final_error']['x_m']['max_abs']:.1f} mm | "
+                     f"{100 * r['share_within_tolerance']['all']:.0f} % | {r['peak_input']['F_x_N']:.0f} N |")
+    return lines
+
+
+def _evaluate(args: list) -> dict:
+    """``python -m tuning.evaluate ARGS`` in this process; its ``results.json``."""
+    from tuning.evaluate import main as evaluate_main
+
+    print("$ python -m tuning.evaluate " + " ".join(args), flush=True)
+    if evaluate_main(args) != 0:
+        raise SystemExit("tuning.evaluate failed")
+    return jsonio.load(os.path.join(args[args.index("--out") + 1], "results.json"))
 
 
 def main(argv=None) -> int:
@@ -169,34 +223,34 @@ def main(argv=None) -> int:
     out = args.out
     os.makedirs(out, exist_ok=True)
 
-    evaluate, tuning, runs = [], {}, []
+    tuned, tuning, runs = {}, {}, []
     for law, label, params in LAWS:
         cfg_path = os.path.join(out, f"tune_{law}.toml")
         with open(cfg_path, "w") as fh:
-            fh.write(QUICK_TUNE.format(iterations=args.iterations, law=law, params=params))
+            fh.write(task_config(law, params, args.iterations))
         tune_dir = os.path.join(out, f"tune_{law}")
         resume = ["--resume"] if os.path.exists(os.path.join(tune_dir, "checkpoint.npz")) else []
         os.makedirs(tune_dir, exist_ok=True)
         runs.append((["tune", "--config", cfg_path, "--out", tune_dir] + resume, os.path.join(tune_dir, "log.txt")))
-        evaluate += ["--controller", f"{label}={os.path.join(tune_dir, 'best_gains.json')}"]
+        tuned[label] = os.path.join(tune_dir, "best_gains.json")
     _tune_side_by_side(runs)
     for (law, label, _) in LAWS:
         tuning[label] = jsonio.load(os.path.join(out, f"tune_{law}", "result.json"))
 
-    from tuning.evaluate import main as evaluate_main
+    held = ["--n", str(args.n), "--duration", str(args.duration)]
+    heldout = _evaluate(["--config", cfg_path, *held, "--out", os.path.join(out, "heldout")]
+                        + [a for label, path in tuned.items() for a in ("--controller", f"{label}={path}")])
+    fric_cfg = os.path.join(out, "heldout_friction.toml")
+    with open(fric_cfg, "w") as fh:  # the same task and held-out seed, friction on
+        fh.write(task_config(LAWS[-1][0], LAWS[-1][2], args.iterations, friction=True))
+    friction = _evaluate(["--config", fric_cfg, *held, "--no-baselines", "--out", os.path.join(out, "heldout_friction"),
+                          "--controller", f"{FRICTION_BESIDE}={tuned[FRICTION_BESIDE]}",
+                          "--controller", "=".join(FRICTION_LAW)])
 
-    heldout_dir = os.path.join(out, "heldout")
-    eval_args = ["--config", cfg_path, "--n", str(args.n), "--duration", str(args.duration),
-                 "--out", heldout_dir] + evaluate
-    print("$ python -m tuning.evaluate " + " ".join(eval_args), flush=True)
-    if evaluate_main(eval_args) != 0:
-        raise SystemExit("tuning.evaluate failed")
-
-    heldout = jsonio.load(os.path.join(heldout_dir, "results.json"))
-    text = "\n".join(summary_lines(heldout, args.n, args.duration, tuning)) + "\n"
+    text = "\n".join(summary_lines(heldout, args.n, args.duration, tuning, friction)) + "\n"
     with open(os.path.join(out, "summary.md"), "w") as fh:
         fh.write(text)
-    jsonio.write(os.path.join(out, "summary.json"), {"tuning": tuning, "heldout": heldout})
+    jsonio.write(os.path.join(out, "summary.json"), {"tuning": tuning, "heldout": heldout, "heldout_friction": friction})
     print(text)
     return 0
 

@@ -5,7 +5,10 @@ from the data it saved, without simulating anything.
   it names): ``time_series.png`` and ``cargo_path_3d.png``, with the same
   titles, failure markers and actuator limits as the run drew;
 - a ``cranejax robustness`` folder (``config.toml``, ``plan.json``,
-  ``scenarios.npz``, ``batches/``): its swing envelopes, CDFs and heat maps.
+  ``scenarios.npz``, ``batches/``): its swing envelopes, CDFs and heat maps;
+- a folder of an installed plug-in's command (entry-point group
+  ``cranejax.plotters``; a ``cranejax tune`` run: ``training_curves.png``
+  from its ``history.jsonl``).
 
 The figures are written into DIR (replacing the ones there) or into
 ``--out``.
@@ -23,9 +26,9 @@ from ..common.io import make_out_dir
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("plot", help="redraw the figures of a saved simulate run or robustness study",
+    p = sub.add_parser("plot", help="redraw the figures of a saved simulate run, robustness study or tune run",
                        description=__doc__.split("\n\n", 1)[1].strip())
-    p.add_argument("dir", metavar="DIR", help="a folder written by cranejax simulate or cranejax robustness")
+    p.add_argument("dir", metavar="DIR", help="a folder written by cranejax simulate, robustness or tune")
     p.add_argument("--out", metavar="DIR", help="write the figures here instead of into DIR")
     p.set_defaults(func=run)
 
@@ -68,6 +71,25 @@ def run_views(folder: str, metrics: dict) -> dict:
     return views
 
 
+def _plugin_redraw(folder: str, out: str):
+    """The paths a ``cranejax.plotters`` plug-in drew for ``folder`` (each
+    is called as ``redraw(folder, out)`` and returns None for a folder not
+    its own), or None when none knew it."""
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group="cranejax.plotters"):
+        try:
+            redraw = ep.load()
+        except ModuleNotFoundError as exc:  # declared but not installed
+            if not ep.value.split(":")[0].startswith(str(exc.name)):
+                raise
+            continue
+        paths = redraw(folder, out)
+        if paths is not None:
+            return paths
+    return None
+
+
 def run(args) -> int:
     folder = args.dir
     if not str(folder).strip() or not os.path.isdir(folder):
@@ -86,13 +108,17 @@ def run(args) -> int:
             metrics = jsonio.load(metrics_path)
             settings = metrics["settings"]
             views = run_views(folder, metrics)
-            first = metrics if len(settings["runs"]) == 1 else metrics[next(iter(settings["runs"]))]
+            scens = {name: (metrics if len(settings["runs"]) == 1 else metrics[name])["scenario"]
+                     for name in settings["runs"]}
         except (KeyError, TypeError, ValueError) as exc:
             raise _usage(f"DIR {folder}: metrics.json lacks what the figures need ({exc!r}); it was written by an "
                          "older cranejax simulate: rerun the run") from None
-        paths = draw(out, views, settings, first["scenario"])
+        paths = draw(out, views, settings, scens)
     else:
-        raise _usage(f"DIR {folder}: neither a simulate run (metrics.json) nor a robustness study (plan.json)")
+        paths = _plugin_redraw(folder, out)
+        if paths is None:
+            raise _usage(f"DIR {folder}: neither a simulate run (metrics.json), a robustness study (plan.json) "
+                         "nor a tune run (history.jsonl)")
     for p in paths:
         print(f"wrote {p}")
     return 0

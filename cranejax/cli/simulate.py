@@ -385,21 +385,43 @@ def _fields_as_lists(tree) -> dict:
     return {f.name: np.asarray(getattr(tree, f.name)).tolist() for f in dataclasses.fields(tree)}
 
 
-def title(settings: dict, scen: dict) -> str:
-    """The figures' title, from the run's recorded settings and scenario."""
+def _title_parts(scen: dict) -> dict:
+    """The parts of a figure title that describe one run's scenario (name → text)."""
     s, g = scen["start"], scen["target"]
-    parts = [f"$m_c$ = {scen['m_c_kg']:g} kg", f"$\\theta_s$ {s['theta_s_deg']:.3g}→{g['theta_s_deg']:.3g}°",
-             f"$x$ {s['x_m']:.3g}→{g['x_m']:.3g} m", f"$l$ {s['l_m']:.3g}→{g['l_m']:.3g} m"]
+    parts = {"m_c": f"$m_c$ = {scen['m_c_kg']:g} kg", "theta_s": f"$\\theta_s$ {s['theta_s_deg']:.3g}→{g['theta_s_deg']:.3g}°",
+             "x": f"$x$ {s['x_m']:.3g}→{g['x_m']:.3g} m", "l": f"$l$ {s['l_m']:.3g}→{g['l_m']:.3g} m"}
     if s["theta1_deg"] or s["theta2_deg"]:
-        parts.append(f"$\\theta_1(0)$ = {s['theta1_deg']:.3g}°, $\\theta_2(0)$ = {s['theta2_deg']:.3g}°")
+        parts["swing"] = f"$\\theta_1(0)$ = {s['theta1_deg']:.3g}°, $\\theta_2(0)$ = {s['theta2_deg']:.3g}°"
     if scen["kick"]:
-        parts.append(f"kick at {scen['kick']['time_s']:g} s")
+        parts["kick"] = f"kick at {scen['kick']['time_s']:g} s"
     if scen["m_t_kg"] != 8.0 or scen["J_kg_m2"] != 6.8:
-        parts.append(f"$m_t$ = {scen['m_t_kg']:g} kg, $J$ = {scen['J_kg_m2']:g} kg·m²")
+        parts["mt"] = f"$m_t$ = {scen['m_t_kg']:g} kg, $J$ = {scen['J_kg_m2']:g} kg·m²"
+    return parts
+
+
+#: What an optional title part means when a run lacks it (``_title_parts``).
+_ABSENT = {"swing": "no initial swing", "kick": "no kick", "mt": "$m_t$ = 8 kg, $J$ = 6.8 kg·m²"}
+
+
+def title(settings: dict, scens: dict) -> str:
+    """The figures' title, from the run's recorded settings and each run's
+    scenario (``scens``: run name → its ``scenario`` record).  A part that
+    differs between the runs (Exp. 3a's LQR starts from other swings) is
+    given per run, e.g. ``θ1(0) = 13.8° … (proposed); θ1(0) = 11.2° … (lqr)``."""
+    per_run = {name: _title_parts(sc) for name, sc in scens.items()}
+    keys = list(dict.fromkeys(k for parts in per_run.values() for k in parts))
+    texts = []
+    for k in keys:
+        variants = {name: parts.get(k) for name, parts in per_run.items()}
+        if len(set(variants.values())) == 1:
+            texts.append(next(iter(variants.values())))
+        else:
+            texts.append("; ".join(f"{v if v is not None else _ABSENT[k]} ({name})" for name, v in variants.items()))
+    scen = next(iter(scens.values()))
     t = settings["time"]
     mode = "continuous control" if t["continuous"] else f"$T_s$ = {t['control_period'] * 1e3:g} ms"
     extras = [mode] + (["friction"] if scen["friction"] else []) + (["saturated"] if scen["u_max"] else [])
-    return ", ".join(parts) + " (" + ", ".join(extras) + ")"
+    return ", ".join(texts) + " (" + ", ".join(extras) + ")"
 
 
 def _apply_replay(args) -> None:
@@ -507,7 +529,7 @@ def run(args) -> int:
     jsonio.write(os.path.join(args.out, "metrics.json"), body)
     if not args.no_plots:
         draw(args.out, {name: plots_view(trajs[name], metrics[name]["scenario"]) for name in runs}, settings,
-             metrics[names_first(runs)]["scenario"])
+             {name: metrics[name]["scenario"] for name in runs})
     print(f"wrote {args.out}")
     return CHECK_FAILED if args.check and n_failed else 0
 
@@ -525,11 +547,12 @@ def plots_view(traj, scen: dict):
                       m_c=scen["m_c_kg"])
 
 
-def draw(out, views: dict, settings: dict, scen: dict) -> list:
-    """Write the two figures of a run into ``out`` (also ``cranejax plot``)."""
+def draw(out, views: dict, settings: dict, scens: dict) -> list:
+    """Write the two figures of a run into ``out`` (also ``cranejax plot``);
+    ``scens``: run name → its ``scenario`` record (for the title)."""
     from .. import plots
 
-    t = title(settings, scen)
+    t = title(settings, scens)
     paths = [os.path.join(out, "time_series.png"), os.path.join(out, "cargo_path_3d.png")]
     plots.plot_time_series(views, paths[0], t)
     plots.plot_cargo_path_3d(views, paths[1], t)

@@ -219,6 +219,21 @@ def test_cli_dry_run_list_and_export(tmp_path, capsys):
     assert len(rb.ScenarioSet.load(tmp_path / "s.json")) == 8
 
 
+def test_auto_batch_size_shares_the_memory_budget_among_the_batches_in_flight():
+    """``run.max_memory_mb`` is the budget of every batch in flight together:
+    with 4 devices each running a batch, each gets a quarter (it was each
+    device's own budget, so peak memory grew with the device count)."""
+    cfg = cfg_of({**BASE, "simulation": {"duration": 30.0}, "run": {"max_memory_mb": 64.0}})
+    sset = rb.make_scenario_set(cfg)
+    one = rb.auto_batch_size(cfg, sset, in_flight=1)
+    assert 4 < one < 256  # the budget binds, not the 256 cap
+    four = rb.auto_batch_size(cfg, sset, in_flight=4)
+    assert four == one // 4
+    import jax
+
+    assert rb.auto_batch_size(cfg, sset) == rb.auto_batch_size(cfg, sset, in_flight=jax.local_device_count())
+
+
 # ------------------------------------------------------------------ summaries
 def test_percentile_handles_inf_and_matches_numpy():
     v = np.array([3.0, 1.0, 2.0, 4.0])

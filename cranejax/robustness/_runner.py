@@ -87,16 +87,23 @@ def envelope_times(cfg: StudyConfig) -> np.ndarray:
     return np.arange(n + 1) * step
 
 
-def auto_batch_size(cfg: StudyConfig, sset: ScenarioSet) -> int:
+def auto_batch_size(cfg: StudyConfig, sset: ScenarioSet, in_flight: int | None = None) -> int:
     """Largest batch: ``run.batch_size``, or for "auto" the memory budget
     ``run.max_memory_mb`` over the recorded floats per scenario (q, dq, u, m̂,
-    controller state ≈ 24 per sample, × 3 for temporaries), at most 256.
-    ``plan`` then evens the batches of each group out."""
+    controller state ≈ 24 per sample, × 3 for temporaries) and over
+    ``in_flight``, the batches that run at once (default: the local devices,
+    one batch each, as ``_workers`` runs them), at most 256.  The budget is
+    thus the whole process's, whatever its device count.  ``plan`` then
+    evens the batches of each group out."""
     if cfg.batch_size != "auto":
         return int(cfg.batch_size)
+    if in_flight is None:
+        import jax
+
+        in_flight = jax.local_device_count()
     rec = min(cfg.record_every_for(k.control_period) for k in sset.groups())
     per = (cfg.duration / rec + 1) * 24 * (8 if cfg.dtype == "float64" else 4) * 3
-    return max(1, min(MAX_AUTO_BATCH, int(cfg.max_memory_mb * 2**20 // per)))
+    return max(1, min(MAX_AUTO_BATCH, int(cfg.max_memory_mb * 2**20 // (per * max(1, in_flight)))))
 
 
 def plan(cfg: StudyConfig, sset: ScenarioSet, batch_size: int) -> list:

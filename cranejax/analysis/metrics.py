@@ -38,6 +38,9 @@ The 5 s window is kept unscaled (``ACCEPTANCE_WINDOW``; Froude scaling
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
+import jax
 import jax.numpy as jnp
 
 from ..common.units import RAD_PER_DEG
@@ -151,7 +154,20 @@ def summary(traj, residual_after: float = 5.0, sway_tolerance: float = SWAY_TOLE
     swing_settling_time, final_m_hat, failed, fail_time, and the acceptance
     measure: arrival_time, sway_settling_after_arrival (for ``sway_tolerance``
     m), final_sway (m).  For a failed scenario the keys of ``AFTER_FAILURE``
-    are NaN (see the module doc)."""
+    are NaN (see the module doc).
+
+    Computed as one compiled program (``_summary_program``) rather than op by
+    op: called on a concrete trajectory, its ≈ 60 small operations would each
+    be traced, compiled (or loaded from the compilation cache) and
+    dispatched, most of 2 s of a ``cranejax simulate`` run's start-up.
+    Inside a traced function (tuning's cost) it is inlined as before."""
+    return _summary_program(traj.t, traj.q, traj.target, traj.m_hat, traj.failed, traj.fail_time,
+                            residual_after, sway_tolerance)
+
+
+@jax.jit
+def _summary_program(t, q, target, m_hat, failed, fail_time, residual_after, sway_tolerance) -> dict:
+    traj = SimpleNamespace(t=t, q=q, target=target, m_hat=m_hat, failed=failed, fail_time=fail_time)
     return not_available_after_failure({
         "final_error": final_error(traj),
         "peak_swing": peak_swing(traj),

@@ -33,7 +33,9 @@ def variants():
                     args.append("--friction")
                 yield f"exp{exp}_{mode}_{fric}", args
     yield "exp1_sampled_fric_ff", ["--experiment", "1", "--friction", "--friction-feedforward"]
-    here = os.path.dirname(os.path.abspath(__file__))
+    # the files as paths relative to the working directory (the repository root), so that the
+    # metrics.json written record no machine's paths
+    here = os.path.relpath(os.path.dirname(os.path.abspath(__file__)))
     # hand-damped gains (φ and k_v1 raised; see docs/paper-findings.md) on the frictionless plant, 60 s
     yield "exp1_sampled_nofric_damped", ["--experiment", "1", "--duration", "60",
                                          "--gains", os.path.join(here, "damped_gains.json")]

@@ -219,6 +219,21 @@ def test_cli_dry_run_list_and_export(tmp_path, capsys):
     assert len(rb.ScenarioSet.load(tmp_path / "s.json")) == 8
 
 
+def test_distribution_middle_of_each_kind():
+    """The one "middle of a distribution" of the vocabulary: the LQR's design target in studies and in
+    tuning (``ScenarioDistribution.nominal_target``) both read it."""
+    D = rb.Distribution
+    assert D("value", (0.7,)).middle == 0.7
+    assert D("uniform", (0.4, 0.6)).middle == 0.5 and D("loguniform", (1.0, 9.0)).middle == 5.0
+    assert D("normal", (0.5, 0.1)).middle == 0.5 and D("normal", (0.5, 0.1), clip=(0.2, 1.0)).middle == 0.6
+    assert D("grid", (0.3, 0.9, 0.4)).middle == 0.6 and D("linspace", (0.0, 1.0, 5)).middle == 0.5
+    assert D("choice", (30.0, 60.0, 40.0)).middle == 45.0
+    from tuning.scenarios import ScenarioDistribution
+
+    nominal = ScenarioDistribution(target_x={"uniform": [0.3, 0.7]}, target_l={"normal": [0.5, 0.1], "clip": [0.4, 0.8]})
+    assert nominal.nominal_target()[1:] == pytest.approx((0.5, 0.6), abs=1e-15)
+
+
 def test_auto_batch_size_shares_the_memory_budget_among_the_batches_in_flight():
     """``run.max_memory_mb`` is the budget of every batch in flight together:
     with 4 devices each running a batch, each gets a quarter (it was each

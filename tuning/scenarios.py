@@ -44,13 +44,6 @@ TUNING_DEFAULTS = {"m_c": {"uniform": [0.5, 3.0]}, "start_theta1_deg": {"uniform
                    "start_theta2_deg": {"uniform": [-15.0, 15.0]}}
 
 
-def _middle(d) -> float:
-    """The middle of a distribution's values (normal: its mean or the middle of its clip)."""
-    if d.kind == "normal":
-        return d.args[0] if d.clip is None else sum(d.clip) / 2
-    return (min(d.args) + max(d.args)) / 2
-
-
 class ScenarioDistribution:
     """A family of Exp.-1-like scenarios in the scenario vocabulary.
 
@@ -99,7 +92,7 @@ class ScenarioDistribution:
 
     def nominal_target(self):
         """(θsd rad, x_d m, l_d m) at the middle of the target distributions."""
-        mid = {n: _middle(self.factors[n]) if n in self.factors else FACTORS[n].default
+        mid = {n: self.factors[n].middle if n in self.factors else FACTORS[n].default
                for n in ("target_theta_s_deg", "target_x", "target_l")}
         return (mid["target_theta_s_deg"] * RAD_PER_DEG, mid["target_x"], mid["target_l"])
 

@@ -452,13 +452,6 @@ def build_controller(spec: ControllerSpec, cfg: StudyConfig, friction: bool):
 
 
 def _nominal_target_deg(cfg: StudyConfig) -> list:
-    """(θsd deg, x_d m, l_d m) at the middle of the study's target factors."""
-    out = []
-    for n in ("target_theta_s_deg", "target_x", "target_l"):
-        d = cfg.factors.get(n)
-        if d is None or d.kind == "value" or (d.kind == "normal" and d.clip is None):
-            out.append(float(FACTORS[n].default if d is None else d.args[0]))
-        else:
-            vals = d.grid_values() if d.swept else d.clip if d.kind == "normal" else d.args
-            out.append((float(min(vals)) + float(max(vals))) / 2)
-    return out
+    """(θsd deg, x_d m, l_d m) at the middle of the study's target factors (``Distribution.middle``)."""
+    return [float(FACTORS[n].default) if cfg.factors.get(n) is None else cfg.factors[n].middle
+            for n in ("target_theta_s_deg", "target_x", "target_l")]

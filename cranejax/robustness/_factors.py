@@ -224,6 +224,16 @@ class Distribution:
         return d
 
     @property
+    def middle(self) -> float:
+        """The middle of the values drawn: the value itself; an unclipped
+        normal's mean, a clipped one's middle of the clip; else the middle of
+        the range (the grid's values, the bounds, the choices)."""
+        if self.kind == "value" or (self.kind == "normal" and self.clip is None):
+            return float(self.args[0])
+        vals = self.grid_values() if self.swept else self.clip if self.kind == "normal" else self.args
+        return (float(min(vals)) + float(max(vals))) / 2
+
+    @property
     def n_values(self) -> int:
         """How many values a swept distribution takes (without building them)."""
         return len(self.args) if self.kind == "grid" else int(self.args[2])

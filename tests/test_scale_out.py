@@ -64,19 +64,23 @@ def cranejax(*args):
 def run_processes(args, env, n=2, timeout=TIMEOUT, on_start=None):
     """``cranejax ARGS`` as ``n`` processes joined on 127.0.0.1; returns their
     (returncode, stderr) once all ended, killing every one still alive at
-    the deadline (or whatever ``on_start(procs)`` leaves running)."""
+    the deadline (or whatever ``on_start(procs)`` leaves running).  No
+    process may print gloo's "[Gloo] Rank r is connected" lines
+    (``devices._drop_gloo_lines``)."""
     port = free_port()
     procs = [subprocess.Popen(cranejax(*args, "--coordinator", f"127.0.0.1:{port}", "--num-processes", str(n),
-                                       "--process-id", str(i)), env=env, stdout=subprocess.DEVNULL,
+                                       "--process-id", str(i)), env=env, stdout=subprocess.PIPE,
                               stderr=subprocess.PIPE, text=True) for i in range(n)]
     try:
         if on_start is not None:
             on_start(procs)
         deadline = time.time() + timeout
-        errs = []
+        errs, outs = [], []
         for p in procs:
-            _, err = p.communicate(timeout=max(1.0, deadline - time.time()))
+            out, err = p.communicate(timeout=max(1.0, deadline - time.time()))
             errs.append(err)
+            outs.append(out)
+        assert not [o for o in outs + errs if "[Gloo]" in o], outs
         return [(p.returncode, e) for p, e in zip(procs, errs)]
     finally:
         for p in procs:

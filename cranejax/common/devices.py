@@ -143,9 +143,49 @@ def start_processes(coordinator: str | None = None, num_processes: int | None = 
     if n <= 1:
         return 0, 1
     jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    _drop_gloo_lines()
     jax.distributed.initialize(coordinator, num_processes, process_id, initialization_timeout=timeout_s,
                                shutdown_timeout_seconds=3600)
     return jax.process_index(), jax.process_count()
+
+
+def _drop_gloo_lines() -> None:
+    """Keep gloo's "[Gloo] Rank r is connected to n peer ranks" off the
+    user's terminal.  gloo writes it from C++ to the process's standard
+    output (fd 1) when the collectives connect, with no switch to turn it
+    off, so fd 1 becomes a pipe whose reader thread forwards every other
+    byte to the real standard output, line by line.  At exit the pipe is
+    closed and drained (a partial last line is forwarded too)."""
+    import atexit
+    import threading
+
+    read_fd, write_fd = os.pipe()
+    real = os.dup(1)
+    sys.stdout.flush()
+    os.dup2(write_fd, 1)
+    os.close(write_fd)
+
+    def forward():
+        rest = b""
+        while chunk := os.read(read_fd, 65536):
+            *lines, rest = (rest + chunk).split(b"\n")
+            kept = b"".join(line + b"\n" for line in lines if not line.startswith(b"[Gloo]"))
+            if kept:
+                os.write(real, kept)
+        if rest and not rest.startswith(b"[Gloo]"):
+            os.write(real, rest)
+
+    thread = threading.Thread(target=forward, name="cranejax-stdout", daemon=True)
+    thread.start()
+
+    def close():
+        try:
+            sys.stdout.flush()
+        finally:
+            os.dup2(real, 1)  # the pipe's last writer goes: the reader sees its end
+            thread.join(timeout=5)
+
+    atexit.register(close)
 
 
 class ProcessError(ValueError):

@@ -278,3 +278,37 @@ def test_two_process_tuning_equals_one_process_and_resumes(env, tmp_path):
     hist = [json.loads(line) for line in open(out / "history.jsonl")]
     assert [h["iteration"] for h in hist] == list(range(7))  # one writer: no line twice
     assert not glob.glob(os.path.join(tempfile.gettempdir(), "cranejax-tune-p1-*"))  # scratch removed
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("lost", [1, 0])
+def test_a_lost_process_stops_the_tuning_run_at_once_with_one_line(env, tmp_path, lost):
+    """A process of a two-process tune is SIGKILLed after its third
+    iteration (process 1, then process 0, the writer): the survivor stops
+    within 30 s (not at JAX's heartbeat timeout, then an abort) with exit
+    code 3, its last stderr line names the lost process and the resume
+    command, and every finished iteration stays in the run's folder."""
+    cfg = tmp_path / "long.toml"
+    cfg.write_text(TUNE.replace("{iterations}", "400"))
+    out = tmp_path / "run"
+    killed = {}
+
+    def kill_after_three_iterations(procs):
+        deadline = time.time() + TIMEOUT
+        while not (os.path.exists(out / "history.jsonl") and len(open(out / "history.jsonl").readlines()) >= 3):
+            assert all(p.poll() is None for p in procs) and time.time() < deadline, "no 3 iterations in time"
+            time.sleep(0.05)
+        os.kill(procs[lost].pid, signal.SIGKILL)
+        killed["at"], killed["lines"] = time.time(), len(open(out / "history.jsonl").readlines())
+        procs[1 - lost].wait(timeout=30)  # raises TimeoutExpired past the bound
+        killed["after"] = time.time() - killed["at"]
+
+    res = run_processes(["tune", "--config", str(cfg), "--out", str(out)], env, on_start=kill_after_three_iterations)
+    rc, err = res[1 - lost]
+    assert rc == 3, err[-3000:]
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("cranejax tune: error: ") and f"process {lost} of 2 stopped" in last, last
+    assert f"cranejax tune --out {out} --resume" in last, last
+    hist = [json.loads(line) for line in open(out / "history.jsonl")]
+    assert len(hist) >= killed["lines"] >= 3 and [h["iteration"] for h in hist] == list(range(len(hist)))
+    assert killed["after"] < 30 and os.path.exists(out / "checkpoint.npz")

@@ -145,11 +145,29 @@ def main(argv=None) -> int:
         print(f"\n{_prog(args)}: interrupted" + (f"; continue with: {hint}" if hint else ""), file=sys.stderr)
         return 130
     except Exception as exc:  # noqa: BLE001 - sorted by user_error; bugs are re-raised
+        _leave_if_a_process_was_lost(args, exc)
         msg = user_error(exc, ("cranejax",) + ((args.func.__module__.split(".")[0],) if args else ()))
         if msg is None:
             raise
         print(f"{_prog(args)}: error: {msg}", file=sys.stderr)
         return 2
+
+
+def _leave_if_a_process_was_lost(args, exc) -> None:
+    """A multi-process run whose collective failed because another process
+    died: one line naming the lost process and the command that resumes
+    (what every finished iteration or batch wrote is kept), then exit with
+    ``devices.LOST_PROCESS`` at once (``devices.leave_now``)."""
+    from ..common import devices
+
+    lost = devices.lost_process(exc)
+    if lost is None:
+        return
+    hint = getattr(args, "resume_hint", None)
+    hint = hint(args) if hint else None
+    print(f"{_prog(args)}: error: {lost} stopped during the run (its connection closed); what was finished is "
+          "saved" + (f"; start every process again with: {hint}" if hint else ""), file=sys.stderr)
+    devices.leave_now(devices.LOST_PROCESS)
 
 
 def _start_cache() -> None:

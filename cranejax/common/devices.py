@@ -149,6 +149,47 @@ def start_processes(coordinator: str | None = None, num_processes: int | None = 
     return jax.process_index(), jax.process_count()
 
 
+#: Exit code of a process whose multi-process run lost another process.
+LOST_PROCESS = 3
+#: Texts of the errors a collective raises once another process has died:
+#: gloo's broken connection, the coordination service's missed heartbeats.
+_LOST_SIGNS = ("Gloo", "Connection reset by peer", "heartbeat", "coordination service")
+
+
+def lost_process(exc: BaseException) -> str | None:
+    """Which process a multi-process run lost, when ``exc`` is what a
+    collective raised after another process died ("process 1 of 2"; with
+    more processes the others, as JAX does not say which one), else None
+    (also in a one-process run, or before JAX started)."""
+    jax = sys.modules.get("jax")
+    if jax is None or not backend_started() or type(exc).__name__ != "JaxRuntimeError":
+        return None
+    n, me = jax.process_count(), jax.process_index()
+    if n <= 1 or not any(sign in str(exc) for sign in _LOST_SIGNS):
+        return None
+    others = [str(i) for i in range(n) if i != me]
+    return f"process {others[0]} of {n}" if n == 2 else f"one of processes {', '.join(others)} (of {n})"
+
+
+def leave_now(code: int) -> None:
+    """End this process at once with ``code``, after flushing its output,
+    without ``jax.distributed``'s shutdown: that waits at a barrier for every
+    process, a lost one too, until the heartbeat timeout (about a minute
+    here), then aborts with a C++ stack trace."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    if _close_stdout_filter is not None:
+        _close_stdout_filter()
+    os._exit(code)
+
+
+#: Set by ``_drop_gloo_lines``: restores fd 1 and drains the filter.
+_close_stdout_filter = None
+
+
 def _drop_gloo_lines() -> None:
     """Keep gloo's "[Gloo] Rank r is connected to n peer ranks" off the
     user's terminal.  gloo writes it from C++ to the process's standard
@@ -179,12 +220,18 @@ def _drop_gloo_lines() -> None:
     thread.start()
 
     def close():
+        global _close_stdout_filter
+        if _close_stdout_filter is None:
+            return
+        _close_stdout_filter = None
         try:
             sys.stdout.flush()
         finally:
             os.dup2(real, 1)  # the pipe's last writer goes: the reader sees its end
             thread.join(timeout=5)
 
+    global _close_stdout_filter
+    _close_stdout_filter = close
     atexit.register(close)
 
 

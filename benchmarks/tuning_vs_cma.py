@@ -116,20 +116,9 @@ def best_so_far(values) -> np.ndarray:
     return np.where(np.isfinite(best), best, np.nan)
 
 
-def upgrade(res) -> dict:
-    """A result of the first version of this benchmark (keys ``adam``,
-    ``start_cost``, ``settings.n_free``; the paper's law only) in the
-    current layout, so that its committed JSON can be redrawn."""
-    if "gradient" in res:
-        return res
-    return dict(res, gradient=res["adam"], start_objective=res["start_cost"], parameters=res["settings"]["n_free"],
-                settings=dict(res["settings"], law=res["settings"].get("law", "proposed (the paper's law)")))
-
-
 def plot(res, path):
     """Best training objective so far against wall time and against rollouts,
     from the start objective on (a running minimum: monotone by construction)."""
-    res = upgrade(res)
     import matplotlib
 
     matplotlib.use("Agg")

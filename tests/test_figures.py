@@ -226,7 +226,7 @@ def test_committed_docs_figure_generators(tmp_path, saved):
     from cranejax.common import jsonio
     from tuning.horizon_study import plot as horizon_plot
 
-    for name in ("tuning_vs_cma_scheduled", "tuning_vs_cma"):  # the current and the first JSON layout
+    for name in ("tuning_vs_cma_scheduled", "tuning_vs_cma"):  # the scheduled law's 155 parameters, the paper's 17
         cma_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", f"{name}.json")), tmp_path / f"{name}.png")
     horizon_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", "horizon_study.json")), tmp_path / "h.png")
     _no_overlaps(saved, at_least=3)

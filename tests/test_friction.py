@@ -14,9 +14,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import radau_refs
 
 import cranejax as cj
-from benchmarks import friction_convergence
 from cranejax import robustness as rb
 from cranejax.cli import main as cli_main
 from cranejax.sim import friction as fr_mod
@@ -28,12 +28,14 @@ TARGET = (math.pi / 4, 0.5, 0.5)
 
 #: The continuous closed loop (plant with friction + controller states) as one
 #: ODE, built from the public API and integrated by scipy's Radau at rtol 1e-10,
-#: atol 1e-12 with its exact Jacobian; positions (len(times), 5) at ``times``.
-radau_closed_loop = friction_convergence.radau
+#: atol 1e-12 with its exact Jacobian (``benchmarks.friction_convergence.radau``):
+#: positions at the whole seconds of each convergence case, committed
+#: (``radau_refs``; ``test_radau_refs.py`` solves them again).
+RADAU = radau_refs.load()
 
 
 #: (gains, true cargo mass kg) of the closed-loop convergence cases.
-CONVERGENCE_CASES = {"damped-0.8kg": (DAMPED, 0.8), "paper-1kg": (cj.PAPER_GAINS, 1.0)}
+CONVERGENCE_CASES = {case: (cj.Gains.from_dict(g), m) for case, (g, m) in radau_refs.CLOSED_LOOP.items()}
 #: The observed order each case is held to: the issue's target.
 ORDER_FLOOR = {"damped-0.8kg": 1.8, "paper-1kg": 1.8}
 
@@ -49,9 +51,9 @@ def convergence():
             gains, mass = CONVERGENCE_CASES[case]
             ctrl = cj.AdaptiveController(gains=gains)
             plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
-            start = (0.0, 0.0, 0.3, 0.0, 0.0)
-            seconds = np.arange(6.0)
-            ref = radau_closed_loop(ctrl, plant, start, TARGET, seconds)
+            start, seconds = radau_refs.START, radau_refs.SECONDS
+            assert radau_refs.TARGET == TARGET
+            ref = RADAU[f"closed_loop/{case}"]
             sc = cj.scenario(plant=plant, start=start, target=TARGET)
             errs = []
             for dt in (1e-3, 5e-4, 2.5e-4):

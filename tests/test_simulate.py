@@ -6,6 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+import radau_refs
 from scipy.integrate import solve_ivp
 from test_dynamics import paper_equations, paper_mass_matrix
 
@@ -255,23 +256,12 @@ def test_friction_integration_matches_stiff_reference():
     at its midpoint value over each step, itself a second-order error; the
     Strang split this replaced had 5.5e-3 and 1.3e-3).  The closed-loop
     convergence test is in ``test_friction.py``."""
-    p = cj.CraneParams(friction=cj.PAPER_FRICTION)
-    pj = jax.tree.map(lambda x: jnp.asarray(x, F64), p)
+    pj = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(friction=cj.PAPER_FRICTION))
     from cranejax.sim.integrate import plant_step
 
-    amp, freq, bias = np.array([40.0, 45.0, 45.0]), np.array([3.0, 2.0, 4.0]), np.array([0.0, 0.0, -9.8])
-    fr = cj.PAPER_FRICTION
-    f_jit = jax.jit(lambda q, dq, u: cj.forward_dynamics(pj, q, dq, u))
-
-    def rhs(t, z):
-        va = z[5:8]
-        f = np.asarray(fr.f1) * np.tanh(np.asarray(fr.f2) * va) + np.asarray(fr.f3) * np.abs(va) * va
-        u = bias + amp * np.sin(freq * t)
-        return np.concatenate([z[5:], np.asarray(f_jit(jnp.asarray(z[:5]), jnp.asarray(z[5:]), jnp.asarray(u - f)))])
-
-    q0 = np.array([0.0, 0.2, 0.4, 0.05, -0.05])
-    sol = solve_ivp(rhs, (0, 1.0), np.concatenate([q0, np.zeros(5)]), method="Radau", rtol=1e-10, atol=1e-12)
-    ref = sol.y[:, -1]
+    c = radau_refs.OPEN_LOOP  # Radau's state after 1 s, committed (radau_refs; test_radau_refs.py solves it again)
+    amp, freq, bias, q0 = c["amp"], c["freq"], c["bias"], c["q0"]
+    ref = radau_refs.load()["open_loop"]
 
     def run(dt):
         def body(y, k):  # input held over each step at its midpoint value

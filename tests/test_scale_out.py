@@ -292,6 +292,8 @@ def test_a_lost_process_stops_the_tuning_run_at_once_with_one_line(env, tmp_path
     cfg.write_text(TUNE.replace("{iterations}", "400"))
     out = tmp_path / "run"
     killed = {}
+    (tmp_path / "tmp").mkdir()  # a SIGKILLed process 1 cannot remove its scratch folder: keep it out of /tmp
+    env = dict(env, TMPDIR=str(tmp_path / "tmp"))
 
     def kill_after_three_iterations(procs):
         deadline = time.time() + TIMEOUT

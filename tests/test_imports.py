@@ -3,8 +3,10 @@ imports, directly or through others, a module that imports it back.
 
 Imports are read from the source (``ast``), at module level and inside
 functions alike (a lazy import is still a dependency), so the test needs no
-JAX.  ``from . import x`` counts as an import of the submodule ``x`` when it
-is one, and of the package otherwise; a package's ``__init__`` is left out
+JAX; only an ``if __name__ == "__main__":`` block is left out (a ``python -m``
+shim that hands over to a command-line module is never run on import).
+``from . import x`` counts as an import of the submodule ``x`` when it is
+one, and of the package otherwise; a package's ``__init__`` is left out
 as the importer of its own submodules (a facade re-exports them), but it
 counts where a submodule imports it."""
 
@@ -36,6 +38,25 @@ def _resolve(importer: str, is_pkg: bool, node: ast.ImportFrom) -> str:
     return ".".join(base + ([node.module] if node.module else []))
 
 
+def _is_main_block(node) -> bool:
+    """``if __name__ == "__main__":``: runs only when the file is the script (named ``__main__``),
+    never when the module is imported, so its imports are not the module's."""
+    t = getattr(node, "test", None)
+    return (isinstance(node, ast.If) and isinstance(t, ast.Compare) and isinstance(t.left, ast.Name)
+            and t.left.id == "__name__" and len(t.comparators) == 1
+            and isinstance(t.comparators[0], ast.Constant) and t.comparators[0].value == "__main__")
+
+
+def _import_nodes(tree):
+    """The import statements of a module, leaving out its ``__main__`` block."""
+    todo = [tree]
+    while todo:
+        node = todo.pop()
+        if isinstance(node, (ast.Import, ast.ImportFrom)):
+            yield node
+        todo.extend(c for c in ast.iter_child_nodes(node) if not _is_main_block(c))
+
+
 def import_graph():
     """{module: set of project modules it imports}."""
     mods = _modules()
@@ -43,7 +64,7 @@ def import_graph():
     for name, path in mods.items():
         is_pkg = path.name == "__init__.py"
         deps = set()
-        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        for node in _import_nodes(ast.parse(path.read_text(), str(path))):
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
             elif isinstance(node, ast.ImportFrom):
@@ -96,6 +117,11 @@ def test_the_graph_sees_known_edges():
     g = import_graph()
     assert "cranejax.plant.dynamics" in g["cranejax.sim.friction"]
     assert "cranejax.control.gains" in g["cranejax.control.files"]
+
+
+def test_a_main_block_is_not_an_import():
+    tree = ast.parse("import a\nif __name__ == '__main__':\n    import b\nif x:\n    import c\n")
+    assert sorted(n.names[0].name for n in _import_nodes(tree)) == ["a", "c"]
 
 
 def test_cycle_finder_finds_a_planted_cycle():

@@ -11,7 +11,7 @@ import pytest
 import cranejax as cj
 from cranejax import metrics
 from cranejax.common import jsonio
-from tuning import evaluate, main_job, report
+from tuning import cli, main_job
 from tuning.figures import RESIDUAL_AFTER
 
 
@@ -38,7 +38,7 @@ def _config(tmp_path, duration, n=4):
 
 def test_evaluate_refuses_a_short_duration(tmp_path, capsys):
     with pytest.raises(SystemExit) as e:
-        evaluate.main(["--config", _config(tmp_path, 20.0, n=0), "--duration", "8", "--out", str(tmp_path / "o")])
+        cli.evaluate_main(["--config", _config(tmp_path, 20.0, n=0), "--duration", "8", "--out", str(tmp_path / "o")])
     assert e.value.code == 2
     assert f"--duration: must be > {RESIDUAL_AFTER:g} s" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
@@ -50,7 +50,7 @@ def test_report_refuses_a_run_with_a_short_evaluation(tmp_path, capsys):
     jsonio.write(str(run / "config.json"), {"evaluation": {"duration": 6.0, "n": 8}})
     jsonio.write(str(run / "best_gains.json"), cj.controller_to_dict(cj.build_controller("proposed")))
     with pytest.raises(SystemExit) as e:
-        report.main(["--run", f"tuned={run}", "--out", str(tmp_path / "o")])
+        cli.report_main(["--run", f"tuned={run}", "--out", str(tmp_path / "o")])
     assert e.value.code == 2
     err = capsys.readouterr().err
     assert f"evaluation.duration: must be > {RESIDUAL_AFTER:g} s" in err and str(run) in err

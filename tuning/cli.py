@@ -1,4 +1,6 @@
-"""``cranejax tune``: gradient-based gain tuning from a TOML config.
+"""The command lines of ``tuning``: ``cranejax tune`` (gradient-based gain tuning from a TOML
+config), ``python -m tuning.evaluate`` (``evaluate_main``) and ``python -m tuning.report``
+(``report_main``); the library modules hold no argument parsing.
 
 Registered with the ``cranejax`` command through the ``cranejax.commands``
 entry point (``tune = "tuning.cli:add_parser"``), so the simulator never
@@ -130,4 +132,76 @@ def run(args, on_iteration=None) -> int:
             print(f"held-out {label}: objective {r['objective']:.4g}, failed {r['failed']}, "
                   f"residual swing < 0.5° in {100 * r['share_residual_below_0.5deg']:.1f} %")
     print(f"replay: {result['simulate_command']} --out {os.path.join(args.out, 'simulate')}")
+    return 0
+
+
+def evaluate_main(argv=None) -> int:
+    """``python -m tuning.evaluate``: the held-out results tool (see ``--help``; ``tuning.evaluate``)."""
+    from cranejax import load_controller
+    from cranejax.common.config import ConfigError
+
+    from . import config as cfgmod
+    from . import evaluate
+
+    p = argparse.ArgumentParser(
+        prog="python -m tuning.evaluate",
+        description="Held-out results: simulate the paper's gains, the LQR and each controller file on held-out "
+                    "moves of a tuning config's distribution ([scenarios], [simulation], [evaluation]; the seed is "
+                    "never the training seed) and write results.json, results.md, swing_envelope.png and "
+                    "light_heavy_timeseries.png to --out.")
+    p.add_argument("--config", required=True, help="a cranejax tune config (TOML): the distribution and time settings")
+    p.add_argument("--controller", action="append", default=[], metavar="LABEL=FILE",
+                   help="a controller file (self-describing, or an old gains JSON = the paper's law); repeatable")
+    p.add_argument("--n", type=int, default=256, help="held-out moves (default 256)")
+    p.add_argument("--seed", type=int, default=None, help="held-out seed (default: the config's evaluation.seed)")
+    p.add_argument("--duration", type=float, default=None, help="s (default: the config's evaluation.duration)")
+    p.add_argument("--no-baselines", action="store_true", help="leave out the paper's gains and the LQR")
+    p.add_argument("--envelope", choices=("config", "hard"), default="config",
+                   help="held-out moves from the config's [scenarios] (default) or the harder envelope HARD_ENVELOPE "
+                        f"(friction 0.5–1.5×, Table II sensors + noise, a one-period delay, m_t/J ±20 %%, cargo 0.3–4 kg; "
+                        f"seed {evaluate.HARD_SEED})")
+    p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
+    a = p.parse_args(argv)
+    try:
+        cfg, _ = cfgmod.load(a.config)
+        if a.n < 1:
+            raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
+        if a.duration is not None:
+            cfg["evaluation"]["duration"] = a.duration
+        ctrls = {} if a.no_baselines else evaluate.baseline_controllers(cfg)
+        for item in a.controller:
+            label, sep, path = item.partition("=")
+            if not sep or not label or not path:
+                raise ConfigError(f"--controller: expected LABEL=FILE, got {item!r}")
+            ctrls[label] = load_controller(path)
+        if not ctrls:
+            raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
+        cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
+                                      "--duration" if a.duration is not None else "evaluation.duration")
+        dist, seed, scen = evaluate.heldout_moves(cfg, a.n, a.seed, a.envelope)
+    except (ValueError, OSError) as exc:  # ConfigError is a ValueError
+        p.error(str(exc))
+    setup = {"config": a.config, "n": a.n, "seed": seed, "envelope": a.envelope,
+             "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
+             "distribution": dist.to_dict(), "controllers": a.controller}
+    print(evaluate.write_results(a.out, cfg, ctrls, scen, setup))
+    return 0
+
+
+def report_main(argv=None) -> int:
+    """``python -m tuning.report``: the held-out report of finished runs (``tuning.report``)."""
+    from . import report
+
+    p = argparse.ArgumentParser(prog="python -m tuning.report", description=report.__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--run", action="append", required=True, metavar="LABEL=DIR", help="a finished run (repeatable)")
+    p.add_argument("--n", type=int, default=0, help="held-out scenarios (default: the first run's [evaluation] n)")
+    p.add_argument("--out", required=True, help="output folder")
+    a = p.parse_args(argv)
+    runs = dict(item.partition("=")[::2] for item in a.run)
+    try:
+        table = report.write_report(runs, a.out, a.n)
+    except ValueError as exc:
+        p.error(str(exc))
+    print(table)
     return 0

@@ -16,10 +16,11 @@ the full horizon (default 30 s) and reports, per controller:
 - the number of non-finite / failed scenarios;
 - peak |τs|, |Fx|, |Fl| over the whole run of every scenario that did not fail.
 
-``python -m tuning.evaluate`` (``main``) is the held-out results tool: the
-baselines and any controller files, one table (``results_table``, markdown +
-JSON) and the figures of ``tuning.report`` (swing envelope, a light and a
-heavy cargo's time series).
+``python -m tuning.evaluate`` (``tuning.cli.evaluate_main``) is the held-out
+results tool: the baselines and any controller files (``heldout_moves``,
+``write_results``), one table (``results_table``, markdown + JSON) and the
+figures of ``tuning.report`` (swing envelope, a light and a heavy cargo's
+time series).
 
 A failed scenario has no residual swing, settling time, final error or final
 m̂_c (``cranejax.metrics.summary`` gives NaN): those statistics are over the
@@ -322,78 +323,42 @@ def results_table(results: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    """``python -m tuning.evaluate``: the held-out results tool (see ``--help``)."""
-    import argparse
+def heldout_moves(cfg, n, seed=None, envelope="config"):
+    """(distribution, seed, scenarios): ``n`` held-out moves of the config's [scenarios]
+    (``envelope="config"``) or of ``HARD_ENVELOPE`` (``"hard"``, seed ``HARD_SEED`` by default);
+    ``seed`` None: the envelope's default.  Raises ``ValueError`` on a seed used for tuning."""
+    if envelope == "hard":
+        sim = cfg["simulation"]
+        dist = hard_distribution(0.0 if sim["continuous"] else sim["control_period"])
+        seed = HARD_SEED if seed is None else seed
+        if seed in (cfg["run"]["seed"], cfg["evaluation"]["seed"]):
+            raise ValueError(f"--seed: {seed} is a seed of the config (run.seed or evaluation.seed); the harder "
+                             "envelope needs one never used for tuning or choice")
+        return dist, seed, jax.tree.map(jnp.asarray, dist.scenario_set(n, seed).to_scenarios(np.arange(n)))
+    dist = cfgmod.scenario_distribution(cfg)
+    return dist, cfg["evaluation"]["seed"] if seed is None else seed, heldout_batch(cfg, n, seed)
 
-    from cranejax.common.config import ConfigError
 
-    p = argparse.ArgumentParser(
-        prog="python -m tuning.evaluate",
-        description="Held-out results: simulate the paper's gains, the LQR and each controller file on held-out "
-                    "moves of a tuning config's distribution ([scenarios], [simulation], [evaluation]; the seed is "
-                    "never the training seed) and write results.json, results.md, swing_envelope.png and "
-                    "light_heavy_timeseries.png to --out.")
-    p.add_argument("--config", required=True, help="a cranejax tune config (TOML): the distribution and time settings")
-    p.add_argument("--controller", action="append", default=[], metavar="LABEL=FILE",
-                   help="a controller file (self-describing, or an old gains JSON = the paper's law); repeatable")
-    p.add_argument("--n", type=int, default=256, help="held-out moves (default 256)")
-    p.add_argument("--seed", type=int, default=None, help="held-out seed (default: the config's evaluation.seed)")
-    p.add_argument("--duration", type=float, default=None, help="s (default: the config's evaluation.duration)")
-    p.add_argument("--no-baselines", action="store_true", help="leave out the paper's gains and the LQR")
-    p.add_argument("--envelope", choices=("config", "hard"), default="config",
-                   help="held-out moves from the config's [scenarios] (default) or the harder envelope HARD_ENVELOPE "
-                        f"(friction 0.5–1.5×, Table II sensors + noise, a one-period delay, m_t/J ±20 %%, cargo 0.3–4 kg; "
-                        f"seed {HARD_SEED})")
-    p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
-    a = p.parse_args(argv)
-    try:
-        cfg, _ = cfgmod.load(a.config)
-        if a.n < 1:
-            raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
-        if a.duration is not None:
-            cfg["evaluation"]["duration"] = a.duration
-        ctrls = {} if a.no_baselines else baseline_controllers(cfg)
-        for item in a.controller:
-            label, sep, path = item.partition("=")
-            if not sep or not label or not path:
-                raise ConfigError(f"--controller: expected LABEL=FILE, got {item!r}")
-            ctrls[label] = cranejax.load_controller(path)
-        if not ctrls:
-            raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
-        cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
-                                      "--duration" if a.duration is not None else "evaluation.duration")
-        if a.envelope == "hard":
-            sim = cfg["simulation"]
-            dist = hard_distribution(0.0 if sim["continuous"] else sim["control_period"])
-            seed = HARD_SEED if a.seed is None else a.seed
-            if seed in (cfg["run"]["seed"], cfg["evaluation"]["seed"]):
-                raise ConfigError(f"--seed: {seed} is a seed of the config (run.seed or evaluation.seed); the harder "
-                                  "envelope needs one never used for tuning or choice")
-            scen = jax.tree.map(jnp.asarray, dist.scenario_set(a.n, seed).to_scenarios(np.arange(a.n)))
-        else:
-            dist, seed = cfgmod.scenario_distribution(cfg), cfg["evaluation"]["seed"] if a.seed is None else a.seed
-            scen = heldout_batch(cfg, a.n, a.seed)
-    except (ValueError, OSError) as exc:  # ConfigError is a ValueError
-        p.error(str(exc))
-    res, trajs = evaluate_controllers(cfg, ctrls, scenarios=scen, return_trajectories=True)
-    os.makedirs(a.out, exist_ok=True)
-    setup = {"config": a.config, "n": a.n, "seed": seed, "envelope": a.envelope,
-             "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
-             "distribution": dist.to_dict(), "controllers": a.controller}
-    jsonio.write(os.path.join(a.out, "results.json"), {"setup": setup, "results": res})
+def write_results(out_dir, cfg, controllers: dict, scenarios, setup: dict) -> str:
+    """Simulate ``controllers`` on ``scenarios`` and write results.json (``setup`` beside the
+    results), results.md (``results_table``, also returned), swing_envelope.png and
+    light_heavy_timeseries.png to ``out_dir``."""
+    res, trajs = evaluate_controllers(cfg, controllers, scenarios=scenarios, return_trajectories=True)
+    os.makedirs(out_dir, exist_ok=True)
+    jsonio.write(os.path.join(out_dir, "results.json"), {"setup": setup, "results": res})
     table = results_table(res)
-    with open(os.path.join(a.out, "results.md"), "w") as fh:
+    with open(os.path.join(out_dir, "results.md"), "w") as fh:
         fh.write(table)
-    print(table)
     from .figures import light_heavy_figure, swing_envelope_figure
 
-    swing_envelope_figure(trajs, os.path.join(a.out, "swing_envelope.png"))
-    light_heavy_figure(trajs, scen, os.path.join(a.out, "light_heavy_timeseries.png"))
-    return 0
+    swing_envelope_figure(trajs, os.path.join(out_dir, "swing_envelope.png"))
+    light_heavy_figure(trajs, scenarios, os.path.join(out_dir, "light_heavy_timeseries.png"))
+    return table
 
 
-if __name__ == "__main__":
+if __name__ == "__main__":  # python -m tuning.evaluate: the command line lives in tuning.cli
     import sys
 
-    sys.exit(main())
+    from tuning.cli import evaluate_main
+
+    sys.exit(evaluate_main())

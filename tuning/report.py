@@ -12,13 +12,13 @@ run's best gains over [evaluation] duration, and writes
   heldout_residual_cdf.png      residual swing after 10 s: distribution
   heldout_residual_vs_mass.png  residual swing against the true mass (tuned runs)
   training_curves.png           training objective per iteration of each run
+
+(``write_report``; the command line is ``tuning.cli.report_main``.)
 """
 
 from __future__ import annotations
 
-import argparse
 import os
-import sys
 
 import numpy as np
 
@@ -40,33 +40,25 @@ def _load_run(path):
     return cfg, cranejax.load_controller(os.path.join(path, "best_gains.json"))
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--run", action="append", required=True, metavar="LABEL=DIR", help="a finished run (repeatable)")
-    p.add_argument("--n", type=int, default=0, help="held-out scenarios (default: the first run's [evaluation] n)")
-    p.add_argument("--out", required=True, help="output folder")
-    a = p.parse_args(argv)
+def write_report(runs: dict, out_dir, n: int = 0) -> str:
+    """Write the report of ``runs`` ({label: run folder}) to ``out_dir`` (``n`` held-out
+    scenarios, 0: the first run's [evaluation] n) and return its table.  Raises
+    ``ValueError`` before writing anything when the first run's evaluation is too short."""
     import matplotlib
 
     matplotlib.use("Agg")
 
-    runs = {}
-    for item in a.run:
-        label, _, path = item.partition("=")
-        runs[label] = (path,) + _load_run(path)
-    cfg0 = next(iter(runs.values()))[1]
-    try:
-        cfgmod.check_heldout_duration(cfg0["evaluation"]["duration"], f"{runs[next(iter(runs))][0]}: evaluation.duration")
-    except ValueError as exc:
-        p.error(str(exc))
-    if a.n:
-        cfg0["evaluation"]["n"] = a.n
+    runs = {label: (path,) + _load_run(path) for label, path in runs.items()}
+    path0, cfg0, _ = next(iter(runs.values()))
+    cfgmod.check_heldout_duration(cfg0["evaluation"]["duration"], f"{path0}: evaluation.duration")
+    if n:
+        cfg0["evaluation"]["n"] = n
     scen = heldout_batch(cfg0)
     ctrls = baseline_controllers(cfg0)
     for label, (_, cfg, ctrl) in runs.items():
         ctrls[label] = ctrl
     res, trajs = evaluate_controllers(cfg0, ctrls, scenarios=scen, return_trajectories=True)
-    os.makedirs(a.out, exist_ok=True)
+    os.makedirs(out_dir, exist_ok=True)
     info = {
         "n": int(np.shape(scen.q0)[0]),
         "seed": cfg0["evaluation"]["seed"],
@@ -77,18 +69,22 @@ def main(argv=None) -> int:
             for k, v in runs.items()
         },
     }
-    jsonio.write(os.path.join(a.out, "heldout.json"), {"setup": info, "results": res}, default=str)
-    with open(os.path.join(a.out, "heldout.md"), "w") as fh:
-        fh.write(markdown_table(res))
-    print(markdown_table(res))
+    jsonio.write(os.path.join(out_dir, "heldout.json"), {"setup": info, "results": res}, default=str)
+    table = markdown_table(res)
+    with open(os.path.join(out_dir, "heldout.md"), "w") as fh:
+        fh.write(table)
 
-    heldout_timeseries_figure(trajs, scen, os.path.join(a.out, "heldout_timeseries.png"))
-    residual_cdf_figure(trajs, os.path.join(a.out, "heldout_residual_cdf.png"))
-    residual_vs_mass_figure({k: trajs[k] for k in runs}, scen, os.path.join(a.out, "heldout_residual_vs_mass.png"))
+    heldout_timeseries_figure(trajs, scen, os.path.join(out_dir, "heldout_timeseries.png"))
+    residual_cdf_figure(trajs, os.path.join(out_dir, "heldout_residual_cdf.png"))
+    residual_vs_mass_figure({k: trajs[k] for k in runs}, scen, os.path.join(out_dir, "heldout_residual_vs_mass.png"))
     training_curves_figure({label: os.path.join(path, "history.jsonl") for label, (path, _, _) in runs.items()},
-                           os.path.join(a.out, "training_curves.png"))
-    return 0
+                           os.path.join(out_dir, "training_curves.png"))
+    return table
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m tuning.report: the command line lives in tuning.cli
+    import sys
+
+    from tuning.cli import report_main
+
+    sys.exit(report_main())

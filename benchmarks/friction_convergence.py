@@ -45,13 +45,12 @@ import cranejax as cj  # noqa: E402
 from benchmarks import write_json  # noqa: E402
 
 F64 = jnp.float64
-DAMPED = {"phi": [30, 40, 30], "kv1": [300, 400, 300]}
 DTS = (1e-3, 5e-4, 2.5e-4)
 
 
 def cases(n_random):
     """name -> (gains, cargo kg, start (5,), target (3,))."""
-    damped = cj.Gains.from_dict(DAMPED)
+    damped = cj.DAMPED_GAINS
     out = {"damped-0.8kg": (damped, 0.8, (0, 0, 0.3, 0, 0), (math.pi / 4, 0.5, 0.5)),
            "paper-1kg": (cj.PAPER_GAINS, 1.0, (0, 0, 0.3, 0, 0), (math.pi / 4, 0.5, 0.5))}
     # the paper's experiments as `cranejax simulate --experiment N --continuous --friction` runs them

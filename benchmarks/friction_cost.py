@@ -1,7 +1,7 @@
 """Cost of friction: a friction rollout against a frictionless one, same process.
 
 Both rollouts are ``cranejax.simulate`` of the same batch (the hand-damped
-gains of ``docs/damped_gains.json``, so that the frictionless loop stays
+gains ``cranejax.DAMPED_GAINS``, so that the frictionless loop stays
 finite), differing only in ``CraneParams.friction`` (None or
 ``PAPER_FRICTION``).  ``--scenarios same``: B copies of Exp. 1's move;
 ``varied``: B seeded moves (cargo 0.5–3 kg, start length 0.3–0.6 m, targets
@@ -53,8 +53,7 @@ def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous")
 
     import cranejax as cj
 
-    gains = cj.Gains.load(os.path.join(ROOT, "docs", "damped_gains.json"))
-    ctrl = cj.AdaptiveController(gains=gains)
+    ctrl = cj.AdaptiveController(gains=cj.DAMPED_GAINS)
     out = {"batch": batch, "scenarios": kind, "duration_s": duration, "repeats": repeats, "backend": jax.default_backend(),
            "devices": jax.device_count(), "modes": {}}
     for mode in modes:

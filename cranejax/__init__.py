@@ -8,6 +8,7 @@ Public API (see docs/api/cranejax.md)::
     mass_matrix, bias_forces, forward_dynamics     closed-form equations of motion
     Controller, Measurement, rk4_advance           the controller interface (a Protocol)
     Gains, PAPER_GAINS, AdaptiveController         the paper's law (eqs. 5–15)
+    DAMPED_GAINS                                   its hand-damped gains (docs/damped_gains.json)
     SwingFeedbackController, EnhancedCouplingController, ScheduledController
                                                    swing-aware laws (measured θ1, θ2)
     FrictionSwingController, IntegralState         swing feedback + Coulomb compensation + integral
@@ -45,7 +46,7 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
     from .control.build import LAWS, build_controller
     from .control.files import controller_from_dict, controller_to_dict, load_controller, save_controller
     from .control.friction_law import FrictionSwingController, IntegralState
-    from .control.gains import PAPER_GAINS, Gains
+    from .control.gains import DAMPED_GAINS, PAPER_GAINS, Gains
     from .control.lqr import PAPER_LQR_GAINS, LQRController, linearise, lqr_gains
     from .control.scheduled import ScheduledController
     from .control.swing import EnhancedCouplingController, SwingFeedbackController
@@ -69,7 +70,7 @@ __all__ = [
     "mass_matrix", "bias_forces", "forward_dynamics",
     "kinetic_energy", "potential_energy", "total_energy", "cargo_position",
     "lagrangian_mass_matrix", "lagrangian_bias_forces", "lagrangian_forward_dynamics",
-    "Gains", "PAPER_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
+    "Gains", "PAPER_GAINS", "DAMPED_GAINS", "Controller", "Measurement", "rk4_advance", "AdaptiveController", "AdaptiveState",
     "SwingFeedbackController", "EnhancedCouplingController", "ScheduledController",
     "FrictionSwingController", "IntegralState",
     "LQRController", "lqr_gains", "linearise", "PAPER_LQR_GAINS", "build_controller", "LAWS",

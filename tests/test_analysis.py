@@ -9,7 +9,7 @@ import pytest
 import cranejax as cj
 from cranejax import metrics
 
-DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})
+DAMPED = cj.DAMPED_GAINS
 
 
 def test_lyapunov_nonincreasing_when_mcs_negligible():

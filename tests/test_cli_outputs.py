@@ -16,6 +16,7 @@ from importlib.metadata import version
 import numpy as np
 import pytest
 
+from cranejax import DAMPED_GAINS
 from cranejax.cli import build_parser, main
 from cranejax.cli.explain import CHECK_FAILED, TUNED_FILE
 from cranejax.common.io import atomic_write_bytes
@@ -133,7 +134,7 @@ def test_replay_is_byte_identical(failed_run, tmp_path):
 @pytest.mark.slow
 def test_replay_of_a_controller_file_uses_the_recorded_content(tmp_path):
     gains = tmp_path / "g.json"
-    gains.write_text(json.dumps({"phi": [30, 40, 30], "kv1": [300, 400, 300]}))
+    DAMPED_GAINS.save(gains)
     a, b = tmp_path / "a", tmp_path / "b"
     assert _run(["simulate", "--gains", str(gains), "--duration", "0.5", "--no-plots", "--out", str(a)])[0] == 0
     gains.write_text(json.dumps({"phi": [1, 1, 1]}))  # edited afterwards: the replay keeps what was run

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from helpers import run_main
 
+from cranejax import DAMPED_GAINS
 from cranejax.cli import main
 
 REQUIRED = ["t", "theta_s", "x", "l", "theta_1", "theta_2", "dtheta_s", "dx", "dl", "dtheta_1", "dtheta_2",
@@ -78,7 +79,7 @@ def test_metrics_json_is_strict_and_a_failed_run_has_no_final_values(both_run, s
 
 def test_x64_continuous_with_options(tmp_path):
     gains = tmp_path / "g.json"
-    gains.write_text(json.dumps({"phi": [30, 40, 30], "kv1": [300, 400, 300]}))
+    DAMPED_GAINS.save(gains)
     out = tmp_path / "o"
     rc = main(["simulate", "--continuous", "--x64", "--gains", str(gains), "--mass", "1.2", "--start", "0", "0", "0.3",
                "2", "-2", "--target", "30", "0.4", "0.6", "--duration", "1", "--no-plots", "--out", str(out)])

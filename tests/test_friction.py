@@ -22,7 +22,7 @@ from cranejax.cli import main as cli_main
 from cranejax.sim import friction as fr_mod
 
 F64 = jnp.float64
-DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})
+DAMPED = cj.DAMPED_GAINS
 TARGET = (math.pi / 4, 0.5, 0.5)
 
 

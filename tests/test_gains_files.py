@@ -102,6 +102,13 @@ def test_old_gains_files_still_load(tmp_path):
     np.testing.assert_array_equal(g.kp, cj.PAPER_GAINS.kp)
 
 
+def test_the_damped_gains_files_hold_damped_gains():
+    _same = lambda a, b: all(np.array_equal(np.asarray(getattr(a, k)), np.asarray(getattr(b, k))) for k in vars(a))
+    assert _same(cj.Gains.load("docs/damped_gains.json"), cj.DAMPED_GAINS)
+    assert _same(cj.Gains.load("docs/damped_gains_integral.json"), cj.DAMPED_GAINS.replace(km2=np.asarray(3.0)))
+    assert not _same(cj.DAMPED_GAINS, cj.PAPER_GAINS)
+
+
 def _cli(args, tmp_path, process=False):
     """stderr of ``cranejax simulate ARGS``, refused: in process, or with
     ``process`` through a real ``python -m cranejax`` process."""

@@ -13,7 +13,7 @@ import cranejax as cj
 from cranejax.common.units import RAD_PER_DEG
 
 F64 = jnp.float64
-DAMPED = cj.Gains.from_dict({"phi": [30, 40, 30], "kv1": [300, 400, 300]})  # well damped, see README
+DAMPED = cj.DAMPED_GAINS
 
 
 def _scenarios():

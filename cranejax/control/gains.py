@@ -158,3 +158,9 @@ PAPER_GAINS = Gains(
     km2=np.array(0.15),
     kl=np.array(0.01),
 )
+
+#: The hand-damped gains: the paper's with a larger virtual damping φ = (30, 40, 30) and filter
+#: spring k_v1 = (300, 400, 300), which make the proposed law stable on the frictionless plant
+#: (docs/paper-findings.md).  ``docs/damped_gains.json`` holds the same numbers as a file for the
+#: configs (tests/test_gains_files.py checks that they agree).
+DAMPED_GAINS = PAPER_GAINS.replace(kv1=np.array([300.0, 400.0, 300.0]), phi=np.array([30.0, 40.0, 30.0]))

@@ -127,16 +127,6 @@ def guarded_update(optimizer, z, opt_state, J, grad):
 
 
 # -------------------------------------------------------------- files
-def _atomic_write(path, write):
-    buf = io.BytesIO()
-    write(buf)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def _atomic_json(path, obj):
-    _atomic_write(path, lambda fh: fh.write(jsonio.dumps(obj, indent=2).encode()))
-
-
 def _finite_or_none(x):
     x = float(x)
     return x if math.isfinite(x) else None
@@ -216,14 +206,14 @@ class Tuner:
             if diff:
                 raise RunDirError(f"--resume: config key {diff} differs from the run in {self.out}; "
                                   "only run.iterations and run.progress may change on resume")
-        _atomic_json(p["config_json"], resolved)
+        jsonio.write(p["config_json"], resolved)
         if config_text is None:
             config_text = jsonio.dumps(resolved, indent=2)
         if not (self.resume and os.path.exists(p["config"])):
-            _atomic_write(p["config"], lambda fh: fh.write(config_text.encode()))
+            atomic_write_bytes(p["config"], config_text.encode())
         plant = cfgmod.plant(self.cfg)
         if plant is not None:  # the nominal crane as a plant file, for the replay command (simulate --plant)
-            _atomic_write(p["plant"], lambda fh: fh.write(plant.dumps().encode()))
+            atomic_write_bytes(p["plant"], plant.dumps().encode())
 
     # ---------------------------------------------------------- pieces
     def objective(self, stage: dict):
@@ -261,7 +251,9 @@ class Tuner:
                 "n_opt_leaves": len(leaves)}
         arrays = {"z": np.asarray(st["z"]), "best_z": np.asarray(st["best"]["z"]), "meta": np.asarray(json.dumps(meta))}
         arrays.update({f"opt_{i}": x for i, x in enumerate(leaves)})
-        _atomic_write(self.paths["checkpoint"], lambda fh: np.savez(fh, **arrays))
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        atomic_write_bytes(self.paths["checkpoint"], buf.getvalue())
 
     def _load_checkpoint(self):
         with np.load(self.paths["checkpoint"]) as data:
@@ -281,7 +273,7 @@ class Tuner:
     def _truncate_history(self, n):
         rows = [r for r in read_history(self.paths["history"]) if r.get("iteration", 0) < n and not r.get("final")]
         text = "".join(jsonio.dumps(r) + "\n" for r in rows)
-        _atomic_write(self.paths["history"], lambda fh: fh.write(text.encode()))
+        atomic_write_bytes(self.paths["history"], text.encode())
         return rows
 
     def _append_history(self, row):
@@ -409,7 +401,7 @@ class Tuner:
             from .evaluate import evaluate_run
 
             result["evaluation"] = evaluate_run(self.cfg, self.paths["best"], self.out)
-        _atomic_json(self.paths["result"], result)
+        jsonio.write(self.paths["result"], result)
         return result
 
 

@@ -95,8 +95,16 @@ def test_unnamed_fields_use_their_own_names_and_continuous_ignores_the_period():
 def test_recorded_bytes_counts_every_recorded_float():
     t = TimeSettings(duration=1.0)  # 101 samples
     assert t.recorded_bytes() == 101 * (5 + 5 + 3 + 1 + 8) * 4
-    assert t.recorded_bytes(batch=3, itemsize=8, state_floats=1) == 3 * 101 * 15 * 8
+    assert t.recorded_bytes(batch=3, dtype="float64", state_floats=1) == 3 * 101 * 15 * 8
     assert t.check_memory(batch=2) == 2 * 101 * 22 * 4
+
+
+def test_key_names_name_every_field():
+    assert TimeSettings.key_names("--") == FLAGS
+    names = TimeSettings.key_names("simulation.", duration="evaluation.duration")
+    assert names == {"dt": "simulation.dt", "control_period": "simulation.control_period",
+                     "continuous": "simulation.continuous", "duration": "evaluation.duration",
+                     "record_every": "simulation.record_every"}
 
 
 def test_check_memory_refuses_with_the_flags_named():

@@ -346,13 +346,13 @@ def _cross_checks(cfg, base_dir):
             raise ConfigError(f"controller.init_gains: no such gains file {path!r}")
         cfg["controller"]["init_gains"] = path
     batch = cfg["scenarios"]["batch_size"]
-    time_settings(cfg).check_memory(batch=batch, itemsize=_itemsize(cfg))
+    time_settings(cfg).check_memory(batch=batch, dtype=cfg["simulation"]["dtype"])
     for i, st in enumerate(cfg["curriculum"]["stages"] or ()):
         time_settings(cfg, st.get("duration"), f"curriculum.stages[{i}].duration").check_memory(
-            batch=batch, itemsize=_itemsize(cfg))
+            batch=batch, dtype=cfg["simulation"]["dtype"])
     if cfg["evaluation"]["n"]:
         ev = time_settings(cfg, cfg["evaluation"]["duration"], "evaluation.duration", record_every=None)
-        ev.check_memory(batch=cfg["evaluation"]["n"], itemsize=_itemsize(cfg))
+        ev.check_memory(batch=cfg["evaluation"]["n"], dtype=cfg["simulation"]["dtype"])
     # build what the run will build, so that a bad value fails here with its section's name
     named("scenarios: ", scenario_distribution, cfg)
     ctrl = named("controller: ", controller, cfg)
@@ -369,10 +369,6 @@ def _cross_checks(cfg, base_dir):
     named("cost: ", build_objective, cfg)
 
 
-#: The config key of each ``TimeSettings`` field, for its error messages.
-TIME_KEYS = {f: f"simulation.{f}" for f in ("dt", "control_period", "continuous", "duration", "record_every")}
-
-
 def time_settings(cfg, duration=None, duration_key="simulation.duration", **changes):
     """The validated ``cranejax.TimeSettings`` of ``[simulation]`` (errors name
     the keys); ``duration`` (named ``duration_key``) and ``changes`` (e.g.
@@ -382,11 +378,7 @@ def time_settings(cfg, duration=None, duration_key="simulation.duration", **chan
     sim = cfg["simulation"]
     fields = dict(dt=sim["dt"], control_period=sim["control_period"], continuous=sim["continuous"],
                   duration=sim["duration"] if duration is None else duration, record_every=sim["record_every"])
-    return TimeSettings(**{**fields, **changes}, names={**TIME_KEYS, "duration": duration_key})
-
-
-def _itemsize(cfg):
-    return 8 if cfg["simulation"]["dtype"] == "float64" else 4
+    return TimeSettings(**{**fields, **changes}, names=TimeSettings.key_names("simulation.", duration=duration_key))
 
 
 def load(path: str) -> tuple[dict, str]:

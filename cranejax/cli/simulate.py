@@ -154,9 +154,6 @@ def _check_magnitudes(args):
                          f"{'' if args.x64 else ' (float32; --x64 allows 1.8e308)'}, got {v}")
 
 
-#: The flag that sets each ``TimeSettings`` field, for its error messages.
-TIME_FLAGS = {"dt": "--dt", "control_period": "--control-period", "continuous": "--continuous",
-              "duration": "--duration", "record_every": "--record-every"}
 
 
 def time_settings(args, default_duration):
@@ -166,8 +163,8 @@ def time_settings(args, default_duration):
 
     time = TimeSettings(dt=args.dt, control_period=args.control_period, continuous=args.continuous,
                         duration=default_duration if args.duration is None else args.duration,
-                        record_every=args.record_every, names=TIME_FLAGS)
-    time.check_memory(batch=1, itemsize=8 if args.x64 else 4)
+                        record_every=args.record_every, names=TimeSettings.key_names("--"))
+    time.check_memory(batch=1, dtype="float64" if args.x64 else "float32")
     return time
 
 

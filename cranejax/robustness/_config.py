@@ -85,9 +85,9 @@ def _controller_types():
     return tuple(LAWS)
 
 #: The config key of each ``TimeSettings`` field, for its error messages (the
-#: control period is the factor ``control_period``, default 0.005 s).
-TIME_KEYS = {"dt": "simulation.dt", "control_period": "factors.control_period", "duration": "simulation.duration",
-             "record_every": "simulation.record_every"}
+#: control period is the factor ``control_period``, default 0.005 s; 0: continuous).
+TIME_KEYS = TimeSettings.key_names("simulation.", control_period="factors.control_period",
+                                   continuous="factors.control_period")
 
 _POSITIVE = number(0.0, lo_open=True)
 _HEATMAP = {
@@ -398,7 +398,7 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
         if ts < 0 or not math.isfinite(ts):
             raise ConfigError(f"factors.control_period: must be >= 0 s (0: continuous), got {ts}")
         batch = 1 if cfg.batch_size == "auto" else cfg.batch_size  # "auto" sizes batches to run.max_memory_mb
-        cfg.time_settings(ts).check_memory(batch=batch, itemsize=8 if cfg.dtype == "float64" else 4)
+        cfg.time_settings(ts).check_memory(batch=batch, dtype=cfg.dtype)
     return cfg
 
 

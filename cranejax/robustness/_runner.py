@@ -102,7 +102,7 @@ def auto_batch_size(cfg: StudyConfig, sset: ScenarioSet, in_flight: int | None =
 
         in_flight = jax.local_device_count()
     rec = min(cfg.record_every_for(k.control_period) for k in sset.groups())
-    per = (cfg.duration / rec + 1) * 24 * (8 if cfg.dtype == "float64" else 4) * 3
+    per = (cfg.duration / rec + 1) * 24 * np.dtype(cfg.dtype).itemsize * 3
     return max(1, min(MAX_AUTO_BATCH, int(cfg.max_memory_mb * 2**20 // (per * max(1, in_flight)))))
 
 

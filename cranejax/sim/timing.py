@@ -17,7 +17,7 @@ The recorded ``Trajectory`` holds, per scenario and sample, q (5), q̇ (5),
 u (3), m̂_c (1) and the controller state (8 floats for ``AdaptiveController``,
 the largest built-in law), so a run records
 
-    bytes = batch · (duration/record_every + 1) · (14 + state floats) · itemsize
+    bytes = batch · (duration/record_every + 1) · (14 + state floats) · bytes per float
 
 ``TimeSettings.check_memory`` refuses a run whose recorded trajectory would
 exceed a budget (default ``MEMORY_BUDGET`` = 4 GiB; the peak while the result
@@ -163,16 +163,16 @@ class TimeSettings:
         """Recorded samples per scenario (t = 0, record_every, …, duration)."""
         return self.steps()[2] + 1
 
-    def recorded_bytes(self, batch: int = 1, itemsize: int = 4, state_floats: int = STATE_FLOATS) -> int:
+    def recorded_bytes(self, batch: int = 1, dtype="float32", state_floats: int = STATE_FLOATS) -> int:
         """Bytes of the recorded ``Trajectory`` of ``batch`` scenarios (see the
-        module docstring); itemsize 4 for float32, 8 for float64."""
-        return int(batch) * self.n_samples * (RECORDED_FLOATS + state_floats) * int(itemsize)
+        module docstring) in floats of ``dtype`` ("float32", "float64" or a NumPy dtype)."""
+        return int(batch) * self.n_samples * (RECORDED_FLOATS + state_floats) * np.dtype(dtype).itemsize
 
-    def check_memory(self, batch: int = 1, budget_bytes: float = MEMORY_BUDGET, itemsize: int = 4,
+    def check_memory(self, batch: int = 1, budget_bytes: float = MEMORY_BUDGET, dtype="float32",
                      state_floats: int = STATE_FLOATS) -> int:
         """Raise ``ConfigError`` naming duration and record_every when the
         recorded trajectory would exceed ``budget_bytes``; else return its bytes."""
-        need = self.recorded_bytes(batch, itemsize, state_floats)
+        need = self.recorded_bytes(batch, dtype, state_floats)
         if need > budget_bytes:
             d, r = self.name("duration"), self.name("record_every")
             raise ConfigError(
@@ -181,6 +181,13 @@ class TimeSettings:
         return need
 
     # ------------------------------------------------------------ plumbing
+    @staticmethod
+    def key_names(prefix: str, **given) -> dict:
+        """A ``names`` mapping: each field under ``prefix`` ("simulation." → "simulation.dt";
+        "--" → "--dt", "--control-period": a flag, underscores as dashes), ``given`` overriding some."""
+        flag = prefix.startswith("-")
+        return {f: given.get(f, prefix + (f.replace("_", "-") if flag else f)) for f in FIELDS}
+
     def replace(self, **changes) -> "TimeSettings":
         """A validated copy with some fields changed (names kept unless given)."""
         return dataclasses.replace(self, **changes)

@@ -187,11 +187,11 @@ def resolve_controller_flags(args) -> None:
             data = getattr(args, "gains_data", None)  # a replay: the file's content as recorded
             if data is None:
                 data = args.gains_data = files.read(args.gains)
-            if files.is_self_describing(data):
-                args.file_controller = files.controller_from_dict(data, source=args.gains)
-                args.file_record = files.tuned_for(data, source=args.gains)
+            got = files.controller_or_gains(data, source=args.gains)
+            if isinstance(got, Gains):
+                args.file_gains = got
             else:
-                args.file_gains = Gains.from_dict(data, source=args.gains)
+                args.file_controller, args.file_record = got, files.tuned_for(data, source=args.gains)
         except OSError as exc:
             raise _usage(f"--gains: cannot read {args.gains}: {exc.strerror}") from None
         except ValueError as exc:

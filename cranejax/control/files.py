@@ -175,15 +175,14 @@ def _check_keys(key, got: dict, allowed) -> None:
             raise ConfigError(f"{key}.{k}: unknown key; allowed: {', '.join(allowed)}")
 
 
-def controller_from_dict(data, source: str | None = None):
-    """The controller a file's object describes (a self-describing one, or an
-    old flat gains object: the paper's law with those gains).  ``source``
-    (e.g. the file name) starts every error message.  Raises ``ConfigError``."""
-    at = f"{source}: " if source else ""
+def controller_or_gains(data, source: str | None = None):
+    """What a file's object holds, told apart here for every reader: the controller of a
+    controller file, or the ``Gains`` of an old flat gains file (missing fields the
+    paper's).  ``source`` (e.g. the file name) starts every error message.  Raises
+    ``ConfigError``."""
     if not is_self_describing(data):
-        from .build import build_controller
-
-        return build_controller("proposed", gains=Gains.from_dict(data, source=source))
+        return Gains.from_dict(data, source=source)
+    at = f"{source}: " if source else ""
     for k in data:
         if k not in TOP_KEYS:
             raise ConfigError(f"{at}{k}: unknown key; allowed: {', '.join(TOP_KEYS)}")
@@ -215,6 +214,17 @@ def controller_from_dict(data, source: str | None = None):
         raise
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{at}{exc}") from None
+
+
+def controller_from_dict(data, source: str | None = None):
+    """The controller a file's object describes (a self-describing one, or an
+    old flat gains object: the paper's law with those gains; ``controller_or_gains``)."""
+    got = controller_or_gains(data, source)
+    if isinstance(got, Gains):
+        from .build import build_controller
+
+        return build_controller("proposed", gains=got)
+    return got
 
 
 def save_controller(controller, path, tuned_for: dict | None = None) -> None:
@@ -258,7 +268,7 @@ def check_tuned_for(record, key: str = "tuned_for") -> dict:
 def tuned_for(data, source: str | None = None) -> dict | None:
     """The checked ``tuned_for`` record of a controller file's object, or
     None when the file has none (old files, hand-built controllers)."""
-    if not is_self_describing(data) or "tuned_for" not in data:
+    if not isinstance(data, dict) or "tuned_for" not in data:  # "tuned_for" makes a file self-describing
         return None
     return check_tuned_for(data["tuned_for"], f"{source}: tuned_for" if source else "tuned_for")
 

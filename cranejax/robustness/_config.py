@@ -236,10 +236,8 @@ def _gains_file(key, path):
     from ..control.gains import Gains
 
     try:
-        data = files.read(path)
-        if files.is_self_describing(data):
-            return files.controller_from_dict(data, source=os.fspath(path)), True
-        return Gains.from_dict(data, source=os.fspath(path)), False
+        got = files.controller_or_gains(files.read(path), source=os.fspath(path))
+        return got, not isinstance(got, Gains)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{key}: {exc}") from None
 

@@ -68,6 +68,7 @@ from cranejax.common.config import (
     string,
     vector,
 )
+from cranejax.control.options import config_schema
 from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
@@ -214,10 +215,7 @@ SCHEMA = {
     },
     "controller": {
         "law": (_law, "proposed"),
-        "estimator": (choice("paper", "integral"), "paper"),
-        "filter_init": (choice("paper", "plant"), "paper"),
-        "mcp0": (number(), 0.0),
-        "friction_feedforward": (boolean, False),
+        **config_schema(boolean),
         "init_gains": (_init_gains, "sane"),
         "gains": (_gain_table, {}),
         "params": (_table, {}),

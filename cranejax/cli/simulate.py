@@ -15,6 +15,8 @@ import numpy as np
 from ..common import jsonio
 from ..common.io import check_out_dir, make_out_dir, write_table
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
+from ..control.options import DEFAULTS as OPTION_DEFAULTS
+from ..control.options import ESTIMATORS, FILTER_INITS
 from .explain import CHECK_FAILED, failure_lines
 
 #: flags that are not a setting of the run (not recorded in metrics.json, free with --replay)
@@ -78,9 +80,9 @@ def add_parser(sub) -> None:
     p.add_argument("--J", type=float, metavar="KG_M2", help="true jib inertia, kg·m² (default 6.8)")
     p.add_argument("--friction-feedforward", action="store_true", default=None,
                    help="proposed law adds the friction model fed with the virtual velocities (as in the paper)")
-    p.add_argument("--estimator", choices=["paper", "integral"],
+    p.add_argument("--estimator", choices=ESTIMATORS,
                    help="mass estimator of the proposed law: 'paper' (eq. 14) or 'integral' (m̂ = m̂cp0 + km2∫e_l dt)")
-    p.add_argument("--filter-init", choices=["paper", "plant"],
+    p.add_argument("--filter-init", choices=FILTER_INITS,
                    help="virtual filter start: 'paper' (θsv=0, xv=0, lv=l(0)) or 'plant' (q_v = q(0))")
     p.add_argument("--mcp0", type=float, metavar="KG", help="initial preliminary estimate m̂cp(0), kg (default 0)")
     p.add_argument("--sway-tolerance", type=float, metavar="M",
@@ -169,8 +171,7 @@ def time_settings(args, default_duration):
 
 
 #: The flags a controller file fixes (its law and options), with their defaults.
-FILE_FIXES = {"controller": "proposed", "estimator": "paper", "filter_init": "paper", "mcp0": 0.0,
-              "friction_feedforward": False}
+FILE_FIXES = {"controller": "proposed", **OPTION_DEFAULTS}
 
 
 def resolve_controller_flags(args) -> None:

@@ -33,9 +33,7 @@ from ..common.pytree import pytree_dataclass, static_field
 from ..plant.params import Friction
 from .barrier import barrier_force
 from .gains import PAPER_GAINS, Gains
-
-FILTER_INITS = ("paper", "plant")
-ESTIMATORS = ("paper", "integral")
+from .options import ESTIMATORS, FILTER_INITS
 
 
 @pytree_dataclass

@@ -306,10 +306,9 @@ def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
     schema = {"type": (string, typ)}
     if typ != "lqr":
         from ..control.build import LAWS
+        from ..control.options import config_schema
 
-        schema.update(gains=(_gains_option(base_dir), "paper"), friction_feedforward=(choice(True, False, "auto"), False),
-                      filter_init=(choice("paper", "plant"), "paper"), estimator=(choice("paper", "integral"), "paper"),
-                      mcp0=(number(), 0.0))
+        schema.update(gains=(_gains_option(base_dir), "paper"), **config_schema(choice(True, False, "auto")))
         extra = [n for n in getattr(type(LAWS[typ].template()), "PARAMS", {}) if n != "gains"]
         schema.update({n: (_param_option(typ, n), None) for n in extra})
     else:

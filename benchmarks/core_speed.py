@@ -52,6 +52,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
+from benchmarks.timing import time_alternating, time_one  # noqa: E402
 
 DT = 1e-3
 #: Settings of a full and a --quick run: name -> (full, quick).  grad_batches: a baseline at the last only.
@@ -119,15 +120,14 @@ def _block(tree):
     return jax.block_until_ready(tree)
 
 
-def _stats(times, steps):
-    times = sorted(times)
-    med = times[len(times) // 2] if len(times) % 2 else 0.5 * (times[len(times) // 2 - 1] + times[len(times) // 2])
+def _stats(t, steps):
+    """The throughput of ``benchmarks.timing`` stats ``t`` over ``steps`` plant steps."""
     return {
-        "repeats": len(times),
-        "median_s": med,
-        "min_s": times[0],
-        "median_steps_per_s": steps / med,
-        "max_steps_per_s": steps / times[0],
+        "repeats": len(t["times_s"]),
+        "median_s": t["median_s"],
+        "min_s": t["min_s"],
+        "median_steps_per_s": steps / t["median_s"],
+        "max_steps_per_s": steps / t["min_s"],
     }
 
 
@@ -187,15 +187,8 @@ def forward_rows(cfg) -> list:
         dur = cfg["durations"][B]
         batch = _batch(B)
         steps = B * round(dur / DT)
-        t0 = time.perf_counter()
-        _block(sim(ctrl, batch, duration=dur).q)
-        first = time.perf_counter() - t0
-        times = []
-        for _ in range(cfg["repeats"]):
-            t0 = time.perf_counter()
-            _block(sim(ctrl, batch, duration=dur).q)
-            times.append(time.perf_counter() - t0)
-        st = _stats(times, steps)
+        t = time_one(lambda: _block(sim(ctrl, batch, duration=dur).q), cfg["repeats"])
+        first, st = t["first_s"], _stats(t, steps)
         rows.append({
             "impl": IMPL, "dtype": "float32", "batch": B, "duration_s": dur, "steps": steps,
             "first_call_s": first, "compile_s_est": max(first - st["median_s"], 0.0), **st,
@@ -236,17 +229,9 @@ def _objective(sim, batch, dur):
     return jax.jit(loss), jax.jit(jax.grad(loss))
 
 
-def _time_alternating(f, g, x, repeats):
-    """First-call times of ``f(x)`` and ``g(x)``, then ``repeats`` timed calls
-    of each, alternated so that load drift hits both alike: (first_f, first_g,
-    times_f, times_g), s."""
-    t0 = time.perf_counter(); _block(f(x)); first_f = time.perf_counter() - t0
-    t0 = time.perf_counter(); _block(g(x)); first_g = time.perf_counter() - t0
-    tf, tg = [], []
-    for _ in range(repeats):
-        t0 = time.perf_counter(); _block(f(x)); tf.append(time.perf_counter() - t0)
-        t0 = time.perf_counter(); _block(g(x)); tg.append(time.perf_counter() - t0)
-    return first_f, first_g, tf, tg
+def _forward_and_gradient(f, g, x, repeats):
+    """``benchmarks.timing`` stats of ``f(x)`` and ``g(x)``, alternated: {"forward": …, "gradient": …}."""
+    return time_alternating({"forward": lambda: _block(f(x)), "gradient": lambda: _block(g(x))}, repeats)
 
 
 def gradient(cfg, quick, tree=None) -> list:
@@ -274,7 +259,8 @@ def gradient_rows(cfg, batches) -> list:
         sim, batch = _simulate(), _batch(B)
 
         f, g = _objective(sim, batch, dur)
-        cf, cg, tf, tg = _time_alternating(f, g, gains, cfg["grad_repeats"])
+        t = _forward_and_gradient(f, g, gains, cfg["grad_repeats"])
+        tf, tg, cg = t["forward"], t["gradient"], t["gradient"]["first_s"]
         mem = {}
         for key, fn in (("forward", f), ("gradient", g)):
             try:
@@ -284,10 +270,10 @@ def gradient_rows(cfg, batches) -> list:
                 mem[key] = None
         row = {
             "impl": name, "batch": B, "duration_s": dur, "objective": "mean swing² + cable error², d/d(all gains)",
-            "forward_median_s": sorted(tf)[len(tf) // 2], "forward_min_s": min(tf),
-            "gradient_median_s": sorted(tg)[len(tg) // 2], "gradient_min_s": min(tg),
-            "ratio_median": sorted(tg)[len(tg) // 2] / sorted(tf)[len(tf) // 2], "ratio_min": min(tg) / min(tf),
-            "forward_first_call_s": cf, "gradient_first_call_s": cg,
+            "forward_median_s": tf["median_s"], "forward_min_s": tf["min_s"],
+            "gradient_median_s": tg["median_s"], "gradient_min_s": tg["min_s"],
+            "ratio_median": tg["median_s"] / tf["median_s"], "ratio_min": tg["min_s"] / tf["min_s"],
+            "forward_first_call_s": tf["first_s"], "gradient_first_call_s": cg,
             "temp_bytes": mem,
         }
         out.append(row)
@@ -307,12 +293,9 @@ def _worker_compile(duration):
     sim = _simulate()
     t_import = time.perf_counter() - t0
     sc, ctrl = cj.scenario(), cj.AdaptiveController()
-    t0 = time.perf_counter(); _block(sim(ctrl, sc, duration=duration).q); first = time.perf_counter() - t0
-    runs = []
-    for _ in range(3):
-        t0 = time.perf_counter(); _block(sim(ctrl, sc, duration=duration).q); runs.append(time.perf_counter() - t0)
-    return {"impl": IMPL, "duration_s": duration, "import_s": t_import, "first_call_s": first,
-            "steady_call_s": min(runs), "compile_s_est": first - min(runs)}
+    t = time_one(lambda: _block(sim(ctrl, sc, duration=duration).q), 3)
+    return {"impl": IMPL, "duration_s": duration, "import_s": t_import, "first_call_s": t["first_s"],
+            "steady_call_s": t["min_s"], "compile_s_est": t["first_s"] - t["min_s"]}
 
 
 def _worker_devices(batch, duration, repeats):
@@ -321,21 +304,16 @@ def _worker_devices(batch, duration, repeats):
     import cranejax as cj
 
     ctrl, sc = cj.AdaptiveController(), _batch(batch)
-    t0 = time.perf_counter(); tr = cj.simulate(ctrl, sc, duration=duration); _block(tr.q); first = time.perf_counter() - t0
-    walls, cpus = [], []
-    for _ in range(repeats):
-        c0, t0 = time.process_time(), time.perf_counter()
-        _block(cj.simulate(ctrl, sc, duration=duration).q)
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    st = _stats(walls, batch * round(duration / DT))
+    last = {}  # the latest run's q, for its sharding
+    t = time_one(lambda: last.update(q=_block(cj.simulate(ctrl, sc, duration=duration).q)), repeats)
+    st = _stats(t, batch * round(duration / DT))
     # the gradient of the objective of ``gradient`` (same batch), alternated with its forward
     gains = jax.tree.map(lambda x: jax.numpy.asarray(x, jax.numpy.float32), cj.PAPER_GAINS)
-    _, _, tf, tg = _time_alternating(*_objective(cj.simulate, sc, duration), gains, repeats)
-    grad = {"forward_median_s": sorted(tf)[len(tf) // 2], "gradient_median_s": sorted(tg)[len(tg) // 2]}
+    fg = _forward_and_gradient(*_objective(cj.simulate, sc, duration), gains, repeats)
+    grad = {"forward_median_s": fg["forward"]["median_s"], "gradient_median_s": fg["gradient"]["median_s"]}
     grad["ratio_median"] = grad["gradient_median_s"] / grad["forward_median_s"]
-    return {"devices": len(jax.devices()), "batch": batch, "duration_s": duration, "first_call_s": first,
-            "cpu_over_wall": sum(cpus) / sum(walls), "sharding": str(tr.q.sharding), **st, "gradient": grad}
+    return {"devices": len(jax.devices()), "batch": batch, "duration_s": duration, "first_call_s": t["first_s"],
+            "cpu_over_wall": sum(t["cpu_s"]) / sum(t["times_s"]), "sharding": str(last["q"].sharding), **st, "gradient": grad}
 
 
 def _spawn(args, env_extra=None):

@@ -19,15 +19,14 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import sys
-import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
+from benchmarks.timing import time_alternating  # noqa: E402
 
 
 def scenarios(batch, friction, kind="same"):
@@ -59,26 +58,17 @@ def measure(batch=1024, duration=1.0, repeats=7, modes=("sampled", "continuous")
     for mode in modes:
         runs = {}
         for name, fr in (("frictionless", None), ("friction", cj.PAPER_FRICTION)):
-            batch_sc = scenarios(batch, fr, kind)
-            run = lambda sc=batch_sc: jax.block_until_ready(
+            runs[name] = lambda sc=scenarios(batch, fr, kind): jax.block_until_ready(
                 cj.simulate(ctrl, sc, duration=duration, continuous=mode == "continuous", record_every=0.1).q)
-            t0 = time.perf_counter()
-            run()
-            runs[name] = (run, time.perf_counter() - t0)
-        times = {name: [] for name in runs}
-        for _ in range(repeats):
-            for name, (run, _) in runs.items():
-                t0 = time.perf_counter()
-                run()
-                times[name].append(time.perf_counter() - t0)
-        med = {k: statistics.median(v) for k, v in times.items()}
+        t = time_alternating(runs, repeats)
+        times, med = {k: v["times_s"] for k, v in t.items()}, {k: v["median_s"] for k, v in t.items()}
         steps = batch * round(duration / 1e-3)
         out["modes"][mode] = {
-            "first_call_s": {k: v[1] for k, v in runs.items()},
+            "first_call_s": {k: v["first_s"] for k, v in t.items()},
             "times_s": times,
             "median_s": med,
-            "min_s": {k: min(v) for k, v in times.items()},
-            "max_s": {k: max(v) for k, v in times.items()},
+            "min_s": {k: v["min_s"] for k, v in t.items()},
+            "max_s": {k: v["max_s"] for k, v in t.items()},
             "steps_per_s_median": {k: steps / v for k, v in med.items()},
             "ratio_of_medians": med["friction"] / med["frictionless"],
             "ratio_range": [min(times["friction"]) / max(times["frictionless"]),

@@ -34,13 +34,13 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if ROOT not in sys.path:
     sys.path.insert(0, ROOT)
 
 from benchmarks import write_json  # noqa: E402  (after the path set-up above)
+from benchmarks.timing import time_alternating  # noqa: E402
 
 
 def _trivial_adjoint(read_residuals: bool):
@@ -87,18 +87,14 @@ def measure(batch: int, duration: float, repeats: int) -> dict:
             if name == "gradient":
                 programs["forward"] = f.lower(gains).compile()
             programs[name] = g.lower(gains).compile()
-    times = {name: [] for name in programs}
-    outputs = {name: jax.block_until_ready(p(gains)) for name, p in programs.items()}
+    outputs = {name: jax.block_until_ready(p(gains)) for name, p in programs.items()}  # the first calls
     # a probe that left the gradient unchanged was not patched in: its timing would be the gradient's
     changed = {name: any(bool(jnp.any(a != b)) for a, b in zip(jax.tree.leaves(outputs[name]),
                                                               jax.tree.leaves(outputs["gradient"])))
                for name in ("no_adjoint", "no_residuals")}
-    for _ in range(repeats):
-        for name, p in programs.items():
-            t0 = time.perf_counter()
-            jax.block_until_ready(p(gains))
-            times[name].append(time.perf_counter() - t0)
-    med = {k: sorted(v)[len(v) // 2] for k, v in times.items()}
+    t = time_alternating({name: lambda p=p: jax.block_until_ready(p(gains)) for name, p in programs.items()}, repeats,
+                         first=False)
+    med = {k: v["median_s"] for k, v in t.items()}
     F = med["forward"]
     parts = {
         "primal": F,
@@ -107,7 +103,7 @@ def measure(batch: int, duration: float, repeats: int) -> dict:
         "plant_adjoint": med["gradient"] - med["no_adjoint"],
     }
     return {"batch": batch, "duration_s": duration, "repeats": repeats, "backend": jax.default_backend(),
-            "pjrt_nproc": os.environ.get("PJRT_NPROC"), "median_s": med, "min_s": {k: min(v) for k, v in times.items()},
+            "pjrt_nproc": os.environ.get("PJRT_NPROC"), "median_s": med, "min_s": {k: v["min_s"] for k, v in t.items()},
             "ratio_gradient_over_forward": med["gradient"] / F, "probe_changed_gradient": changed,
             "parts_s": parts, "parts_over_forward": {k: v / F for k, v in parts.items()}}
 

@@ -29,6 +29,7 @@ import sys
 import time
 
 from benchmarks import write_json
+from benchmarks.timing import time_one
 
 DEFAULT_SIZES = ("64x5", "256x5", "1024x5", "1024x30")
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -57,11 +58,9 @@ def child(mode: str, B: int, duration: float, repeat: int, config: str) -> dict:
     t0 = time.perf_counter()
     compiled = fn.lower(z).compile()
     compile_s = time.perf_counter() - t0
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(compiled(z))
-        times.append(time.perf_counter() - t0)
+    last = {}
+    times = time_one(lambda: last.update(out=jax.block_until_ready(compiled(z))), repeat, first=False)["times_s"]
+    out = last["out"]
     value = float(out if mode == "forward" else out[0])
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return {"mode": mode, "batch": B, "duration_s": duration, "steps": int(round(duration / 1e-3)),

@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 
 import numpy as np
+
+from benchmarks.timing import time_one
 
 
 def random_arrays(n: int, seed: int = 0) -> dict:
@@ -32,12 +33,8 @@ def random_arrays(n: int, seed: int = 0) -> dict:
 
 
 def best_of(fn, repeats: int = 3) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    """The fastest of ``repeats`` calls of ``fn`` (the first included), s."""
+    return time_one(fn, repeats, first=False)["min_s"]
 
 
 def measure(n: int, n_stack: int) -> dict:

@@ -120,3 +120,18 @@ def test_closed_form_matches_autodiff_lagrangian():
     # the hoist gravity term is -m_c g cos(th1) cos(th2)
     g_hoist = closed_form.bias_forces(np, q, np.zeros_like(q))[:, 2]
     np.testing.assert_allclose(g_hoist, -9.8 * np.cos(q[:, 3]) * np.cos(q[:, 4]), atol=1e-12)
+
+
+def test_time_alternating_calls_each_first_then_in_turn():
+    from benchmarks.timing import time_alternating, time_one
+
+    calls = []
+    t = time_alternating({"a": lambda: calls.append("a"), "b": lambda: calls.append("b")}, repeats=3)
+    assert calls == ["a", "b"] * 4  # the first calls, then three rounds alternated
+    assert len(t["a"]["times_s"]) == len(t["a"]["cpu_s"]) == 3 and t["a"]["first_s"] >= 0
+    assert t["b"]["min_s"] <= t["b"]["median_s"] <= t["b"]["max_s"]
+    calls.clear()
+    s = time_one(lambda: calls.append("c"), repeats=2, first=False)
+    assert calls == ["c", "c"] and s["first_s"] is None and len(s["times_s"]) == 2
+    assert time_one(lambda: None, repeats=0)["median_s"] is None
+

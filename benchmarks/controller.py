@@ -63,14 +63,32 @@ def ctrl_derivative(xp, ctrl, q_act, q_d, g: Gains = GAINS):
     return (d_qv, d_xi, d_i)
 
 
-def ctrl_rk4(xp, ctrl, q_act, q_d, h, g: Gains = GAINS):
-    """Advance the controller state by one RK4 step of size h [s] with q_act held."""
-    def add(s, k, c):
-        return tuple(si + c * ki for si, ki in zip(s, k))
+def _expm_terms(xp, th, d2):
+    """(e^th·C(d2), e^th·σ(d2)), C = cosh √d2, σ = sinh √d2 / √d2 (cos and sin for d2 < 0, a
+    series for |d2| < 1e-4): the core's ``cranejax.control.adaptive._expm_terms`` in ``xp``."""
+    small = xp.abs(d2) < 1e-4
+    pos = d2 > 0
+    r = xp.sqrt(xp.where(pos & ~small, d2, 1.0))
+    ep, em = xp.exp(th + r), xp.exp(th - r)
+    rn = xp.sqrt(xp.where(~pos & ~small, -d2, 1.0))
+    e = xp.exp(th)
+    c = xp.where(small, e * (1.0 + d2 / 2.0 + d2 * d2 / 24.0), xp.where(pos, 0.5 * (ep + em), e * xp.cos(rn)))
+    s = xp.where(small, e * (1.0 + d2 / 6.0 + d2 * d2 / 120.0), xp.where(pos, 0.5 * (ep - em) / r, e * xp.sin(rn) / rn))
+    return c, s
 
-    k1 = ctrl_derivative(xp, ctrl, q_act, q_d, g)
-    k2 = ctrl_derivative(xp, add(ctrl, k1, 0.5 * h), q_act, q_d, g)
-    k3 = ctrl_derivative(xp, add(ctrl, k2, 0.5 * h), q_act, q_d, g)
-    k4 = ctrl_derivative(xp, add(ctrl, k3, h), q_act, q_d, g)
-    return tuple(s + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d)
-                 for s, a, b, c, d in zip(ctrl, k1, k2, k3, k4))
+
+def ctrl_zoh(xp, ctrl, q_act, q_d, h, g: Gains = GAINS):
+    """Advance the controller state by one sampling period h [s] with q_act held: the exact
+    zero-order-hold solution of ``ctrl_derivative``, as the core's ``AdaptiveController.advance``
+    (per axis y = (q_v, xi) obeys y' = A y + b w; y(h) = y* + e^{Ah} (y(0) − y*), see there)."""
+    q_v, xi, integ = ctrl
+    mv, phi = _vec(xp, g.mv, q_act), _vec(xp, g.phi, q_act)
+    kv1, kv2 = _vec(xp, g.kv1, q_act), _vec(xp, g.kv2, q_act)
+    k = kv1 + kv2
+    qs = (kv1 * q_act + kv2 * q_d) / k
+    d_qv, d_xi = q_v - qs, xi - phi * qs
+    tau = -0.5 * phi / mv
+    e_c, e_s = _expm_terms(xp, tau * h, (tau * tau - k / mv) * h * h)
+    q_v = qs + (e_c + h * e_s * tau) * d_qv + h * e_s / mv * d_xi
+    xi = phi * qs - h * e_s * k * d_qv + (e_c - h * e_s * tau) * d_xi
+    return (q_v, xi, integ + h * (q_act[..., 2] - q_d[..., 2]))

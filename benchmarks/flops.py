@@ -45,7 +45,7 @@ def _period_fn(accel):
 
     def period(q, dq, ctrl, target, l0):
         u = ctl.control_law(jnp, q[:3], target, l0, ctrl)
-        ctrl = ctl.ctrl_rk4(jnp, ctrl, q[:3], target, TS)
+        ctrl = ctl.ctrl_zoh(jnp, ctrl, q[:3], target, TS)
         for _ in range(SUBSTEPS):
             q, dq = rk4(q, dq, u)
         return q, dq, ctrl

@@ -45,7 +45,7 @@ def make_rollout(batch: int, duration_s: float, dtype=np.float32):
             d, c = carry
             q_act = d.qpos[to_q][:3]
             u = ctl.control_law(jnp, q_act, target, q0[2], c)
-            c = ctl.ctrl_rk4(jnp, c, q_act, target, TS)
+            c = ctl.ctrl_zoh(jnp, c, q_act, target, TS)
             d = d.replace(ctrl=u[:3])
             d = jax.lax.fori_loop(0, SUBSTEPS, lambda _, dd: mjx.step(mx, dd), d)
             return (d, c), None

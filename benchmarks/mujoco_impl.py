@@ -218,7 +218,7 @@ def make_stepping_rollout(batch: int, duration_s: float):
             for _ in range(n):
                 q_act = d.qpos[Q_FROM_QPOS][:3]
                 d.ctrl[:] = ctl.control_law(np, q_act, target[b], q0[b, 2], c)[:3]
-                c = ctl.ctrl_rk4(np, c, q_act, target[b], TS)
+                c = ctl.ctrl_zoh(np, c, q_act, target[b], TS)
                 mujoco.mj_step(m, d, SUBSTEPS)
             out[b] = d.qpos[Q_FROM_QPOS]
         return out
@@ -239,7 +239,7 @@ def make_threaded_rollout(batch: int, duration_s: float, nthread: int = 2):
         for _ in range(n):
             q_act = cur[:, qs][:, Q_FROM_QPOS][:, :3]
             ctrl[:] = ctl.control_law(np, q_act, target, q0[:, 2], c)[:, None, :3]
-            c = ctl.ctrl_rk4(np, c, q_act, target, TS)
+            c = ctl.ctrl_zoh(np, c, q_act, target, TS)
             runner.rollout(models, datas, cur, ctrl, nstep=SUBSTEPS, state=state,
                            sensordata=sens, skip_checks=True)
             cur = np.ascontiguousarray(state[:, -1])

@@ -1,7 +1,7 @@
 """NumPy peers: the closed loop vectorised over the batch, and a per-scenario solve_ivp.
 
 ``rollout_numpy``: the same sampled-data loop as ``reference_jax`` (5 ms zero-order hold,
-RK4 at 1 ms, controller states by one 5 ms RK4 step), with NumPy arrays of shape (B, ...)
+RK4 at 1 ms, controller states by the exact zero-order hold of the core), with NumPy arrays of shape (B, ...)
 and the hand-derived dynamics of ``closed_form`` (unrolled batched Cholesky, no LAPACK
 call).  The Python loop runs over time steps only, never over scenarios.
 
@@ -45,7 +45,7 @@ def rollout_numpy(q0, dq0, target, n: int):
     for _ in range(n):
         q_act = q[:, :3].copy()
         u = ctl.control_law(np, q_act, target, l0, c)
-        c = ctl.ctrl_rk4(np, c, q_act, target, TS)
+        c = ctl.ctrl_zoh(np, c, q_act, target, TS)
         for _ in range(SUBSTEPS):
             q, dq = rk4_step(q, dq, u)
     return q, dq

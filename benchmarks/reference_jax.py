@@ -4,7 +4,8 @@ Dynamics by autodiff of the Lagrangian L = T - V (M(q) = Hessian of T in q', the
 velocity-product and gravity terms by jacfwd/grad, q'' by ``jnp.linalg.solve``), the same
 controller as every peer (``benchmarks.controller``), ``vmap`` over scenarios and
 ``lax.scan`` over control periods (zero-order hold, 5 RK4 plant steps of 1 ms per 5 ms
-period, controller states advanced by one RK4 step of 5 ms with the sample held).
+period, controller states advanced by the core's exact zero-order hold over 5 ms with the
+sample held, ``benchmarks.controller.ctrl_zoh``).
 
 Shapes: one scenario has q, dq (5,), controller state (q_v (3,), xi (3,), I ()), target
 (3,); the batched rollout maps over a leading axis B.
@@ -86,7 +87,7 @@ def control_period(state, target, l0, p: Params = PARAMS):
     q, dq, ctrl = state
     q_act = q[:3]
     u = ctl.control_law(jnp, q_act, target, l0, ctrl, p=p)
-    ctrl = ctl.ctrl_rk4(jnp, ctrl, q_act, target, TS)
+    ctrl = ctl.ctrl_zoh(jnp, ctrl, q_act, target, TS)
     q, dq = jax.lax.fori_loop(0, SUBSTEPS, lambda _, y: rk4_step(*y, u, DT, p), (q, dq))
     return (q, dq, ctrl), u
 

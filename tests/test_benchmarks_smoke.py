@@ -135,3 +135,18 @@ def test_time_alternating_calls_each_first_then_in_turn():
     assert calls == ["c", "c"] and s["first_s"] is None and len(s["times_s"]) == 2
     assert time_one(lambda: None, repeats=0)["median_s"] is None
 
+
+def test_the_peers_run_the_cores_controller():
+    """The NumPy and JAX peers advance the filter by the core's exact zero-order hold: in
+    float64 they end where ``cranejax.simulate`` does to rounding (with one RK4 step of the
+    filter per period instead, the core was 1.6e-10 away after 1 s)."""
+    import jax
+
+    from benchmarks import numpy_impl
+    from benchmarks.registry import REGISTRY
+
+    with jax.enable_x64(True):
+        fn, args = REGISTRY["cranejax"].make(4, 1.0, "float64")
+        core = np.asarray(fn(*args))
+    fn, args = numpy_impl.make_rollout(4, 1.0, np.float64)
+    assert np.abs(core - fn(*args)[0]).max() < 1e-12

@@ -121,15 +121,13 @@ def baseline_controllers(cfg, tuned=None) -> dict:
 def summarize(traj, scenarios, objective) -> dict:
     """Per-controller statistics of a held-out run (plain floats)."""
     costs, terms = objective.scenario_costs(traj, scenarios)
-    s = metrics.summary(traj, residual_after=RESIDUAL_AFTER)
-    failed = np.asarray(traj.failed)
+    t = metrics.table(traj, scenarios.plant.m_c, residual_after=RESIDUAL_AFTER)
+    failed = t["failed"] > 0
     finite = np.all(np.isfinite(np.asarray(traj.q)), axis=(1, 2)) & np.isfinite(np.asarray(traj.m_hat)).all(axis=1)
-    peak = np.asarray(s["peak_swing"]) * DEG_PER_RAD
-    res = np.asarray(s["residual_swing"]) * DEG_PER_RAD
-    st = np.asarray(s["settling_time"])
-    sst = np.asarray(s["swing_settling_time"])
-    fe = np.abs(np.asarray(s["final_error"]))
-    m_err = np.abs(np.asarray(s["final_m_hat"]) - np.asarray(scenarios.plant.m_c))
+    peak, res, sst = t["peak_swing_deg"], t["residual_swing_deg"], t["swing_settling_time_s"]
+    st = np.stack([t[f"settling_time_{ax}_s"] for ax in AXES], axis=-1)
+    fe = np.abs(np.stack([t["final_error_theta_s_deg"] / DEG_PER_RAD, t["final_error_x_m"], t["final_error_l_m"]], -1))
+    m_err = np.abs(t["m_hat_error_kg"])
     costs = np.asarray(costs)
     no_pen = costs - objective.failure_penalty * failed
     tol = np.array([TARGET_TOLERANCE["theta_s_deg"] / DEG_PER_RAD, TARGET_TOLERANCE["x_m"], TARGET_TOLERANCE["l_m"]])
@@ -155,27 +153,26 @@ def summarize(traj, scenarios, objective) -> dict:
                                    "max": over_ok(np.max, res),
                                    "share_below_0.5deg": float(np.mean((res < RESIDUAL_BAND_DEG) & ~failed))},
         "settling_time_s": {ax: {"median_settled": med_settled(st[:, i]), "never": int(np.sum(np.isinf(st[:, i])))}
-                            for i, ax in enumerate(("theta_s", "x", "l"))},
+                            for i, ax in enumerate(AXES)},
         "swing_settling_time_s": {"median_settled": med_settled(sst), "never": int(np.sum(np.isinf(sst)))},
         "final_error": {ax: {"mean_abs": over_ok(np.mean, fe[:, i]), "max_abs": over_ok(np.max, fe[:, i])}
                         for i, ax in enumerate(("theta_s_rad", "x_m", "l_m"))},
         "final_m_hat_error_kg": {"mean_abs": over_ok(np.mean, m_err), "max_abs": over_ok(np.max, m_err)},
-        "acceptance": acceptance_stats(s, failed),
+        "acceptance": acceptance_stats(t, failed),
         "share_within_tolerance": {**{ax: float(np.mean(within[:, i])) for i, ax in enumerate(TARGET_TOLERANCE)},
                                    "all": float(np.mean(within.all(axis=1))), "tolerance": dict(TARGET_TOLERANCE)},
         "terms_mean": {k: float(np.mean(np.asarray(v))) for k, v in terms.items()},
-        "peak_input": dict(zip(INPUTS, peak_inputs(traj))),
+        "peak_input": dict(zip(INPUTS, peak_inputs(t))),
     }
 
 
-def acceptance_stats(s, failed) -> dict:
-    """The acceptance measure over a batch (``cranejax.metrics``, docs/acceptance.md):
+def acceptance_stats(t, failed) -> dict:
+    """The acceptance measure over a batch (its ``cranejax.metrics.table`` ``t``; docs/acceptance.md):
     median arrival time and sway time after arrival (over the runs that have
     them) with the count that never do, and the share of all runs (failed ones
     count as misses) whose sway settles within ``metrics.ACCEPTANCE_WINDOW``
     of arrival."""
-    arrive = np.asarray(s["arrival_time"], dtype=float)
-    sway = np.asarray(s["sway_settling_after_arrival"], dtype=float)
+    arrive, sway = t["arrival_time_s"], t["sway_settling_after_arrival_s"]
 
     def med(x):
         ok = np.isfinite(x)
@@ -191,16 +188,17 @@ def acceptance_stats(s, failed) -> dict:
 
 #: Keys of ``summarize``'s "peak_input" (τs N·m, Fx N, Fl N).
 INPUTS = ("tau_s_Nm", "F_x_N", "F_l_N")
+#: The actuated axes of the settling times.
+AXES = ("theta_s", "x", "l")
 
 
-def peak_inputs(traj):
-    """max |u| per actuator (τs N·m, Fx N, Fl N) over time and the scenarios that
-    did not fail, shape (3,) as a list of floats (None each if every one failed)."""
-    u = np.abs(np.asarray(traj.u))
-    ok = ~np.asarray(traj.failed)
+def peak_inputs(t):
+    """max |u| per actuator (τs N·m, Fx N, Fl N) over time and the scenarios that did not
+    fail (their ``cranejax.metrics.table`` ``t``), a list of 3 floats (None each if every one failed)."""
+    ok = t["failed"] == 0
     if not ok.any():
         return [None] * 3
-    return [float(v) for v in u[ok].max(axis=(0, 1))]
+    return [float(t[k][ok].max()) for k in ("max_abs_tau_s", "max_abs_F_x", "max_abs_F_l")]
 
 
 def evaluate_controllers(cfg, controllers: dict, scenarios=None, return_trajectories=False):

@@ -14,6 +14,13 @@ that rule lives: ``cranejax simulate`` (metrics.json: null), the robustness
 studies (metrics.csv: nan; their percentiles skip failed scenarios) and the
 tuning evaluation (evaluation.md: —) all read it from here.
 
+The table.  ``table`` flattens ``summary`` once, under one naming, into one
+float64 NumPy column per metric (units in the names: ``peak_swing_deg``,
+``settling_time_x_s``, ``final_error_l_m``, ``max_abs_F_x`` …; the columns of
+``TABLE_COLUMNS``).  The robustness studies write it as metrics.csv (the
+columns of ``cranejax.robustness.METRICS``), ``cranejax simulate`` builds
+metrics.json from its one row and the tuning evaluation its statistics.
+
 Acceptance (the crane buyer's test; docs/acceptance.md).  A container-crane
 tender accepts an anti-sway system when, with rated load and 10 m of rope,
 the load's sway settles within ±50 mm in under 5 s after the trolley stops.
@@ -42,8 +49,9 @@ from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from ..common.units import RAD_PER_DEG
+from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 
 #: Settling bands: max(SETTLE_FRACTION·|commanded move|, floor) per axis (θs rad, x m, l m).
 SETTLE_FRACTION = 0.02
@@ -181,3 +189,50 @@ def _summary_program(t, q, target, m_hat, failed, fail_time, residual_after, swa
         "failed": traj.failed,
         "fail_time": traj.fail_time,
     }, traj.failed)
+
+
+#: ``Trajectory.fail_reason`` code of a non-finite state (``cranejax.FAIL_REASONS[1]``).
+FAIL_NONFINITE = 1
+#: The columns of ``table``, in order.
+TABLE_COLUMNS = (
+    "failed", "fail_time_s", "nonfinite", "peak_swing_deg", "residual_swing_deg", "swing_settling_time_s",
+    "settling_time_theta_s_s", "settling_time_x_s", "settling_time_l_s",
+    "final_error_theta_s_deg", "final_error_x_m", "final_error_l_m", "final_m_hat_kg", "m_hat_error_kg",
+    "max_abs_tau_s", "max_abs_F_x", "max_abs_F_l", "arrival_time_s", "sway_settling_after_arrival_s", "final_sway_m",
+)
+
+
+def table(traj, m_c, residual_after: float = 5.0, sway_tolerance: float | None = None) -> dict:
+    """``summary`` as one table: {column of ``TABLE_COLUMNS``: float64 NumPy array of shape (...)},
+    one entry per scenario (see the module doc).  ``m_c``: the true cargo mass(es), kg, for
+    ``m_hat_error_kg`` (final m̂_c − m_c); ``sway_tolerance`` m (None: ``SWAY_TOLERANCE``).
+    ``failed`` and ``nonfinite`` (the state went non-finite, ``Trajectory.fail_reason``) are 0/1;
+    the keys of ``AFTER_FAILURE`` are NaN for a failed scenario, as in ``summary``."""
+    tol = SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
+    s = {k: np.asarray(v, dtype=float) for k, v in summary(traj, residual_after, tol).items()}
+    fe, st = s["final_error"], s["settling_time"]
+    peak_u = np.max(np.abs(np.asarray(traj.u, dtype=float)), axis=-2)  # over time: (..., 3)
+    return {
+        "failed": s["failed"],
+        "fail_time_s": s["fail_time"],
+        # failed runs are frozen at their last finite state, so the records stay
+        # finite; the simulator's failure reason says whether the state went non-finite
+        "nonfinite": (np.asarray(traj.fail_reason) == FAIL_NONFINITE).astype(float),
+        "peak_swing_deg": s["peak_swing"] * DEG_PER_RAD,
+        "residual_swing_deg": s["residual_swing"] * DEG_PER_RAD,
+        "swing_settling_time_s": s["swing_settling_time"],
+        "settling_time_theta_s_s": st[..., 0],
+        "settling_time_x_s": st[..., 1],
+        "settling_time_l_s": st[..., 2],
+        "final_error_theta_s_deg": fe[..., 0] * DEG_PER_RAD,
+        "final_error_x_m": fe[..., 1],
+        "final_error_l_m": fe[..., 2],
+        "final_m_hat_kg": s["final_m_hat"],
+        "m_hat_error_kg": s["final_m_hat"] - np.asarray(m_c, dtype=float),
+        "max_abs_tau_s": peak_u[..., 0],
+        "max_abs_F_x": peak_u[..., 1],
+        "max_abs_F_l": peak_u[..., 2],
+        "arrival_time_s": s["arrival_time"],
+        "sway_settling_after_arrival_s": s["sway_settling_after_arrival"],
+        "final_sway_m": s["final_sway"],
+    }

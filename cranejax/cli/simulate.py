@@ -319,26 +319,29 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0, sway_tolerance=None) -> dic
     import cranejax as cj
 
     tol = cj.metrics.SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
-    m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after, tol).items()}
-    fe = m["final_error"]
+    m_c = float(np.asarray(sc.plant.m_c))
+    m = {k: float(v) for k, v in cj.metrics.table(traj, m_c, residual_after, tol).items()}  # its one row
+    failed, res = bool(m["failed"]), m["residual_swing_deg"]
     out = {
-        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
-        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] * DEG_PER_RAD,
-        f"residual_swing_after_{residual_after:g}s_rad": m["residual_swing"],
-        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] * DEG_PER_RAD,
-        "settling_time_s": {"theta_s": m["settling_time"][0], "x": m["settling_time"][1], "l": m["settling_time"][2],
-                            "swing": m["swing_settling_time"]},
-        "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
-        "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
+        "final_error": {"theta_s_rad": m["final_error_theta_s_deg"] * RAD_PER_DEG,
+                        "theta_s_deg": m["final_error_theta_s_deg"], "x_m": m["final_error_x_m"],
+                        "l_m": m["final_error_l_m"]},
+        "peak_swing_rad": m["peak_swing_deg"] * RAD_PER_DEG, "peak_swing_deg": m["peak_swing_deg"],
+        f"residual_swing_after_{residual_after:g}s_rad": res * RAD_PER_DEG,
+        f"residual_swing_after_{residual_after:g}s_deg": res,
+        "settling_time_s": {"theta_s": m["settling_time_theta_s_s"], "x": m["settling_time_x_s"],
+                            "l": m["settling_time_l_s"], "swing": m["swing_settling_time_s"]},
+        "final_m_hat_kg": m["final_m_hat_kg"], "true_m_c_kg": m_c,
+        "flags": {"failed": failed, "fail_time_s": m["fail_time_s"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
                   # None after a failure: the final state is the frozen last good one
-                  "final_swing_above_1deg": None if m["failed"] else
+                  "final_swing_above_1deg": None if failed else
                   bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
-        "acceptance": {"arrival_time_s": m["arrival_time"], "sway_tolerance_m": tol,
-                       "sway_settling_after_arrival_s": m["sway_settling_after_arrival"], "final_sway_m": m["final_sway"],
-                       "window_s": cj.metrics.ACCEPTANCE_WINDOW,
-                       "passed": None if m["failed"] else
-                       bool(m["sway_settling_after_arrival"] <= cj.metrics.ACCEPTANCE_WINDOW)},
+        "acceptance": {"arrival_time_s": m["arrival_time_s"], "sway_tolerance_m": tol,
+                       "sway_settling_after_arrival_s": m["sway_settling_after_arrival_s"],
+                       "final_sway_m": m["final_sway_m"], "window_s": cj.metrics.ACCEPTANCE_WINDOW,
+                       "passed": None if failed else
+                       bool(m["sway_settling_after_arrival_s"] <= cj.metrics.ACCEPTANCE_WINDOW)},
     }
     # the rest point of eq. (14)'s estimator; at rest the swing terms vanish, scheduled gains do not
     if (isinstance(ctrl, cj.AdaptiveController) and not isinstance(ctrl, cj.ScheduledController)

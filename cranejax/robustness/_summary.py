@@ -6,50 +6,17 @@ import math
 
 import numpy as np
 
-from ..common.units import DEG_PER_RAD
 from ._config import METRICS, SIGNED_METRICS
-
-#: ``Trajectory.fail_reason`` code of a non-finite state (``cranejax.FAIL_REASONS[1]``).
-FAIL_NONFINITE = 1
 
 
 def batch_metrics(traj, m_c_true, residual_after: float, sway_tolerance: float | None = None) -> dict:
-    """Per-scenario metrics (see ``METRICS``, except ``success``) of a batched
-    trajectory, as float64 NumPy arrays of shape (B,).  ``m_c_true`` (B,) kg.
-    The final errors, residual swing, settling times and final m̂_c of a failed
-    scenario are NaN (``cranejax.metrics.summary``).  ``sway_tolerance``: m,
-    of the acceptance measure (default ``cranejax.metrics.SWAY_TOLERANCE``)."""
-    import cranejax as cj
+    """Per-scenario metrics (see ``METRICS``, except ``success``) of a batched trajectory:
+    ``cranejax.metrics.table``, the one metric table (float64 arrays of shape (B,);
+    ``m_c_true`` (B,) kg; a failed scenario's final errors, residual swing, settling times
+    and final m̂_c are NaN)."""
+    from ..analysis.metrics import table
 
-    tol = cj.metrics.SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
-    s = {k: np.asarray(v, dtype=float) for k, v in cj.metrics.summary(traj, residual_after, tol).items()}
-    fe, st = s["final_error"], s["settling_time"]
-    u = np.asarray(traj.u, dtype=float)
-    # failed runs are frozen at their last finite state, so the records stay
-    # finite; the simulator's failure reason says whether the state went non-finite
-    nonfinite = np.asarray(traj.fail_reason) == FAIL_NONFINITE
-    return {
-        "failed": s["failed"].astype(float),
-        "fail_time_s": s["fail_time"],
-        "nonfinite": nonfinite.astype(float),
-        "peak_swing_deg": s["peak_swing"] * DEG_PER_RAD,
-        "residual_swing_deg": s["residual_swing"] * DEG_PER_RAD,
-        "swing_settling_time_s": s["swing_settling_time"],
-        "settling_time_theta_s_s": st[:, 0],
-        "settling_time_x_s": st[:, 1],
-        "settling_time_l_s": st[:, 2],
-        "final_error_theta_s_deg": fe[:, 0] * DEG_PER_RAD,
-        "final_error_x_m": fe[:, 1],
-        "final_error_l_m": fe[:, 2],
-        "final_m_hat_kg": s["final_m_hat"],
-        "m_hat_error_kg": s["final_m_hat"] - np.asarray(m_c_true, dtype=float),
-        "max_abs_tau_s": np.max(np.abs(u[:, :, 0]), axis=1),
-        "max_abs_F_x": np.max(np.abs(u[:, :, 1]), axis=1),
-        "max_abs_F_l": np.max(np.abs(u[:, :, 2]), axis=1),
-        "arrival_time_s": s["arrival_time"],
-        "sway_settling_after_arrival_s": s["sway_settling_after_arrival"],
-        "final_sway_m": s["final_sway"],
-    }
+    return table(traj, m_c_true, residual_after, sway_tolerance)
 
 
 def success(m: dict, criteria: dict) -> np.ndarray:

@@ -120,11 +120,11 @@ def test_the_metric_table_is_the_robustness_columns_for_any_batch():
     shape (...) per scenario; a single run gives scalars (simulate's metrics.json row)."""
     from cranejax.robustness import METRICS
 
-    assert list(metrics.TABLE_COLUMNS) == [m for m in METRICS if m != "success"]
     batch = cj.stack_scenarios([cj.scenario(), cj.scenario(m_c=2.0)])
     tr = cj.simulate(cj.AdaptiveController(gains=DAMPED), batch, duration=0.2, dtype=jnp.float64)
     t = metrics.table(tr, batch.plant.m_c)
-    assert tuple(t) == metrics.TABLE_COLUMNS and all(v.shape == (2,) and v.dtype == np.float64 for v in t.values())
+    assert list(t) == [m for m in METRICS if m != "success"]
+    assert all(v.shape == (2,) and v.dtype == np.float64 for v in t.values())
     s = metrics.summary(tr)
     np.testing.assert_array_equal(t["final_error_x_m"], np.asarray(s["final_error"])[:, 1])
     np.testing.assert_allclose(t["m_hat_error_kg"], np.asarray(s["final_m_hat"]) - [1.0, 2.0])

@@ -16,9 +16,9 @@ tuning evaluation (evaluation.md: —) all read it from here.
 
 The table.  ``table`` flattens ``summary`` once, under one naming, into one
 float64 NumPy column per metric (units in the names: ``peak_swing_deg``,
-``settling_time_x_s``, ``final_error_l_m``, ``max_abs_F_x`` …; the columns of
-``TABLE_COLUMNS``).  The robustness studies write it as metrics.csv (the
-columns of ``cranejax.robustness.METRICS``), ``cranejax simulate`` builds
+``settling_time_x_s``, ``final_error_l_m``, ``max_abs_F_x`` …).  The
+robustness studies write it as metrics.csv (its columns and their meaning:
+``cranejax.robustness.METRICS``), ``cranejax simulate`` builds
 metrics.json from its one row and the tuning evaluation its statistics.
 
 Acceptance (the crane buyer's test; docs/acceptance.md).  A container-crane
@@ -193,17 +193,10 @@ def _summary_program(t, q, target, m_hat, failed, fail_time, residual_after, swa
 
 #: ``Trajectory.fail_reason`` code of a non-finite state (``cranejax.FAIL_REASONS[1]``).
 FAIL_NONFINITE = 1
-#: The columns of ``table``, in order.
-TABLE_COLUMNS = (
-    "failed", "fail_time_s", "nonfinite", "peak_swing_deg", "residual_swing_deg", "swing_settling_time_s",
-    "settling_time_theta_s_s", "settling_time_x_s", "settling_time_l_s",
-    "final_error_theta_s_deg", "final_error_x_m", "final_error_l_m", "final_m_hat_kg", "m_hat_error_kg",
-    "max_abs_tau_s", "max_abs_F_x", "max_abs_F_l", "arrival_time_s", "sway_settling_after_arrival_s", "final_sway_m",
-)
 
 
 def table(traj, m_c, residual_after: float = 5.0, sway_tolerance: float | None = None) -> dict:
-    """``summary`` as one table: {column of ``TABLE_COLUMNS``: float64 NumPy array of shape (...)},
+    """``summary`` as one table: {column: float64 NumPy array of shape (...)},
     one entry per scenario (see the module doc).  ``m_c``: the true cargo mass(es), kg, for
     ``m_hat_error_kg`` (final m̂_c − m_c); ``sway_tolerance`` m (None: ``SWAY_TOLERANCE``).
     ``failed`` and ``nonfinite`` (the state went non-finite, ``Trajectory.fail_reason``) are 0/1;

@@ -135,7 +135,6 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     from cranejax.common import jsonio
     from cranejax.common.devices import usable_cores
-    from cranejax.common.io import atomic_write_bytes
 
     work = tempfile.mkdtemp(prefix="cranejax-broad-")
     try:
@@ -161,9 +160,8 @@ def main(argv=None) -> int:
         body["machine"] = info()
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "broad_study.json")
-    atomic_write_bytes(path, (jsonio.dumps(body, indent=2) + "\n").encode())
+    jsonio.write(path, body)
     print(f"wrote {path}")
     return 0
 

@@ -69,14 +69,12 @@ def main(argv=None) -> int:
     ap.add_argument("--n-stack", type=int, default=10**4, help="scenarios for the stack_scenarios comparison")
     a = ap.parse_args(argv)
     from cranejax.common import jsonio
-    from cranejax.common.io import atomic_write_bytes
 
     from .machine import info
 
     body = {"benchmark": "scenario_build", **measure(a.n, a.n_stack), "machine": info()}
-    os.makedirs(a.out, exist_ok=True)
     path = os.path.join(a.out, "scenario_build.json")
-    atomic_write_bytes(path, (jsonio.dumps(body, indent=2) + "\n").encode())
+    jsonio.write(path, body)
     print(f"{a.n} scenarios from arrays in {body['from_arrays_s']:.3f} s; {a.n_stack}: "
           f"{body['from_arrays_small_s'] * 1e3:.1f} ms vs stack_scenarios {body['stack_scenarios_s']:.2f} s "
           f"({body['speedup_vs_stack']:.0f}x); wrote {path}")

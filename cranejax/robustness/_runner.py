@@ -203,7 +203,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
     groups = [{"label": k.label(), "n": int(len(v))} for k, v in sset.groups().items()]
     body = {"format": PLAN_FORMAT, "study": cfg.name, "fingerprint": fp, "batch_size": bs, "n_scenarios": len(sset),
             "controllers": list(cfg.controllers), "groups": groups}
-    atomic_write_bytes(plan_path, (jsonio.dumps(body, indent=2) + "\n").encode())  # written last: marks a study
+    jsonio.write(plan_path, body)  # written last: marks a study
     return sset, bs, False
 
 
@@ -521,9 +521,8 @@ def assemble(cfg: StudyConfig, out: str, sset: ScenarioSet, jobs=None, figures: 
                   "residual swing, settling times and m̂c are not available (nan in metrics.csv)."),
         "results": {c: controller_summary(r, r["group"], labels) for c, r in results.items()},
     }
-    text = jsonio.dumps(summary, indent=2)
-    atomic_write_bytes(os.path.join(out, "summary.json"), (text + "\n").encode())
-    summary = jsonio.loads(text)  # what the file holds, read back
+    jsonio.write(os.path.join(out, "summary.json"), summary)
+    summary = jsonio.load(os.path.join(out, "summary.json"))  # what the file holds, read back
     if figures:
         from . import _figures
 

@@ -272,7 +272,7 @@ class ScenarioSet:
         if path.endswith(".json"):
             body = dict(header, n=len(self), cell=self.cell.tolist(), noise_seed=self.noise_seed.tolist(),
                         columns={n: self.columns[n] for n in FACTORS})
-            atomic_write_bytes(path, (jsonio.dumps(body, indent=1) + "\n").encode())
+            jsonio.write(path, body, indent=1)
         elif path.endswith(".npz"):
             import io
 

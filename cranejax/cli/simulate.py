@@ -15,6 +15,8 @@ import numpy as np
 from ..common import jsonio
 from ..common.io import check_out_dir, make_out_dir, write_table
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
+from ..control.options import DEFAULTS as OPTION_DEFAULTS
+from ..control.options import ESTIMATORS, FILTER_INITS
 from .explain import CHECK_FAILED, failure_lines
 
 #: flags that are not a setting of the run (not recorded in metrics.json, free with --replay)
@@ -78,9 +80,9 @@ def add_parser(sub) -> None:
     p.add_argument("--J", type=float, metavar="KG_M2", help="true jib inertia, kg·m² (default 6.8)")
     p.add_argument("--friction-feedforward", action="store_true", default=None,
                    help="proposed law adds the friction model fed with the virtual velocities (as in the paper)")
-    p.add_argument("--estimator", choices=["paper", "integral"],
+    p.add_argument("--estimator", choices=ESTIMATORS,
                    help="mass estimator of the proposed law: 'paper' (eq. 14) or 'integral' (m̂ = m̂cp0 + km2∫e_l dt)")
-    p.add_argument("--filter-init", choices=["paper", "plant"],
+    p.add_argument("--filter-init", choices=FILTER_INITS,
                    help="virtual filter start: 'paper' (θsv=0, xv=0, lv=l(0)) or 'plant' (q_v = q(0))")
     p.add_argument("--mcp0", type=float, metavar="KG", help="initial preliminary estimate m̂cp(0), kg (default 0)")
     p.add_argument("--sway-tolerance", type=float, metavar="M",
@@ -154,9 +156,6 @@ def _check_magnitudes(args):
                          f"{'' if args.x64 else ' (float32; --x64 allows 1.8e308)'}, got {v}")
 
 
-#: The flag that sets each ``TimeSettings`` field, for its error messages.
-TIME_FLAGS = {"dt": "--dt", "control_period": "--control-period", "continuous": "--continuous",
-              "duration": "--duration", "record_every": "--record-every"}
 
 
 def time_settings(args, default_duration):
@@ -166,14 +165,13 @@ def time_settings(args, default_duration):
 
     time = TimeSettings(dt=args.dt, control_period=args.control_period, continuous=args.continuous,
                         duration=default_duration if args.duration is None else args.duration,
-                        record_every=args.record_every, names=TIME_FLAGS)
-    time.check_memory(batch=1, itemsize=8 if args.x64 else 4)
+                        record_every=args.record_every, names=TimeSettings.key_names("--"))
+    time.check_memory(batch=1, dtype="float64" if args.x64 else "float32")
     return time
 
 
 #: The flags a controller file fixes (its law and options), with their defaults.
-FILE_FIXES = {"controller": "proposed", "estimator": "paper", "filter_init": "paper", "mcp0": 0.0,
-              "friction_feedforward": False}
+FILE_FIXES = {"controller": "proposed", **OPTION_DEFAULTS}
 
 
 def resolve_controller_flags(args) -> None:
@@ -190,11 +188,11 @@ def resolve_controller_flags(args) -> None:
             data = getattr(args, "gains_data", None)  # a replay: the file's content as recorded
             if data is None:
                 data = args.gains_data = files.read(args.gains)
-            if files.is_self_describing(data):
-                args.file_controller = files.controller_from_dict(data, source=args.gains)
-                args.file_record = files.tuned_for(data, source=args.gains)
+            got = files.controller_or_gains(data, source=args.gains)
+            if isinstance(got, Gains):
+                args.file_gains = got
             else:
-                args.file_gains = Gains.from_dict(data, source=args.gains)
+                args.file_controller, args.file_record = got, files.tuned_for(data, source=args.gains)
         except OSError as exc:
             raise _usage(f"--gains: cannot read {args.gains}: {exc.strerror}") from None
         except ValueError as exc:
@@ -321,26 +319,29 @@ def metrics_dict(traj, ctrl, sc, residual_after=5.0, sway_tolerance=None) -> dic
     import cranejax as cj
 
     tol = cj.metrics.SWAY_TOLERANCE if sway_tolerance is None else sway_tolerance
-    m = {k: np.asarray(v).tolist() for k, v in cj.metrics.summary(traj, residual_after, tol).items()}
-    fe = m["final_error"]
+    m_c = float(np.asarray(sc.plant.m_c))
+    m = {k: float(v) for k, v in cj.metrics.table(traj, m_c, residual_after, tol).items()}  # its one row
+    failed, res = bool(m["failed"]), m["residual_swing_deg"]
     out = {
-        "final_error": {"theta_s_rad": fe[0], "theta_s_deg": fe[0] * DEG_PER_RAD, "x_m": fe[1], "l_m": fe[2]},
-        "peak_swing_rad": m["peak_swing"], "peak_swing_deg": m["peak_swing"] * DEG_PER_RAD,
-        f"residual_swing_after_{residual_after:g}s_rad": m["residual_swing"],
-        f"residual_swing_after_{residual_after:g}s_deg": m["residual_swing"] * DEG_PER_RAD,
-        "settling_time_s": {"theta_s": m["settling_time"][0], "x": m["settling_time"][1], "l": m["settling_time"][2],
-                            "swing": m["swing_settling_time"]},
-        "final_m_hat_kg": m["final_m_hat"], "true_m_c_kg": float(np.asarray(sc.plant.m_c)),
-        "flags": {"failed": bool(m["failed"]), "fail_time_s": m["fail_time"],
+        "final_error": {"theta_s_rad": m["final_error_theta_s_deg"] * RAD_PER_DEG,
+                        "theta_s_deg": m["final_error_theta_s_deg"], "x_m": m["final_error_x_m"],
+                        "l_m": m["final_error_l_m"]},
+        "peak_swing_rad": m["peak_swing_deg"] * RAD_PER_DEG, "peak_swing_deg": m["peak_swing_deg"],
+        f"residual_swing_after_{residual_after:g}s_rad": res * RAD_PER_DEG,
+        f"residual_swing_after_{residual_after:g}s_deg": res,
+        "settling_time_s": {"theta_s": m["settling_time_theta_s_s"], "x": m["settling_time_x_s"],
+                            "l": m["settling_time_l_s"], "swing": m["swing_settling_time_s"]},
+        "final_m_hat_kg": m["final_m_hat_kg"], "true_m_c_kg": m_c,
+        "flags": {"failed": failed, "fail_time_s": m["fail_time_s"],
                   "fail_reason": cj.FAIL_REASONS[int(np.asarray(traj.fail_reason))],  # "" when not failed
                   # None after a failure: the final state is the frozen last good one
-                  "final_swing_above_1deg": None if m["failed"] else
+                  "final_swing_above_1deg": None if failed else
                   bool(np.max(np.abs(np.asarray(traj.q)[-1, 3:])) > RAD_PER_DEG)},
-        "acceptance": {"arrival_time_s": m["arrival_time"], "sway_tolerance_m": tol,
-                       "sway_settling_after_arrival_s": m["sway_settling_after_arrival"], "final_sway_m": m["final_sway"],
-                       "window_s": cj.metrics.ACCEPTANCE_WINDOW,
-                       "passed": None if m["failed"] else
-                       bool(m["sway_settling_after_arrival"] <= cj.metrics.ACCEPTANCE_WINDOW)},
+        "acceptance": {"arrival_time_s": m["arrival_time_s"], "sway_tolerance_m": tol,
+                       "sway_settling_after_arrival_s": m["sway_settling_after_arrival_s"],
+                       "final_sway_m": m["final_sway_m"], "window_s": cj.metrics.ACCEPTANCE_WINDOW,
+                       "passed": None if failed else
+                       bool(m["sway_settling_after_arrival_s"] <= cj.metrics.ACCEPTANCE_WINDOW)},
     }
     # the rest point of eq. (14)'s estimator; at rest the swing terms vanish, scheduled gains do not
     if (isinstance(ctrl, cj.AdaptiveController) and not isinstance(ctrl, cj.ScheduledController)

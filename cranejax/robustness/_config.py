@@ -85,9 +85,9 @@ def _controller_types():
     return tuple(LAWS)
 
 #: The config key of each ``TimeSettings`` field, for its error messages (the
-#: control period is the factor ``control_period``, default 0.005 s).
-TIME_KEYS = {"dt": "simulation.dt", "control_period": "factors.control_period", "duration": "simulation.duration",
-             "record_every": "simulation.record_every"}
+#: control period is the factor ``control_period``, default 0.005 s; 0: continuous).
+TIME_KEYS = TimeSettings.key_names("simulation.", control_period="factors.control_period",
+                                   continuous="factors.control_period")
 
 _POSITIVE = number(0.0, lo_open=True)
 _HEATMAP = {
@@ -236,10 +236,8 @@ def _gains_file(key, path):
     from ..control.gains import Gains
 
     try:
-        data = files.read(path)
-        if files.is_self_describing(data):
-            return files.controller_from_dict(data, source=os.fspath(path)), True
-        return Gains.from_dict(data, source=os.fspath(path)), False
+        got = files.controller_or_gains(files.read(path), source=os.fspath(path))
+        return got, not isinstance(got, Gains)
     except (OSError, ValueError) as exc:
         raise ConfigError(f"{key}: {exc}") from None
 
@@ -308,10 +306,9 @@ def _parse_controller(name, spec, base_dir=".") -> ControllerSpec:
     schema = {"type": (string, typ)}
     if typ != "lqr":
         from ..control.build import LAWS
+        from ..control.options import config_schema
 
-        schema.update(gains=(_gains_option(base_dir), "paper"), friction_feedforward=(choice(True, False, "auto"), False),
-                      filter_init=(choice("paper", "plant"), "paper"), estimator=(choice("paper", "integral"), "paper"),
-                      mcp0=(number(), 0.0))
+        schema.update(gains=(_gains_option(base_dir), "paper"), **config_schema(choice(True, False, "auto")))
         extra = [n for n in getattr(type(LAWS[typ].template()), "PARAMS", {}) if n != "gains"]
         schema.update({n: (_param_option(typ, n), None) for n in extra})
     else:
@@ -398,7 +395,7 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
         if ts < 0 or not math.isfinite(ts):
             raise ConfigError(f"factors.control_period: must be >= 0 s (0: continuous), got {ts}")
         batch = 1 if cfg.batch_size == "auto" else cfg.batch_size  # "auto" sizes batches to run.max_memory_mb
-        cfg.time_settings(ts).check_memory(batch=batch, itemsize=8 if cfg.dtype == "float64" else 4)
+        cfg.time_settings(ts).check_memory(batch=batch, dtype=cfg.dtype)
     return cfg
 
 

@@ -102,7 +102,7 @@ def auto_batch_size(cfg: StudyConfig, sset: ScenarioSet, in_flight: int | None =
 
         in_flight = jax.local_device_count()
     rec = min(cfg.record_every_for(k.control_period) for k in sset.groups())
-    per = (cfg.duration / rec + 1) * 24 * (8 if cfg.dtype == "float64" else 4) * 3
+    per = (cfg.duration / rec + 1) * 24 * np.dtype(cfg.dtype).itemsize * 3
     return max(1, min(MAX_AUTO_BATCH, int(cfg.max_memory_mb * 2**20 // (per * max(1, in_flight)))))
 
 
@@ -203,7 +203,7 @@ def _prepare_dir(cfg, out, resume, config_text, batch_size_override):
     groups = [{"label": k.label(), "n": int(len(v))} for k, v in sset.groups().items()]
     body = {"format": PLAN_FORMAT, "study": cfg.name, "fingerprint": fp, "batch_size": bs, "n_scenarios": len(sset),
             "controllers": list(cfg.controllers), "groups": groups}
-    atomic_write_bytes(plan_path, (jsonio.dumps(body, indent=2) + "\n").encode())  # written last: marks a study
+    jsonio.write(plan_path, body)  # written last: marks a study
     return sset, bs, False
 
 
@@ -521,9 +521,8 @@ def assemble(cfg: StudyConfig, out: str, sset: ScenarioSet, jobs=None, figures: 
                   "residual swing, settling times and m̂c are not available (nan in metrics.csv)."),
         "results": {c: controller_summary(r, r["group"], labels) for c, r in results.items()},
     }
-    text = jsonio.dumps(summary, indent=2)
-    atomic_write_bytes(os.path.join(out, "summary.json"), (text + "\n").encode())
-    summary = jsonio.loads(text)  # what the file holds, read back
+    jsonio.write(os.path.join(out, "summary.json"), summary)
+    summary = jsonio.load(os.path.join(out, "summary.json"))  # what the file holds, read back
     if figures:
         from . import _figures
 

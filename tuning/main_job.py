@@ -204,7 +204,7 @@ def friction_lines(friction: dict) -> list[str]:
 
 def _evaluate(args: list) -> dict:
     """``python -m tuning.evaluate ARGS`` in this process; its ``results.json``."""
-    from tuning.evaluate import main as evaluate_main
+    from tuning.cli import evaluate_main
 
     print("$ python -m tuning.evaluate " + " ".join(args), flush=True)
     if evaluate_main(args) != 0:

@@ -92,6 +92,7 @@ def test_a_traced_delayed_batch_needs_max_delay(delayed_batch):
         jax.jit(f)(jnp.float32(1.0), delayed_batch)
 
 
+@pytest.mark.slow  # 40-100 s: out of the quick subset
 def test_the_jitted_gradient_with_a_delay_matches_the_concrete_run(delayed_batch):
     obj = Objective(duration=0.5, record_every=0.05, max_delay=2)
     f = loss(_Space(), obj)

@@ -86,6 +86,7 @@ def fitted(logs, tmp_path_factory):
         return out, json.load(fh)
 
 
+@pytest.mark.slow  # the suite's fit: 2-7 min, out of the quick subset
 def test_the_fit_improves_on_the_start(fitted):
     _, body = fitted
     rows = {r["name"]: r for r in body["parameters"]}
@@ -95,6 +96,7 @@ def test_the_fit_improves_on_the_start(fitted):
         assert abs(rows[name]["value"] - true) < 0.5 * abs(1.0 - true), rows[name]
 
 
+@pytest.mark.slow  # the suite's fit: 2-7 min, out of the quick subset
 def test_recovers_a_different_plant(fitted):
     """The issue's targets on a model-matched problem: m_c within 3 %, f1 within 5 %, truth inside ±3 SE
     (none of these three may be flagged: the log identifies them), and the solve converged."""
@@ -132,6 +134,7 @@ def test_synthetic_log_inputs_are_the_applied_ones():
         assert np.allclose(q_next, log["q_true"][k + 1], rtol=0, atol=1e-12), k
 
 
+@pytest.mark.slow  # the suite's fit: 2-7 min, out of the quick subset
 def test_outputs_and_plant_file_simulates(fitted, tmp_path):
     out, body = fitted
     names = [r["name"] for r in body["parameters"]]

@@ -133,16 +133,19 @@ def test_gradient_through_continuous_friction_matches_finite_differences():
 
 
 @pytest.mark.slow
-def test_redo_of_a_few_rows_equals_single_runs_and_differentiates(monkeypatch):
+def test_redo_of_a_few_rows_equals_single_runs_and_differentiates():
     """In a continuous friction batch the rows to redo in substeps are
-    gathered into a sub-batch when few (``rollout.redo_rows``); with the
-    sub-batch as large as the batch (REDO_ROWS_DIVISOR = 1) every redo goes
-    that way.  Two different moves: each row equals its single run to 1e-12,
-    and the gradient of both rows' cost through the gather and scatter
-    equals central differences."""
+    gathered into the smallest sub-batch of ``rollout.redo_ladder(B)`` that
+    holds them (``rollout.redo_rows``).  A batch of two moves has the ladder
+    (1, 2): in its first 0.1 s five steps redo one row in a one-row
+    sub-batch and two steps both rows in a two-row one.  Each row equals its
+    single run (where the batch is the one row) to 1e-12, and the gradient of
+    both rows' cost through the gathers and scatters equals central
+    differences."""
     from cranejax.sim import rollout
 
-    monkeypatch.setattr(rollout, "REDO_ROWS_DIVISOR", 1)
+    assert rollout.redo_ladder(2) == (1, 2) and rollout.redo_ladder(1) == (1,)
+    assert rollout.redo_ladder(1024) == (16, 64, 256, 1024)
     plants = [cj.CraneParams(m_c=m, friction=cj.PAPER_FRICTION) for m in (0.8, 2.0)]
     targets = [TARGET, (-0.5, 0.3, 0.4)]
     scs = [cj.scenario(plant=p, target=t) for p, t in zip(plants, targets)]

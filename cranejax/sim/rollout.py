@@ -23,13 +23,14 @@ Continuous mode.  The plant and the controller states form one ODE,
 integrated by RK4 at dt with the control recomputed at every stage; with
 friction by the IMEX step of ``friction.py``, and a step that takes an axis
 through its friction's knee (and the step after it) is redone in substeps,
-for the rows that need it only (``_rollout_tile``, ``redo_rows``).
+for the rows that need it only (``redo_knee_passages``).
 
 Loop.  The scan carry is a ``SimState`` (q, dq, controller state, held
 input, period index, failure reason and time).  One control period
 (``period``) is the sequence of stages ``guard_gradients`` → ``apply_kick``
 → ``control`` → ``plant_steps`` (sampled) or ``continuous_step`` →
-``check_failure_and_freeze``, each a pure function of the ``Loop`` (the
+``check_failure_and_freeze`` (then, over the batch, ``redo_knee_passages``
+in continuous friction runs), each a pure function of the ``Loop`` (the
 controller, any object satisfying ``control.base.Controller``; the scenario;
 the static settings) and the state, written for one scenario.
 
@@ -481,35 +482,49 @@ def passes_knee(loop: Loop, before, trial: SimState):
     (``friction.knee_passage``), judged from ``before``, the previous step's
     single-step velocities (5,) (the start's at the first step), to
     ``trial.dq``, this step's; such a step is redone in
-    ``friction.passage_substeps(dt)`` substeps (``_rollout_tile``).
+    ``friction.passage_substeps(dt)`` substeps (``redo_knee_passages``).
 
     Single step against single step, not against the (redone) start: the
     single step's end velocity of an axis that creeps near its knee is off
-    the slow manifold by ≈ 1.5·10⁻⁴ m/s (hoist, 1 ms; its positions are not:
-    they integrate the stage velocities, which are on it), the same offset
-    step after step, so comparing it with a redone step's accurate velocity
-    flagged every step of a creep after a passage (30 of 500 in the cost
-    benchmark, which made continuous friction batches cost 3.7×)."""
+    the slow manifold by a steady offset (its positions are not: they
+    integrate the stage velocities, which are on it), so comparing it with a
+    redone step's accurate velocity would flag every step of a creep after a
+    passage; against the previous single step the offset cancels
+    (docs/model.md §6)."""
     return knee_passage(loop.scenario.plant.friction, before, trial.dq, loop.cfg.dt)
 
 
-def take_refined(take, trial: SimState, fine: SimState) -> SimState:
-    """``fine`` (the period in substeps) where ``take`` (bool), else
-    ``trial``; per scenario, so a row's result never depends on the rest of
-    its batch."""
-    pick = lambda a, b: jnp.where(take, a, b)
-    return trial.replace(q=pick(fine.q, trial.q), dq=pick(fine.dq, trial.dq), ctrl=jax.tree.map(pick, fine.ctrl, trial.ctrl),
-                         reason=pick(fine.reason, trial.reason), fail_time=pick(fine.fail_time, trial.fail_time))
+@pytree_dataclass
+class Knee:
+    """The knee test's carry in continuous friction runs (batch-minor):
+    ``dq`` (5, B) the previous single step's end velocities (the start's
+    before the first step), ``passed`` (B,) bool whether that step passed a
+    knee (so that this step is the passage's tail and is redone too)."""
+
+    dq: jnp.ndarray
+    passed: jnp.ndarray
 
 
-#: Continuous friction batches: the rows whose step is redone in substeps are
-#: gathered into a sub-batch of B // ``REDO_ROWS_DIVISOR`` rows and scattered
-#: back when that many suffice, else the whole batch is redone.  In a batch of
-#: 1024 varied moves (``benchmarks/friction_cost.py --scenarios varied``, 2 s)
-#: some row needs a redo in 62 % of the steps but a step's median is 2 rows;
-#: redoing the whole batch then cost 20.6× a frictionless rollout, the
-#: sub-batch 5.0× (measured 2026-12-15).
-REDO_ROWS_DIVISOR = 16
+def knee_start(loop: Loop, s: SimState) -> Knee | None:
+    """The ``Knee`` carry at t = 0 (the start's velocities, no passage), or
+    None where the run redoes no steps (sampled mode, or no friction)."""
+    if not (loop.cfg.continuous and loop.scenario.plant.friction is not None):
+        return None
+    return Knee(dq=s.dq, passed=jnp.zeros_like(s.reason, dtype=bool))
+
+
+#: The knee redo's sub-batch sizes, as divisors of the batch B: a step redoes
+#: the rows that need it in the smallest sub-batch of B // d rows that holds
+#: them (``redo_ladder``; the whole batch, d = 1, always among them).  Small
+#: sub-batches because a step's redo usually concerns a few rows of a varied
+#: batch; see docs/model.md §6 for the measured costs.
+REDO_ROWS_DIVISORS = (64, 16, 4, 1)
+
+
+def redo_ladder(B: int) -> tuple[int, ...]:
+    """The sub-batch sizes (ascending, distinct, each ≥ 1, the last B) of the
+    knee redo in a batch of B: B // d for d in ``REDO_ROWS_DIVISORS``, and B."""
+    return tuple(sorted({max(1, B // d) for d in REDO_ROWS_DIVISORS} | {B}))
 
 
 def _batch_rows(tree, idx):
@@ -518,18 +533,37 @@ def _batch_rows(tree, idx):
 
 
 def redo_rows(loop: Loop, s: SimState, trial: SimState, take, rows: int) -> SimState:
-    """``trial`` with the rows where ``take`` (at most ``rows`` of them)
-    replaced by their period in substeps, computed on those rows only
-    (gathered, then scattered back; batch-minor layout)."""
+    """``trial`` with the rows where ``take`` (B,) (at most ``rows`` of them)
+    replaced by their period from ``s`` in substeps, computed on those rows
+    only: gathered into a sub-batch of ``rows`` (padded with the last row),
+    then scattered back (batch-minor layout; the padding is dropped)."""
     B = take.shape[-1]
     idx = jnp.nonzero(take, size=rows, fill_value=B)[0]
     safe = jnp.minimum(idx, B - 1)
     sub_loop = loop.replace(controller=_batch_rows(loop.controller, safe), scenario=_batch_rows(loop.scenario, safe))
     batched = [f.name for f in dataclasses.fields(SimState) if getattr(STATE_AXES, f.name) is not None]
     sub = s.replace(**{f: _batch_rows(getattr(s, f), safe) for f in batched})
-    fine = over_batch(partial(period, refined=True), sub_loop, sub, out_axes=STATE_AXES)
+    redone = over_batch(partial(period, refined=True), sub_loop, sub, out_axes=STATE_AXES)
     put = lambda full, part: full.at[..., idx].set(part, mode="drop")
-    return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(fine, f)) for f in batched})
+    return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(redone, f)) for f in batched})
+
+
+def redo_knee_passages(loop: Loop, start: SimState, trial: SimState, knee: Knee) -> tuple[SimState, Knee]:
+    """Continuous friction stage after the single step: (the period's end,
+    the next ``Knee``).  ``trial`` is the period from ``start`` taken as one
+    step (states (5, B)); a row whose step passed a friction knee
+    (``passes_knee``, against ``knee.dq``) or follows one (``knee.passed``)
+    is redone from ``start`` in ``friction.passage_substeps(dt)`` substeps,
+    because a step through tanh's knee leaves a velocity error that does not
+    fall with dt (docs/model.md §6).  Those n rows are redone in the
+    smallest sub-batch of ``redo_ladder(B)`` that holds them (``redo_rows``;
+    none when n = 0), each row as in its single run."""
+    passed = jax.vmap(passes_knee, in_axes=(loop_axes(loop), -1, STATE_AXES))(loop, knee.dq, trial)
+    take = passed | knee.passed
+    ladder = redo_ladder(take.shape[-1])
+    branches = [lambda: trial] + [partial(redo_rows, loop, start, trial, take, rows) for rows in ladder]
+    which = jnp.searchsorted(jnp.asarray((0,) + ladder), jnp.sum(take))  # 0: n = 0; i: ladder[i-2] < n ≤ ladder[i-1]
+    return jax.lax.switch(which, branches), Knee(dq=trial.dq, passed=passed)
 
 
 def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimState:
@@ -622,51 +656,29 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
     array inside the loop (``batch_minor``: states (5, B), controller states
     (3, B) and (B,)), so that each coordinate is a contiguous row and the
     per-scenario stages (written for (5,) vectors) vectorise along the batch
-    (``over_batch``).  The records are transposed once at the end to the
-    (B, T, ...) layout of ``Trajectory``."""
+    (``over_batch``).  The scan carry is (state, knee): a ``Knee`` in
+    continuous friction runs, whose every step is followed by the stage
+    ``redo_knee_passages``, else None.  The records are transposed once at
+    the end to the (B, T, ...) layout of ``Trajectory``."""
     controller, sc = batch_minor(controller, sc)
     token = _fusion.runtime_token() if feats.barriers else None
     loop = Loop(controller, sc, token, cfg, feats)
     state0 = over_batch(init_state, loop, out_axes=STATE_AXES)
-    refine = cfg.continuous and sc.plant.friction is not None
-
-    def redo_all(s, trial, take):
-        fine = over_batch(partial(period, refined=True), loop, s, out_axes=STATE_AXES)
-        return jax.vmap(take_refined, in_axes=(-1, STATE_AXES, STATE_AXES), out_axes=STATE_AXES)(take, trial, fine)
-
-    B = sc.q0.shape[-1]
-    rows = B // REDO_ROWS_DIVISOR
 
     @partial(jax.checkpoint, policy=jax.checkpoint_policies.save_only_these_names("freeze"))
     def tick(carry, _):
-        # in continuous friction runs the carry also holds the knee test's
-        # state: the previous single step's velocities and whether it passed a knee
-        s, *knee = carry
-        trial = over_batch(period, loop, s, out_axes=STATE_AXES)
-        if refine:
-            # redo in substeps the scenarios whose step passed a friction knee
-            # or follows one (a passage's tail): nothing when none does, those
-            # rows alone when few do, else the whole batch
-            before, after = knee
-            passed = jax.vmap(passes_knee, in_axes=(loop_axes(loop), -1, STATE_AXES))(loop, before, trial)
-            take = passed | after
-            n = jnp.sum(take)
-            branches = [lambda: trial]
-            if rows >= 1:
-                branches.append(lambda: redo_rows(loop, s, trial, take, rows))
-            if rows < B:
-                branches.append(lambda: redo_all(s, trial, take))
-            which = jnp.where(n == 0, 0, jnp.where((n <= rows) | (len(branches) == 2), 1, 2))
-            trial, knee = jax.lax.switch(which, branches), [trial.dq, passed]
-        return (trial, *knee), None
+        s, knee = carry
+        end = over_batch(period, loop, s, out_axes=STATE_AXES)
+        if knee is not None:
+            end, knee = redo_knee_passages(loop, s, end, knee)
+        return (end, knee), None
 
     def chunk(carry, _):
         rec = over_batch(record, loop, carry[0])
         carry, _ = jax.lax.scan(tick, carry, None, length=cfg.n_per_record)
         return carry, rec
 
-    carry0 = (state0, state0.dq, jnp.zeros_like(state0.reason, dtype=bool)) if refine else (state0,)
-    (s, *_), recs = jax.lax.scan(chunk, carry0, None, length=cfg.n_records)
+    (s, _), recs = jax.lax.scan(chunk, (state0, knee_start(loop, state0)), None, length=cfg.n_records)
     last = over_batch(record, loop, s)
     # (T, ..., B) -> (B, T, ...)
     recs = jax.tree.map(lambda r, l: jnp.moveaxis(jnp.concatenate([r, l[None]], axis=0), -1, 0), recs, last)

@@ -451,12 +451,14 @@ def lagged_plant_steps(loop: Loop, s: SimState) -> SimState:
     return s.replace(q=q, dq=dq, ua=actuator_response(sc, s.u, s.ua, jnp.asarray(cfg.period, s.q.dtype)))
 
 
-def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
+def continuous_step(loop: Loop, s: SimState, h: float | None = None) -> SimState:
     """Continuous control: plant and controller as one ODE, one step of
-    ``cfg.dt`` (``refined``: as ``friction.passage_substeps(dt)`` equal substeps)
-    with the control recomputed at every stage: RK4 without friction, the
-    IMEX step of ``friction.py`` (friction implicit) with it."""
-    sc, ctrl, h = loop.scenario, loop.controller, loop.cfg.dt
+    ``h`` (s; default ``cfg.dt``) with the control recomputed at every stage:
+    RK4 without friction, the IMEX step of ``friction.py`` (friction
+    implicit) with it.  The step's ``k`` is the period's (a substep of
+    ``period_in_substeps`` leaves it as it is)."""
+    sc, ctrl = loop.scenario, loop.controller
+    h = loop.cfg.dt if h is None else h
 
     def f(y):
         qs, dqs, css = y
@@ -467,13 +469,7 @@ def continuous_step(loop: Loop, s: SimState, refined: bool = False) -> SimState:
     if sc.plant.friction is None:
         q_, dq_, cs_ = rk4(f, (s.q, s.dq, s.ctrl), h)
     else:
-        y = (s.q, s.dq, s.ctrl)
-        if refined:
-            n = passage_substeps(h)
-            y = jax.lax.fori_loop(0, n, lambda _, y: tuple(closed_loop_step(f, sc.plant, y, h / n)), y)
-        else:
-            y = closed_loop_step(f, sc.plant, y, h)
-        q_, dq_, cs_ = y
+        q_, dq_, cs_ = closed_loop_step(f, sc.plant, (s.q, s.dq, s.ctrl), h)
     return s.replace(q=q_, dq=dq_, ctrl=cs_)
 
 
@@ -543,7 +539,7 @@ def redo_rows(loop: Loop, s: SimState, trial: SimState, take, rows: int) -> SimS
     sub_loop = loop.replace(controller=_batch_rows(loop.controller, safe), scenario=_batch_rows(loop.scenario, safe))
     batched = [f.name for f in dataclasses.fields(SimState) if getattr(STATE_AXES, f.name) is not None]
     sub = s.replace(**{f: _batch_rows(getattr(s, f), safe) for f in batched})
-    redone = over_batch(partial(period, refined=True), sub_loop, sub, out_axes=STATE_AXES)
+    redone = period_in_substeps(sub_loop, sub)
     put = lambda full, part: full.at[..., idx].set(part, mode="drop")
     return trial.replace(**{f: jax.tree.map(put, getattr(trial, f), getattr(redone, f)) for f in batched})
 
@@ -580,14 +576,34 @@ def check_failure_and_freeze(loop: Loop, start: SimState, end: SimState) -> SimS
     return end.replace(q=q, dq=dq, ctrl=cs, k=start.k + 1, reason=reason, fail_time=fail_time)
 
 
-def period(loop: Loop, s: SimState, refined: bool = False) -> SimState:
-    """One control period of one scenario (the unbatched view; ``_rollout_tile``
-    maps it over the batch-minor axis): the stages in order.  ``refined``:
-    continuous mode's step in substeps (``continuous_step``)."""
+def start_period(loop: Loop, s: SimState) -> tuple[Loop, SimState]:
+    """The stages before the plant: ``guard_gradients``, then ``apply_kick``."""
     loop, s = guard_gradients(loop, s)
-    start = apply_kick(loop, s)
-    end = continuous_step(loop, start, refined) if loop.cfg.continuous else plant_steps(loop, control(loop, start))
+    return loop, apply_kick(loop, s)
+
+
+def period(loop: Loop, s: SimState) -> SimState:
+    """One control period of one scenario (the unbatched view; ``_rollout_tile``
+    maps it over the batch-minor axis): the stages in order."""
+    loop, start = start_period(loop, s)
+    end = continuous_step(loop, start) if loop.cfg.continuous else plant_steps(loop, control(loop, start))
     return check_failure_and_freeze(loop, start, end)
+
+
+def period_in_substeps(loop: Loop, s: SimState) -> SimState:
+    """One continuous control period of a batch (batch-minor: states (5, B))
+    with its step taken as n = ``friction.passage_substeps(dt)`` substeps
+    of dt/n: ``period`` with ``continuous_step`` repeated.  The loop over the
+    substeps is at the batch level, around the mapped step, so that its carry
+    keeps the batch-minor layout (a loop inside the per-scenario stage is
+    mapped into one whose carry has the batch major, which made each substep
+    about twice a full step; docs/model.md §6)."""
+    n = passage_substeps(loop.cfg.dt)
+    axes = (loop_axes(loop), STATE_AXES)
+    loop, start = jax.vmap(start_period, in_axes=axes, out_axes=axes)(loop, s)
+    step = partial(continuous_step, h=loop.cfg.dt / n)
+    end = jax.lax.fori_loop(0, n, lambda _, y: over_batch(step, loop, y, out_axes=STATE_AXES), start)
+    return over_batch(check_failure_and_freeze, loop, start, end, out_axes=STATE_AXES)
 
 
 def record(loop: Loop, s: SimState):

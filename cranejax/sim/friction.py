@@ -71,7 +71,7 @@ never differentiated (tests: ``tests/test_friction_grad.py``).
 
 Knee passages: a breakaway or a stop crosses tanh's knee faster than a step;
 in continuous mode such a step is redone in ``passage_substeps(h)`` substeps
-(``knee_passage``; the rollout's ``_rollout_tile`` does it).
+(``knee_passage``; the rollout's stage ``redo_knee_passages`` does it).
 """
 
 from __future__ import annotations
@@ -92,39 +92,30 @@ from ..plant.dynamics import (
 from ..plant.trig import rotate
 
 #: Gauss–Seidel–Newton sweeps of each friction solve (the last one returns
-#: the forces).  Every step is bracketed (``_bracketed_step``); without the
+#: the forces).  Every step is bracketed (``_bracketed_step``): without the
 #: bracket a step from tanh's saturated branch beyond a root near its knee
-#: overshot into the opposite branch and cycled (2 of 15 000 stages of the
-#: damped closed-loop test case at 1 ms, hoist velocity off by 3e-2 m/s
-#: there), and 3 sweeps left stages unconverged.  With it, 3 sweeps give the
-#: errors of 4 at dt = 1, 0.5, 0.25 ms to 3 digits (test cases, both).
+#: can overshoot into the opposite branch and cycle.  With it, 3 sweeps give
+#: the errors of 4 to 3 digits (docs/model.md §6, "Bracketing").
 NEWTON_ITERATIONS = 3
 
-#: Continuous mode: knee passages (docs/model.md §6).  A breakaway or a stop
-#: takes an axis through the knee of tanh, |f₂v| ≲ 3, where friction goes
-#: from its creep value to ±f₁, in τ ≈ (3/f₂)/|v̇|: 30 µs (hoist) to 0.4 ms
-#: (trolley) from rest in the test cases, shorter than any step of 0.25–1 ms;
-#: a slow breakaway (the net force creeping past f₁) takes several steps
-#: through the knee's curved part, |f₂v| in 1–4.  Either, taken in one step,
-#: leaves a velocity error that does not fall with dt.  So a step in which an
-#: axis's f₂v, clipped to ±``PASSAGE_CLIP`` (beyond it tanh is 1 to 1e-4),
-#: changes faster than ``PASSAGE_THRESHOLD`` per ``PASSAGE_REFERENCE_DT``
-#: (0.25 per ms: by 0.25 in a 1 ms step, 0.0625 in a 0.25 ms one;
-#: ``knee_passage``), and the step after it (the passage's tail), is redone
-#: as ``passage_substeps(h)`` equal substeps: ``PASSAGE_SUBSTEPS`` = 8 at
-#: 1 ms, 16 at 0.5 ms, 32 at 0.25 ms.  A fixed count leaves a passage error
-#: that falls as the substep, first order in h; growing as 1/h, the substep
-#: is h²/(8 ms) and the error second order (tolerance proportionality).  A
-#: rate, not a change per step, so that a smaller dt redoes the same stretch
-#: of the trajectory, not less of it.
-#: Measured 2026-12-15 with ``benchmarks/friction_convergence.py --random 40``
-#: (48 cases; cases 1–12 were used to choose, 13–40 held out), order ≥ 1.8:
-#: 48 of 48, the lowest 2.23.  On the first 20 cases: 20 of 20 with a change
-#: by 0.25 per step whatever dt (but 27 of the 28 held-out cases); 19 flagging
-#: by a change of tanh(f₂v) > 0.1 (the slow breakaways missed); 13 with 8
-#: substeps at every dt; 8 without substeps.
+#: Continuous mode: knee passages (docs/model.md §6, "Knee passages").  A
+#: breakaway or a stop takes an axis through the knee of tanh, |f₂v| ≲ 3,
+#: faster than a step (or, slowly, over several steps of its curved part);
+#: taken in one step it leaves a velocity error that does not fall with dt.
+#: So a step in which an axis's f₂v, clipped to ±``PASSAGE_CLIP`` (beyond it
+#: tanh is 1 to 1e-4), changes faster than ``PASSAGE_THRESHOLD`` per
+#: ``PASSAGE_REFERENCE_DT`` (0.25 per ms: by 0.25 in a 1 ms step, 0.0625 in
+#: a 0.25 ms one; ``knee_passage``), and the step after it (the passage's
+#: tail), is redone as ``passage_substeps(h)`` equal substeps:
+#: ``PASSAGE_SUBSTEPS`` = 8 at 1 ms, 16 at 0.5 ms, 32 at 0.25 ms.  Growing as
+#: 1/h, the substep is h²/(8 ms), so the passage error is second order in h
+#: (a fixed count leaves it first order).  A rate, not a change per step, so
+#: that a smaller dt redoes the same stretch of the trajectory, not less of
+#: it.  Requirement (``benchmarks/friction_convergence.py --random 40``, 48
+#: cases): every case reaches order ≥ 1.8 and a 1 ms error ≤ 1e-4; the
+#: measured orders and the alternatives tried are in docs/model.md §6.
 #: Sampled mode does not redo steps: there the batch's plant steps run in
-#: lock-step under a held input (and its cost target is met as is).
+#: lock-step under a held input.
 PASSAGE_SUBSTEPS = 8
 PASSAGE_REFERENCE_DT = 1e-3
 PASSAGE_THRESHOLD = 0.25

@@ -69,8 +69,10 @@ def cases(n_random):
     return out
 
 
-def radau(ctrl, plant, start, target, times):
-    """Positions (len(times), 5) of the continuous closed loop by Radau."""
+def radau(ctrl, plant, start, target, times, kick=None):
+    """Positions (len(times), 5) of the continuous closed loop by Radau.
+    ``kick`` = (time s, Δq̇ (5,)): the velocities jump by Δq̇ at that time (as
+    ``cranejax.scenario(kick_time=, kick_dq=)`` does); the solve restarts there."""
     ctrl = jax.tree.map(lambda x: jnp.asarray(x, F64), ctrl)
     plant = jax.tree.map(lambda x: jnp.asarray(x, F64), plant)
     q0, target = jnp.asarray(start, F64), jnp.asarray(target, F64)
@@ -83,10 +85,23 @@ def radau(ctrl, plant, start, target, times):
         return ravel_pytree((dq, cj.forward_dynamics(plant, q, dq, u), ctrl.rates(cs, meas, target)))[0]
 
     f, jac = jax.jit(rhs), jax.jit(jax.jacfwd(rhs))
-    sol = solve_ivp(lambda t, z: np.asarray(f(z)), (0.0, times[-1]), np.asarray(flat0), method="Radau",
-                    t_eval=times, rtol=1e-10, atol=1e-12, jac=lambda t, z: np.asarray(jac(z)))
-    assert sol.success, sol.message
-    return sol.y.T[:, :5]
+
+    def segment(z, t0, t1, ts):
+        """Positions at ``ts`` (within [t0, t1]) and the state at t1."""
+        ev = np.unique(np.concatenate([ts, [t1]]))
+        sol = solve_ivp(lambda t, y: np.asarray(f(y)), (t0, t1), z, method="Radau", t_eval=ev, rtol=1e-10,
+                        atol=1e-12, jac=lambda t, y: np.asarray(jac(y)))
+        assert sol.success, sol.message
+        return sol.y.T[np.isin(ev, ts), :5], sol.y[:, -1]
+
+    times = np.asarray(times, dtype=float)
+    if kick is None:
+        return segment(np.asarray(flat0), 0.0, times[-1], times)[0]
+    t_k = float(kick[0])
+    before, z = segment(np.asarray(flat0), 0.0, t_k, times[times < t_k])
+    z = z.copy()
+    z[5:10] += np.asarray(kick[1], dtype=float)  # the jump of q̇
+    return np.concatenate([before, segment(z, t_k, times[-1], times[times >= t_k])[0]], axis=0)
 
 
 def measure(n_random=12, duration=5.0):

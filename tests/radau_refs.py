@@ -19,8 +19,12 @@ import sys
 import numpy as np
 
 PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "radau_refs.npz")
-#: The closed-loop convergence cases: name -> (gains as a dict for ``Gains.from_dict``, cargo kg).
-CLOSED_LOOP = {"damped-0.8kg": ({"phi": [30, 40, 30], "kv1": [300, 400, 300]}, 0.8), "paper-1kg": ({}, 1.0)}
+#: The closed-loop convergence cases: name -> (gains as a dict for ``Gains.from_dict``, cargo kg,
+#: kick: None or (time s, Δq̇ (5,)), a knock on the cargo as ``cranejax.scenario(kick_time=, kick_dq=)``).
+CLOSED_LOOP = {"damped-0.8kg": ({"phi": [30, 40, 30], "kv1": [300, 400, 300]}, 0.8, None),
+               "paper-1kg": ({}, 1.0, None),
+               "damped-0.8kg-kicked": ({"phi": [30, 40, 30], "kv1": [300, 400, 300]}, 0.8,
+                                       (2.0, (0.0, 0.0, 0.0, 0.4, -0.4)))}
 START = (0.0, 0.0, 0.3, 0.0, 0.0)
 TARGET = (math.pi / 4, 0.5, 0.5)
 SECONDS = np.arange(6.0)
@@ -30,14 +34,15 @@ OPEN_LOOP = {"amp": np.array([40.0, 45.0, 45.0]), "freq": np.array([3.0, 2.0, 4.
 
 
 def closed_loop(case: str) -> np.ndarray:
-    """Positions (6, 5) at t = 0..5 s of the continuous closed loop of ``case`` (Radau)."""
+    """Positions (6, 5) at t = 0..5 s of the continuous closed loop of ``case`` (Radau; a kick
+    restarts the solve at its time with the jumped velocities)."""
     import cranejax as cj
     from benchmarks import friction_convergence
 
-    gains, mass = CLOSED_LOOP[case]
+    gains, mass, kick = CLOSED_LOOP[case]
     ctrl = cj.AdaptiveController(gains=cj.Gains.from_dict(gains))
     plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
-    return friction_convergence.radau(ctrl, plant, START, TARGET, SECONDS)
+    return friction_convergence.radau(ctrl, plant, START, TARGET, SECONDS, kick=kick)
 
 
 def open_loop() -> np.ndarray:

@@ -34,10 +34,14 @@ TARGET = (math.pi / 4, 0.5, 0.5)
 RADAU = radau_refs.load()
 
 
-#: (gains, true cargo mass kg) of the closed-loop convergence cases.
-CONVERGENCE_CASES = {case: (cj.Gains.from_dict(g), m) for case, (g, m) in radau_refs.CLOSED_LOOP.items()}
+#: (gains, true cargo mass kg, kick or None) of the closed-loop convergence cases.  The kicked case
+#: knocks the cargo at 2 s (Δθ̇1 = 0.4, Δθ̇2 = −0.4 rad/s) against a Radau solve that restarts there with
+#: the jumped velocities: measured 2.3e-6, 1.3e-7, 4.6e-9 at 1, 0.5, 0.25 ms (order 4.48, as unkicked);
+#: with the kick 1 ms late the 1 ms error is 3.9e-4, so the test sees a kick applied at the wrong step.
+#: (The knee redo does not matter more here than without the kick: 2.9e-5 at 1 ms without it either way.)
+CONVERGENCE_CASES = {case: (cj.Gains.from_dict(g), m, k) for case, (g, m, k) in radau_refs.CLOSED_LOOP.items()}
 #: The observed order each case is held to: the issue's target.
-ORDER_FLOOR = {"damped-0.8kg": 1.8, "paper-1kg": 1.8}
+ORDER_FLOOR = {case: 1.8 for case in CONVERGENCE_CASES}
 
 
 @pytest.fixture(scope="module")
@@ -48,13 +52,14 @@ def convergence():
 
     def run(case):
         if case not in cache:
-            gains, mass = CONVERGENCE_CASES[case]
+            gains, mass, kick = CONVERGENCE_CASES[case]
+            knock = {} if kick is None else {"kick_time": kick[0], "kick_dq": kick[1]}
             ctrl = cj.AdaptiveController(gains=gains)
             plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
             start, seconds = radau_refs.START, radau_refs.SECONDS
             assert radau_refs.TARGET == TARGET
             ref = RADAU[f"closed_loop/{case}"]
-            sc = cj.scenario(plant=plant, start=start, target=TARGET)
+            sc = cj.scenario(plant=plant, start=start, target=TARGET, **knock)
             errs = []
             for dt in (1e-3, 5e-4, 2.5e-4):
                 tr = cj.simulate(ctrl, sc, duration=5.0, dt=dt, continuous=True, dtype=F64, record_every=1.0)

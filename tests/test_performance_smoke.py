@@ -144,7 +144,7 @@ _TWO_DEVICES = textwrap.dedent("""
     scs = [cj.scenario(m_c=0.6 + 0.02 * i, start=(0, 0, 0.3 + 0.004 * i, 0.01 * (i % 5), 0)) for i in range(67)]
     scs[5] = cj.scenario(m_c=1.7, target=(0.3, 0.4, 0.6), kick_time=0.2, kick_dq=(0, 0, 0, 25.0, 0))
     batch = cj.stack_scenarios(scs)
-    ctrl = cj.AdaptiveController(gains=DAMPED)
+    ctrl = cj.AdaptiveController(gains=cj.DAMPED_GAINS)
     tr = cj.simulate(ctrl, batch, duration=1.0)
     def loss(g):
         t = cj.simulate(cj.AdaptiveController(gains=g), batch, duration=0.2, record_every=0.05)

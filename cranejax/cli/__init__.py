@@ -94,13 +94,24 @@ def build_parser() -> argparse.ArgumentParser:
         except ModuleNotFoundError as exc:
             if not name.startswith(str(exc.name)):
                 raise
-    for ep in entry_points(group="cranejax.commands"):
+    for add_parser in plugins("cranejax.commands"):
+        add_parser(sub)
+    return parser
+
+
+def plugins(group: str) -> list:
+    """The objects that the installed packages register in the entry-point
+    ``group`` (``cranejax.commands``: ``add_parser(subparsers)``;
+    ``cranejax.plotters``: ``redraw(folder, out)``), loaded; a plug-in
+    declared but not installed is skipped."""
+    out = []
+    for ep in entry_points(group=group):
         try:
-            ep.load()(sub)
-        except ModuleNotFoundError as exc:  # plug-in declared but not installed
+            out.append(ep.load())
+        except ModuleNotFoundError as exc:  # declared but not installed
             if not ep.value.split(":")[0].startswith(str(exc.name)):
                 raise
-    return parser
+    return out
 
 
 def user_error(exc: BaseException, packages=("cranejax",)) -> str | None:

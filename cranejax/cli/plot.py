@@ -75,15 +75,9 @@ def _plugin_redraw(folder: str, out: str):
     """The paths a ``cranejax.plotters`` plug-in drew for ``folder`` (each
     is called as ``redraw(folder, out)`` and returns None for a folder not
     its own), or None when none knew it."""
-    from importlib.metadata import entry_points
+    from . import plugins
 
-    for ep in entry_points(group="cranejax.plotters"):
-        try:
-            redraw = ep.load()
-        except ModuleNotFoundError as exc:  # declared but not installed
-            if not ep.value.split(":")[0].startswith(str(exc.name)):
-                raise
-            continue
+    for redraw in plugins("cranejax.plotters"):
         paths = redraw(folder, out)
         if paths is not None:
             return paths

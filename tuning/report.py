@@ -74,12 +74,20 @@ def write_report(runs: dict, out_dir, n: int = 0) -> str:
     with open(os.path.join(out_dir, "heldout.md"), "w") as fh:
         fh.write(table)
 
-    heldout_timeseries_figure(trajs, scen, os.path.join(out_dir, "heldout_timeseries.png"))
-    residual_cdf_figure(trajs, os.path.join(out_dir, "heldout_residual_cdf.png"))
-    residual_vs_mass_figure({k: trajs[k] for k in runs}, scen, os.path.join(out_dir, "heldout_residual_vs_mass.png"))
+    draw_heldout_figures(trajs, scen, list(runs), out_dir)
     training_curves_figure({label: os.path.join(path, "history.jsonl") for label, (path, _, _) in runs.items()},
                            os.path.join(out_dir, "training_curves.png"))
     return table
+
+
+def draw_heldout_figures(trajs: dict, scen, tuned: list, out_dir) -> None:
+    """The report's three held-out figures in ``out_dir`` from ``trajs`` ({label: batched
+    trajectory} on the held-out batch ``scen``): one scenario's time series and the residual
+    swing's distribution for every controller, the residual swing against the mass for the
+    labels in ``tuned``."""
+    heldout_timeseries_figure(trajs, scen, os.path.join(out_dir, "heldout_timeseries.png"))
+    residual_cdf_figure(trajs, os.path.join(out_dir, "heldout_residual_cdf.png"))
+    residual_vs_mass_figure({k: trajs[k] for k in tuned}, scen, os.path.join(out_dir, "heldout_residual_vs_mass.png"))
 
 
 if __name__ == "__main__":  # python -m tuning.report: the command line lives in tuning.cli

@@ -5,7 +5,7 @@
 The four controllers of ``docs/tuning/heldout.json`` (the paper's gains, the LQR, the paper's law
 tuned with the paper's estimator and with the integral one: ``tuned_gains_*.json``, with the
 options the runs used) on the held-out batch of ``configs/tune_exp1.toml`` ([evaluation]: 128 moves,
-seed 1000003, 30 s), drawn by ``tuning.figures`` (failed runs end in a ✕, no legend over data).
+seed 1000003, 30 s), drawn as ``tuning.report`` draws them (failed runs end in a ✕, no legend over data).
 Prints each controller's share of moves below 0.5° after 10 s beside the one in heldout.json,
 so a drift of the core shows. The training curves need the runs' history.jsonl, which is not
 committed, so they are not drawn here.
@@ -16,7 +16,7 @@ import cranejax
 from cranejax.common import jsonio
 from tuning import config as cfgmod
 from tuning.evaluate import baseline_controllers, evaluate_controllers, heldout_batch
-from tuning.figures import heldout_timeseries_figure, residual_cdf_figure, residual_vs_mass_figure
+from tuning.report import draw_heldout_figures
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 TUNED = {"tuned (paper estimator)": ("tuned_gains_paper_estimator.json", dict(estimator="paper", mcp0=0.0)),
@@ -34,6 +34,4 @@ if __name__ == "__main__":
     for label, r in res.items():
         share = lambda x: f"{100 * x['residual_swing_10s_deg']['share_below_0.5deg']:.1f} %"  # noqa: E731
         print(f"{label}: below 0.5° after 10 s {share(r)} (heldout.json: {share(before[label])})")
-    heldout_timeseries_figure(trajs, scen, os.path.join(HERE, "heldout_timeseries.png"))
-    residual_cdf_figure(trajs, os.path.join(HERE, "heldout_residual_cdf.png"))
-    residual_vs_mass_figure({k: trajs[k] for k in TUNED}, scen, os.path.join(HERE, "heldout_residual_vs_mass.png"))
+    draw_heldout_figures(trajs, scen, list(TUNED), HERE)

@@ -433,3 +433,65 @@ def test_controller_shorthand_and_gains_paths(tmp_path, monkeypatch):
     cfg = rb.load_config(str(tmp_path / "cfg" / "s.toml"))
     ctrl = rb.build_controller(cfg.controllers["mine"], cfg, friction=False)
     assert np.asarray(ctrl.gains.phi).tolist() == [30, 40, 30]
+
+
+# --------------------------------------------------- controllers of different laws in one program
+SHARED = {
+    "study": {"name": "shared", "seed": 5, "samples_per_cell": 3},
+    "simulation": {"duration": 2.0},
+    "run": {"batch_size": 3},
+    "controllers": {"paper": {"type": "proposed"}, "lqr": {"type": "lqr"}},
+    "factors": {"friction": {"grid": [False, True]}, "m_c": {"loguniform": [0.6, 1.8]},
+                "start_theta1_deg": {"normal": [0.0, 5.0], "clip": [-15.0, 15.0]}, "kick_time": {"uniform": [0.5, 1.5]},
+                "kick_speed_deg_s": {"uniform": [0.0, 30.0]}, "kick_direction_deg": {"uniform": [0.0, 360.0]},
+                "quantization": {"choice": [0.0, 1.0]}, "noise": {"choice": [0.0, 1.0]},
+                "u_max_F_x": {"choice": [math.inf, 40.0]}},
+}
+
+
+def _batches(out):
+    found = {}
+    for root, _, files in os.walk(os.path.join(out, "batches")):
+        for f in sorted(files):
+            with np.load(os.path.join(root, f)) as z:
+                found[os.path.relpath(os.path.join(root, f), out)] = {k: z[k] for k in z.files}
+    return found
+
+
+@pytest.mark.slow
+def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
+    """``run.share_programs`` (each controller run as a ``LawSwitch`` of the
+    adaptive law and the LQR) against one program per law (the default):
+    on this study every batch file holds the same arrays bit for bit and
+    metrics.csv the same bytes (frictionless and friction groups; knocks,
+    quantisation, noise, saturation).  Not a guarantee for every study: on
+    the broad study the input recorded last differs in its last bits for a
+    few frozen runs (``cranejax.control.switch``)."""
+    from cranejax.control.switch import LawSwitch
+    from cranejax.robustness._runner import shares_programs, switched
+
+    runs = {}
+    for share in (False, True):
+        cfg = rb.load_config(dict(SHARED, run=dict(SHARED["run"], share_programs=share)))
+        assert shares_programs(cfg) == share
+        out = str(tmp_path / f"share_{share}")
+        rb.run_study(cfg, out, progress=False, figures=False)
+        runs[share] = out
+    a, b = _batches(runs[False]), _batches(runs[True])
+    assert sorted(a) == sorted(b) and len(a) == 4  # 2 controllers x 2 groups, one batch each
+    for f in a:
+        assert sorted(a[f]) == sorted(b[f])
+        for k in a[f]:
+            assert np.array_equal(a[f][k], b[f][k], equal_nan=True), (f, k)
+    with open(os.path.join(runs[False], "metrics.csv"), "rb") as x, open(os.path.join(runs[True], "metrics.csv"), "rb") as y:
+        assert x.read() == y.read()
+    # what ran: each law acting in a switch of both, in the study's order
+    ctrls = {"paper": cj.AdaptiveController(), "lqr": cj.experiments.make_controller("lqr")}
+    sw = switched(ctrls, "lqr")
+    assert isinstance(sw, LawSwitch) and int(sw.active) == 1 and sw.laws[1] is ctrls["lqr"]
+    assert switched({"a": ctrls["paper"], "b": cj.AdaptiveController(gains=cj.DAMPED_GAINS)}, "b").gains is cj.DAMPED_GAINS
+
+
+def test_share_programs_is_a_bool():
+    with pytest.raises(rb.ConfigError, match=r"^run\.share_programs"):
+        rb.load_config(dict(SHARED, run={"share_programs": "yes"}))

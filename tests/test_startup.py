@@ -217,3 +217,13 @@ def test_controllers_of_one_structure_share_a_program(tmp_path, devices):
     worker does not take the last batch of another worker's program)."""
     n, names = _rollout_programs(tmp_path, devices)
     assert n == 2, names
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("devices", [1, 2])
+def test_with_share_programs_the_laws_share_one_program(tmp_path, devices):
+    """``run.share_programs = true``: the adaptive law (two gain sets) and the
+    LQR in one compiled rollout (a ``LawSwitch``), on one device and on two
+    (the second worker does not compile it again for one of three batches)."""
+    n, names = _rollout_programs(tmp_path, devices, extra="\n[run]\nshare_programs = true\n")
+    assert n == 1, names

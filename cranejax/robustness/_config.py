@@ -6,7 +6,7 @@ with the dotted key, e.g. ``factors.m_c.uniform: ...``)::
 
     [study]       name, seed, samples_per_cell, scenario_file
     [simulation]  duration, dt, record_every, dtype
-    [run]         batch_size, max_memory_mb
+    [run]         batch_size, max_memory_mb, share_programs
     [controllers.NAME]   type = a law of cranejax.LAWS ("proposed", "lqr", ...), plus options;
                   or gains = "FILE", a controller file (its law and options)
     [factors]     one entry per varied factor (see cranejax.robustness.FACTORS)
@@ -119,7 +119,7 @@ SCHEMA = {
                    "dtype": (choice("float32", "float64"), "float32")},
     "run": {"batch_size": (either(choice("auto"), number(1, integer=True), what='"auto" or a whole number >= 1'),
                            "auto"),
-            "max_memory_mb": (_POSITIVE, 2048.0)},
+            "max_memory_mb": (_POSITIVE, 2048.0), "share_programs": (choice(True, False), False)},
     "sensors": {k: (number(0.0), v) for k, v in TABLE_II_RESOLUTION.items()},
     "metrics": {"residual_after": (number(0.0), None), "sway_tolerance_m": (number(0.0), None)},
     "criteria": {k: (number(0.0, allow_inf=True), v) for k, v in DEFAULT_CRITERIA.items()},
@@ -174,6 +174,7 @@ class StudyConfig:
     dtype: str = "float32"
     batch_size: int | str = "auto"
     max_memory_mb: float = 2048.0
+    share_programs: bool = False  # controllers of different laws in one program per group (``LawSwitch``)
     controllers: dict = field(default_factory=dict)
     factors: dict = field(default_factory=dict)
     sensor_base: dict = field(default_factory=lambda: dict(TABLE_II_RESOLUTION))
@@ -331,7 +332,8 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     cfg = StudyConfig(
         name=st["name"], seed=st["seed"], samples_per_cell=st["samples_per_cell"], scenario_file=st["scenario_file"],
         duration=sim["duration"], dt=sim["dt"], record_every=sim["record_every"], dtype=sim["dtype"],
-        batch_size=run["batch_size"], max_memory_mb=run["max_memory_mb"], sensor_base=sec["sensors"],
+        batch_size=run["batch_size"], max_memory_mb=run["max_memory_mb"],
+        share_programs=run["share_programs"], sensor_base=sec["sensors"],
         criteria=sec["criteria"], envelope_every=fig["envelope_every"],
         envelope_percentiles=tuple(fig["envelope_percentiles"]), cdf=list(fig["cdf"]), heatmaps=fig["heatmap"],
         base_dir=base_dir, raw=copy.deepcopy(data), plant=plant)

@@ -14,9 +14,16 @@ Layout of an output folder::
 Scenarios are grouped by what must be equal within one ``simulate`` call
 (friction on/off, control period).  Each group is cut into batches of one
 size (the last one padded with copies of its last row, whose results are
-dropped), so each (controller, group) compiles once (``simulate`` may
-compile a second variant for a batch that needs none of its optional
-features: knocks, quantisation, saturation).  A
+dropped), so each group compiles once per controller structure
+(``simulate`` may compile a second variant for a batch that needs none of
+its optional features: knocks, quantisation, saturation).  Controllers of
+one law share a structure (other gains are other numbers); with
+``run.share_programs = true`` (off by default) controllers of different
+laws share one too, each run as a ``cranejax.control.switch.LawSwitch`` of
+one controller per structure with its own acting (each batch then also
+computes the other laws; the results are the same but for the last bits of
+some inputs recorded at the end, see ``LawSwitch``), so each group compiles
+one rollout program.  A
 batch file is written only once its batch is finished, with a rename, so a
 run killed at any moment leaves only complete batch files; ``resume=True``
 skips them and runs the rest, then rebuilds the CSV, summary and figures from
@@ -56,6 +63,11 @@ from ._summary import batch_metrics, controller_summary, criteria_text, success
 PLAN_FORMAT = "cranejax.robustness.plan/1"
 _FLAGS = ("success", "failed", "nonfinite")  # written as 0/1 in metrics.csv
 MAX_AUTO_BATCH = 256
+#: a worker with nothing of its own left takes a batch of another worker's
+#: program (and compiles that program again) only while that worker still has
+#: this many of it to start: a rollout program takes 5-15 s to compile here,
+#: one batch of 256 x 30 s 1-2 s to run (docs/startup.md, "Programs per study")
+STEAL_MIN_LEFT = 8
 
 
 class StudyError(ValueError):
@@ -118,11 +130,43 @@ def plan(cfg: StudyConfig, sset: ScenarioSet, batch_size: int) -> list:
             n_b = math.ceil(len(rows) / batch_size)
             size = math.ceil(len(rows) / n_b)
             for bi in range(n_b):
-                jobs.append({"controller": ctrl, "program": cfg.controllers[ctrl].type, "group": gi, "key": key,
+                jobs.append({"controller": ctrl, "program": program_of(cfg, ctrl), "group": gi, "key": key,
                              "batch": bi, "size": size,
                              "rows": rows[bi * size:(bi + 1) * size],
                              "file": os.path.join("batches", ctrl, f"g{gi}-b{bi:05d}.npz")})
     return jobs
+
+
+def shares_programs(cfg: StudyConfig) -> bool:
+    """Whether the study runs its controllers through a ``LawSwitch`` (one
+    rollout program per group): ``run.share_programs`` and more than one law."""
+    return cfg.share_programs and len({s.type for s in cfg.controllers.values()}) > 1
+
+
+def program_of(cfg: StudyConfig, ctrl: str) -> str:
+    """The name of the compiled rollout controller ``ctrl`` runs in, per group:
+    its law's type, or "laws" when the study shares programs (``shares_programs``)."""
+    return "laws" if shares_programs(cfg) else cfg.controllers[ctrl].type
+
+
+def switched(controllers: dict, name: str):
+    """``controllers[name]`` as it runs in a study that shares programs: a
+    ``LawSwitch`` of the first controller of each pytree structure (in
+    ``controllers``' order), ``controllers[name]`` in place of its
+    structure's and acting; the controller itself when all share one
+    structure."""
+    import jax
+
+    from ..control.switch import LawSwitch
+
+    reps = {}
+    for c in controllers.values():
+        reps.setdefault(jax.tree.structure(c), c)
+    if len(reps) == 1:
+        return controllers[name]
+    own = jax.tree.structure(controllers[name])
+    laws = [controllers[name] if k == own else c for k, c in reps.items()]
+    return LawSwitch.of(laws, list(reps).index(own))
 
 
 def _simulate_batch(cfg, sset, job, controller, env_t):
@@ -304,8 +348,8 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
         """Index into ``order`` of worker ``w``'s next batch (None: none for it),
         searching from ``w/len(workers)`` of the way down: first a program it
         has compiled, then one no worker has, then one whose worker still has
-        at least two batches of it to start; never the last batch of another
-        worker's program (compiling it again costs more than running it)."""
+        at least ``STEAL_MIN_LEFT`` batches of it to start (compiling it again
+        costs more than running a few of its batches)."""
         start = len(order) * w // len(workers)
         free = [i for i in list(range(start, len(order))) + list(range(start)) if i not in taken]
         prog = [(order[i]["group"], order[i]["program"]) for i in free]
@@ -313,7 +357,7 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
             return free[0] if free else None
         left = {p: prog.count(p) for p in prog}
         anyone = set().union(*compiled)
-        for rule in (lambda p: p in compiled[w], lambda p: p not in anyone, lambda p: left[p] >= 2):
+        for rule in (lambda p: p in compiled[w], lambda p: p not in anyone, lambda p: left[p] >= STEAL_MIN_LEFT):
             i = next((i for i, p in zip(free, prog) if rule(p)), None)
             if i is not None:
                 compiled[w].add((order[i]["group"], order[i]["program"]))
@@ -337,14 +381,20 @@ def _run_jobs(cfg, sset, jobs, out, env_t, bar, stop_after, workers) -> tuple:
             state["started"] += job is not None
             return job
 
-    def controller(job):
-        spec = cfg.controllers[job["controller"]]
+    def built(name, friction):
+        spec = cfg.controllers[name]
         # the LQR ignores friction (and its design takes seconds): build it once, as host arrays (any device)
-        ckey = (job["controller"], job["key"].friction if spec.type != "lqr" else None)
+        ckey = (name, friction if spec.type != "lqr" else None)
+        if ckey not in cache:
+            cache[ckey] = jax.device_get(build_controller(spec, cfg, friction))
+        return cache[ckey]
+
+    def controller(job):
+        friction = job["key"].friction
         with lock:
-            if ckey not in cache:
-                cache[ckey] = jax.device_get(build_controller(spec, cfg, job["key"].friction))
-            return cache[ckey]
+            if not shares_programs(cfg):
+                return built(job["controller"], friction)
+            return switched({n: built(n, friction) for n in cfg.controllers}, job["controller"])
 
     def work(w, device):
         pin = (jax.default_device(device), sharding.one_device()) if device is not None else ()

@@ -4,7 +4,9 @@
 program JAX builds or loads, ``/jax/compilation_cache/cache_hits`` once per
 program loaded from the persistent cache: programs - hits = programs really
 compiled.  ``python tests/compile_events.py OUT.json ARGS...`` runs
-``cranejax ARGS...`` in this process and writes the counts, with every
+``cranejax ARGS...`` in this process and writes the counts (and the seconds
+each jitted function's programs took to build or load, and the command's
+own wall and CPU seconds), with every
 warning and every log line of level WARNING or above (JAX reports rejected
 cache entries that way: JAX issue #38445), to OUT.json.
 """
@@ -17,6 +19,7 @@ import jax.monitoring
 
 COUNTS = collections.Counter()
 NAMES = collections.Counter()  # programs built or loaded, by the name of the jitted function
+SECONDS = collections.Counter()  # their build (or load) seconds, by the same name
 PROGRAM, HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
 
 
@@ -28,6 +31,7 @@ def _on_duration(event, duration, **kwargs):
     COUNTS[event] += 1
     if event == PROGRAM:
         NAMES[kwargs.get("fun_name")] += 1
+        SECONDS[kwargs.get("fun_name")] += duration
 
 
 jax.monitoring.register_event_listener(_on_event)
@@ -36,8 +40,9 @@ jax.monitoring.register_event_duration_secs_listener(_on_duration)
 
 def snapshot() -> dict:
     """{"programs": built or loaded so far, "hits": loaded from the cache,
-    "names": {jitted function: programs}}."""
-    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT], "names": dict(NAMES)}
+    "names": {jitted function: programs}, "seconds": {jitted function: their
+    build or load seconds, wall}}."""
+    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT], "names": dict(NAMES), "seconds": dict(SECONDS)}
 
 
 if __name__ == "__main__":
@@ -55,8 +60,12 @@ if __name__ == "__main__":
     logging.captureWarnings(True)  # warnings.warn -> the py.warnings logger
     warnings.simplefilter("always")
     logging.getLogger().addHandler(_Keep(logging.WARNING))
+    import time
+
     from cranejax.cli import main
 
+    t0, c0 = time.perf_counter(), time.process_time()
     code = main(sys.argv[2:])
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     with open(sys.argv[1], "w") as fh:
-        json.dump(dict(snapshot(), code=code, log=records), fh)
+        json.dump(dict(snapshot(), code=code, log=records, wall_s=wall, cpu_s=cpu), fh)

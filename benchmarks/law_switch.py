@@ -57,9 +57,7 @@ def main(argv=None) -> int:
     import cranejax as cj
     from benchmarks.machine import info as machine_info
     from cranejax.control.switch import LawSwitch
-    from cranejax.robustness._config import build_controller, load_config
-    from cranejax.robustness._runner import make_scenario_set
-    from cranejax.robustness._scenario_set import scaled_friction
+    from cranejax.robustness import build_controller, load_config, make_scenario_set
 
     load_before = os.getloadavg()
     cfg = load_config(os.path.join(ROOT, "configs", "robustness_broad.toml"))
@@ -107,7 +105,9 @@ def main(argv=None) -> int:
         rows = rows[: a.rows]
         scen, ts = sset.to_scenarios(rows, noisy=key.noisy), cfg.time_settings(key.control_period)
         ad = build_controller(cfg.controllers["paper"], cfg, False)
-        zero = scen.replace(plant=scen.plant.replace(friction=scaled_friction(np.zeros(len(rows)))))
+        f, n = cj.PAPER_FRICTION, len(rows)  # the paper's friction with f1 = f3 = 0 (friction_scale 0)
+        off = cj.Friction(f1=np.zeros((n, 3)), f2=np.broadcast_to(np.asarray(f.f2), (n, 3)).copy(), f3=np.zeros((n, 3)))
+        zero = scen.replace(plant=scen.plant.replace(friction=off))
         rk4, _, _ = timed(ad, scen, ts)
         imex, _, _ = timed(ad, zero, ts)
         res["friction_zero"] = {"group": key.label(), "rows": int(len(rows)), "controller": "paper",

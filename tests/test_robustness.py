@@ -468,8 +468,7 @@ def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
     the broad study the input recorded last differs in its last bits for a
     few frozen runs (``cranejax.control.switch``)."""
     from cranejax.control.switch import LawSwitch
-    from cranejax.robustness._runner import shares_programs, switched
-
+    shares_programs, switched = rb.shares_programs, rb.switched
     runs = {}
     for share in (False, True):
         cfg = rb.load_config(dict(SHARED, run=dict(SHARED["run"], share_programs=share)))

@@ -56,6 +56,8 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
         make_scenario_set,
         plan,
         run_study,
+        shares_programs,
+        switched,
     )
     from ._scenario_set import GroupKey, ScenarioSet, resolution_vector
     from ._summary import batch_metrics, describe, percentile, success
@@ -67,7 +69,7 @@ __all__ = [
     "ScenarioSet", "GroupKey", "resolution_vector",
     "batch_metrics", "success", "describe", "percentile",
     "StudyError", "make_scenario_set", "run_study", "load_results", "assemble", "plan", "auto_batch_size",
-    "envelope_times",
+    "envelope_times", "shares_programs", "switched",
     "plot_swing_envelopes", "plot_cdfs", "plot_heatmap", "heatmap_table",
 ]
 

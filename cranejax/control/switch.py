@@ -16,7 +16,9 @@ failures came out bit-identical to separate runs on every batch of
 differently in the larger program, and the one difference found there is in
 the input recorded at the last sample of some runs frozen near the cable
 bound: F_l of 8 of 3072 runs, by 1-4 float32 units in the last place (hence
-their ``max_abs_F_l``; docs/startup.md, "Programs per study").  The price is the
+their ``max_abs_F_l``; docs/startup.md, "Programs per study"); there the
+switch program's last sample equals the samples before it, the single law's
+does not.  The price is the
 inactive laws' work: on the broad study's batches (256 x 30 s) the adaptive
 law's batch took about 4 % more CPU, the LQR's about 25 %, since it then also
 computes the adaptive law.

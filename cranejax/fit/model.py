@@ -256,7 +256,7 @@ class Problem:
         def one_window(params, q0, dq0, u, y):
             def body(carry, uk):
                 q, dq = carry
-                q, dq = plant_steps_rows(params, q, dq, tuple(uk[i] for i in range(3)), h, sub)
+                q, dq = plant_steps_rows(params, q, dq, tuple(uk[i] for i in range(3)), h, sub, adjoint=False)
                 return (q, dq), jnp.stack(q)
 
             _, qs = jax.lax.scan(body, (tuple(q0[i] for i in range(5)), tuple(dq0[i] for i in range(5))), u)

@@ -218,15 +218,20 @@ def swapped_adjoint(bwd):
         jax.clear_caches()
 
 
-def plant_step_rows(params, q, dq, u, h, token=None):
+def plant_step_rows(params, q, dq, u, h, token=None, adjoint=True):
     """One plant step on rows (``q``, ``dq``: 5-tuples, ``u``: 3-tuple held):
     RK4 without friction, the IMEX step of ``friction.py`` if
     ``params.friction`` is set.  ``token`` (``_fusion.runtime_token``) turns
     the fusion barriers on; None leaves them off.  The frictionless step has a
-    hand-written adjoint (``_smooth_step``); with friction JAX differentiates
-    the step, each implicit stage by the implicit function theorem."""
+    hand-written adjoint (``_smooth_step``, a ``jax.custom_vjp``, which
+    forward mode cannot differentiate); ``adjoint=False`` takes the same
+    arithmetic without it, which JAX differentiates in both modes (the fit's
+    forward-mode Jacobians).  With friction JAX differentiates the step in
+    both modes, each implicit stage by the implicit function theorem."""
     barrier = _fusion.make(token, token is not None)
     if params.friction is None:
+        if not adjoint:
+            return _smooth_primal(params, tuple(q), tuple(dq), tuple(u), token, h)
         step = _swapped[-1] if _swapped else _smooth_step
         return step(params, tuple(q), tuple(dq), tuple(u), token, h)
     return _friction.imex_plant_step_rows(params, q, dq, u, h, barrier)
@@ -240,14 +245,15 @@ def plant_step(params, q, dq, u, h):
     return jnp.stack(q, axis=-1), jnp.stack(dq, axis=-1)
 
 
-def plant_steps_rows(params, q, dq, u, h, n, token=None):
+def plant_steps_rows(params, q, dq, u, h, n, token=None, adjoint=True):
     """``n`` plant steps of length ``h`` with ``u`` held (one zero-order-hold
-    period), as a ``lax.scan`` over the steps (rows in, rows out)."""
+    period), as a ``lax.scan`` over the steps (rows in, rows out);
+    ``adjoint`` as in ``plant_step_rows``."""
     if n == 1:
-        return plant_step_rows(params, q, dq, u, h, token)
+        return plant_step_rows(params, q, dq, u, h, token, adjoint)
 
     def body(y, _):
-        return plant_step_rows(params, y[0], y[1], u, h, token), None
+        return plant_step_rows(params, y[0], y[1], u, h, token, adjoint), None
 
     (q, dq), _ = jax.lax.scan(body, (tuple(q), tuple(dq)), None, length=n)
     return q, dq

@@ -11,6 +11,9 @@ caches and peak memory are its own:
 - ``second_call_s``: the second call; ``best_call_s`` the best of
   ``--repeats`` further calls (the machine is shared, so the best is the
   steadier figure);
+- ``best_call_cpu_s``: the least process CPU time (all threads) of those
+  ``--repeats`` calls: steadier than wall time on a loaded machine, where
+  other jobs take the cores but not this process's CPU seconds;
 - ``peak_rss_gb``: the child's peak resident memory
   (``resource.getrusage(RUSAGE_SELF).ru_maxrss``), imports included.
 
@@ -178,15 +181,16 @@ def worker(name: str, batch: int, duration: float, repeats: int) -> dict:
     t0 = time.perf_counter()
     out = jax.block_until_ready(fn(arg))
     second = time.perf_counter() - t0
-    best = second
+    best, best_cpu = second, math.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(fn(arg))
-        best = min(best, time.perf_counter() - t0)
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
     leaves = [float(abs(x).max()) for x in jax.tree.leaves(out)]
     finite = all(math.isfinite(x) for x in leaves)
     return {"variant": name, "kind": kind, "friction": friction, **size, "first_call_s": first,
-            "second_call_s": second, "best_call_s": best, "peak_rss_gb": _peak_rss_gb(), "finite": finite,
+            "second_call_s": second, "best_call_s": best, "best_call_cpu_s": best_cpu,
+            "peak_rss_gb": _peak_rss_gb(), "finite": finite,
             "max_abs_output": max(leaves), "backend": jax.default_backend()}
 
 
@@ -217,7 +221,7 @@ def ratios(rows: dict) -> dict:
             a, b = rows.get(f"{prefix}{kind}_friction"), rows.get(f"{prefix}{kind}_frictionless")
             if a and b and "first_call_s" in a and "first_call_s" in b:
                 out[f"{prefix}{kind}"] = {k: a[k] / b[k] for k in ("first_call_s", "second_call_s", "best_call_s",
-                                                                    "peak_rss_gb")}
+                                                                    "best_call_cpu_s", "peak_rss_gb") if k in a and k in b}
     b = rows.get("window_primal")
     for name in ("window_jacfwd", "window_jvp1", "window_jvp3"):
         a = rows.get(name)

@@ -160,6 +160,10 @@ def evaluate_main(argv=None) -> int:
                    help="held-out moves from the config's [scenarios] (default) or the harder envelope HARD_ENVELOPE "
                         f"(friction 0.5–1.5×, Table II sensors + noise, a one-period delay, m_t/J ±20 %%, cargo 0.3–4 kg; "
                         f"seed {evaluate.HARD_SEED})")
+    p.add_argument("--plant", metavar="FILE",
+                   help="judge on this plant file's crane instead of the config's [plant] (masses, friction, sensors; "
+                        "the times stay the config's); the baselines are designed on the config's plant, as a user "
+                        "would have them (e.g. the true crane of configs/fit_example)")
     p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
     a = p.parse_args(argv)
     try:
@@ -178,10 +182,14 @@ def evaluate_main(argv=None) -> int:
             raise ConfigError("--controller: nothing to evaluate (give one, or drop --no-baselines)")
         cfgmod.check_heldout_duration(cfg["evaluation"]["duration"],
                                       "--duration" if a.duration is not None else "evaluation.duration")
+        if a.plant is not None:  # after the baselines: they know only the config's plant
+            from cranejax.plant.description import load_plant
+
+            cfg["plant"] = load_plant(a.plant, "--plant").to_dict()
         dist, seed, scen = evaluate.heldout_moves(cfg, a.n, a.seed, a.envelope)
     except (ValueError, OSError) as exc:  # ConfigError is a ValueError
         p.error(str(exc))
-    setup = {"config": a.config, "n": a.n, "seed": seed, "envelope": a.envelope,
+    setup = {"config": a.config, "plant": a.plant, "n": a.n, "seed": seed, "envelope": a.envelope,
              "training_seed": cfg["run"]["seed"], "duration_s": cfg["evaluation"]["duration"],
              "distribution": dist.to_dict(), "controllers": a.controller}
     print(evaluate.write_results(a.out, cfg, ctrls, scen, setup))

@@ -55,3 +55,36 @@ def test_report_refuses_a_run_with_a_short_evaluation(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"evaluation.duration: must be > {RESIDUAL_AFTER:g} s" in err and str(run) in err
     assert not (tmp_path / "o").exists()
+
+
+def test_evaluate_judges_on_the_plant_of_plant(tmp_path, monkeypatch, capsys):
+    """``--plant FILE``: the held-out moves run on that crane (its m_t, J and
+    friction), the baselines are still designed on the config's plant; a
+    missing file is one line naming --plant, exit 2, nothing written.
+    Mutation that fails: dropping the ``cfg["plant"]`` replacement."""
+    import os
+
+    from cranejax.plant.description import load_plant
+    from tuning import evaluate
+
+    cfg = _config(tmp_path, 20.0, n=3)
+    with open(cfg) as fh:  # friction from the plant, not named in [scenarios]
+        text = fh.read().replace("friction = false\n", "")
+    with open(cfg, "w") as fh:
+        fh.write(text)
+    with pytest.raises(SystemExit) as e:
+        cli.evaluate_main(["--config", cfg, "--plant", str(tmp_path / "none.toml"), "--out", str(tmp_path / "o")])
+    assert e.value.code == 2 and "--plant" in capsys.readouterr().err.strip().splitlines()[-1]
+    assert not (tmp_path / "o").exists()
+
+    true = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "configs", "fit_example",
+                        "true_plant.toml")
+    seen = {}
+    monkeypatch.setattr(evaluate, "write_results", lambda out, c, ctrls, scen, setup: seen.update(scen=scen, setup=setup))
+    assert cli.evaluate_main(["--config", cfg, "--plant", true, "--out", str(tmp_path / "o")]) == 0
+    want = load_plant(true).params
+    plant = seen["scen"].plant
+    np.testing.assert_allclose(np.asarray(plant.m_t), want.m_t)
+    np.testing.assert_allclose(np.asarray(plant.J), want.J)
+    np.testing.assert_allclose(np.asarray(plant.friction.f1)[..., 1], want.friction.f1[1])
+    assert seen["setup"]["plant"] == true

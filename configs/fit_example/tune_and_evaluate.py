@@ -6,8 +6,9 @@ The controller is the LQR baseline designed (Section IV weights) on a plant: the
 started from, the fitted plant (DIR/plant.toml) and, for reference, the true plant. Each runs the same moves on
 the true crane (true_plant.toml, cargo 1.3 kg, Table II sensors with noise), 20 s; the script writes final
 errors, peak and residual swing per design. (The LQR's only plant knowledge is the model it is designed on, so
-what a better model buys shows up directly; the gradient tuner of ``cranejax tune`` does not read a plant file
-yet, see docs/plant.md.)
+what a better model buys shows up directly.  The gradient-tuned step of the example is ``tune.toml`` here: a
+law tuned by ``cranejax tune`` on the fitted plant, judged on the true one with ``python -m tuning.evaluate
+--plant true_plant.toml``; docs/fit.md, "The worked example".)
 """
 
 from __future__ import annotations

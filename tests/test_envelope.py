@@ -96,3 +96,24 @@ def test_simulate_warns_once_for_friction(tmp_path, capsys):
     assert acc["passed"] is False and math.isfinite(acc["final_sway_m"])
     assert main(args) == 0  # nominal: silent
     assert capsys.readouterr().err.strip() == ""
+
+
+def test_friction_levels_are_judged_against_the_tuned_plants():
+    """A law that compensates friction can run away on a crane with far less
+    of it (the shipped friction_swing on the fit example's true crane, 6–8 %
+    of the paper's Coulomb levels: the trolley ends 10 m off), so each axis's
+    f1 is compared with the record's ``plant.friction_f1`` × friction_scale.
+    Mutation that fails: leaving ``_friction_levels`` out of ``outside``."""
+    paper = cranejax.PAPER_FRICTION
+    f1 = dict(zip(("slew", "trolley", "hoist"), map(float, paper.f1)))
+    rec = {"plant": {"friction": True, "friction_f1": f1},
+           "envelope": {"friction": True, "friction_scale": [0.5, 1.5]}}
+    run = lambda scale: _run(plant=cranejax.CraneParams(friction=paper.replace(f1=paper.f1 * scale)))
+    assert envelope.outside(rec, run(1.0)) == [] and envelope.outside(rec, run(1.4)) == []
+    low = envelope.outside(rec, run(0.1))
+    assert low == [f"{a} friction 0.1× the tuned plant's (tuned for 0.5–1.5×)" for a in ("slew", "trolley", "hoist")]
+    fixed = {"plant": rec["plant"], "envelope": {"friction": True}}  # no friction_scale: the tuned level itself
+    assert envelope.outside(fixed, run(1.2))[1] == "trolley friction 1.2× the tuned plant's (tuned for 1×)"
+    assert envelope.outside({"plant": {"friction": True}, "envelope": {"friction": True}}, run(0.1)) == []
+    shipped = files.tuned_for(files.read("docs/tuning/robust/friction_swing.json"))
+    assert shipped["plant"]["friction_f1"] == f1

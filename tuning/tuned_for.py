@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import cranejax
+from cranejax.plant.description import AXES
 from cranejax.robustness import FACTORS
 
 from . import config as cfgmod
@@ -57,6 +58,9 @@ def tuned_for_record(cfg: dict, source: str | None = None) -> dict:
     record = {"plant": {"m_t": envelope.get("m_t"), "J": envelope.get("J"), "g": float(plant.g),
                         "l_min": float(plant.l_min), "l_max": float(plant.l_max), "friction": dist.friction},
               "envelope": envelope}
+    if dist.friction:  # the nominal Coulomb levels that friction_scale multiplies (the paper's without a plant file)
+        fr = plant.friction if plant.friction is not None else cranejax.PAPER_FRICTION
+        record["plant"]["friction_f1"] = {a: float(v) for a, v in zip(AXES, fr.f1)}
     if source:
         record["source"] = source
     return record

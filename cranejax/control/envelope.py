@@ -11,9 +11,11 @@ envelope; ``warning`` is the one line ``cranejax simulate`` prints.
 
 Compared: every numeric factor the record holds and the run has (a fixed
 value counts as the range [v, v], with a relative slack of 1e-6 for unit
-round trips), the friction flag both ways, and the sensors one way
-(quantisation or noise on where the tuning had none; ideal sensors are never
-outside).
+round trips), the friction flag both ways, each axis's Coulomb level f₁
+against the tuned plant's (``plant.friction_f1``, per axis) × the
+``friction_scale`` range (a law that compensates friction can run away on a
+crane with much less of it), and the sensors one way (quantisation or noise
+on where the tuning had none; ideal sensors are never outside).
 """
 
 from __future__ import annotations
@@ -23,6 +25,7 @@ import math
 import numpy as np
 
 from ..common.units import DEG_PER_RAD
+from ..plant.description import AXES
 
 #: Relative slack of a range check (degrees ↔ radians round trips).
 SLACK = 1e-6
@@ -41,11 +44,12 @@ def run_factors(scenario, control_period: float | None = None) -> dict:
            "start_theta1_deg": q0[3] * DEG_PER_RAD, "start_theta2_deg": q0[4] * DEG_PER_RAD,
            "target_theta_s_deg": tg[0] * DEG_PER_RAD, "target_x": tg[1], "target_l": tg[2],
            "friction": p.friction is not None,
+           "friction_f1": None if p.friction is None else dict(zip(AXES, map(float, np.asarray(p.friction.f1)))),
            "quantization": float(np.any(np.asarray(scenario.sensor_resolution) > 0)),
            "noise": float(scenario.sensor_noise_std is not None and np.any(np.asarray(scenario.sensor_noise_std) > 0))}
     if control_period is not None:
         out["control_period"] = float(control_period)
-    return {k: float(v) if not isinstance(v, bool) else v for k, v in out.items()}
+    return {k: v if isinstance(v, (bool, dict)) or v is None else float(v) for k, v in out.items()}
 
 
 def _range(v):
@@ -69,9 +73,10 @@ def outside(record: dict | None, run: dict) -> list:
     tuned_f, run_f = env.get("friction"), run.get("friction")
     if isinstance(tuned_f, bool) and isinstance(run_f, bool) and tuned_f != run_f:
         out.append("friction on (tuned without it)" if run_f else "friction off (tuned with it)")
+    out += _friction_levels(record, env, run)
     for name, value in run.items():
         tuned = env.get(name)
-        if name == "friction" or tuned is None or isinstance(tuned, (bool, str)) or isinstance(value, bool):
+        if name == "friction" or tuned is None or isinstance(tuned, (bool, str)) or not isinstance(value, float):
             continue
         if name in SENSOR_FACTORS:
             if value > 0 and _range(tuned)[1] == 0:
@@ -82,6 +87,26 @@ def outside(record: dict | None, run: dict) -> list:
         if not (lo - tol <= value <= hi + tol) and math.isfinite(value):
             where = f"[{_fmt(lo)}, {_fmt(hi)}]" if lo != hi else _fmt(lo)
             out.append(f"{name} {_fmt(value)} outside {where}")
+    return out
+
+
+def _friction_levels(record: dict, env: dict, run: dict) -> list:
+    """Each axis whose Coulomb level f₁ is outside the tuned plant's f₁ ×
+    ``friction_scale`` (the record's ``plant.friction_f1``; records without
+    it are not judged on the level)."""
+    nominal, levels = (record.get("plant") or {}).get("friction_f1"), run.get("friction_f1")
+    if not isinstance(nominal, dict) or not isinstance(levels, dict) or env.get("friction") is False:
+        return []
+    lo, hi = _range(env.get("friction_scale") if env.get("friction_scale") is not None else 1.0)
+    out = []
+    for axis in AXES:
+        n, v = nominal.get(axis), levels.get(axis)
+        if not isinstance(n, (int, float)) or n <= 0 or v is None:
+            continue
+        ratio = v / n
+        if not (lo * (1 - SLACK) <= ratio <= hi * (1 + SLACK)):
+            where = f"{_fmt(lo)}–{_fmt(hi)}×" if lo != hi else f"{_fmt(lo)}×"
+            out.append(f"{axis} friction {_fmt(ratio)}× the tuned plant's (tuned for {where})")
     return out
 
 

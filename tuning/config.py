@@ -10,7 +10,7 @@ Sections::
 
   [run]         seed, iterations, progress
   [scenarios]   batch_size, resample, and factor specs in the one scenario
-                vocabulary (``cranejax.robustness.FACTORS``: m_c, start_*_deg,
+                vocabulary (``cranejax.sim.factors.FACTORS``: m_c, start_*_deg,
                 target_*, kick_*, friction, m_t, J, u_max_*, quantization,
                 noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
                 kick_rate, ...) are refused with the name of their replacement.
@@ -69,7 +69,8 @@ from cranejax.common.config import (
     vector,
 )
 from cranejax.control.options import config_schema
-from cranejax.robustness import MAX_SCENARIOS, OLD_NAMES, TABLE_II_RESOLUTION
+from cranejax.sim.distributions import MAX_SCENARIOS
+from cranejax.sim.factors import OLD_NAMES, TABLE_II_RESOLUTION
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
 from .costs import AGGREGATES, FAILED_MODES, TERMS

@@ -1,11 +1,12 @@
 """Scenario distributions for tuning and held-out evaluation: a thin layer
-over the one scenario vocabulary (``cranejax.robustness.FACTORS``).
+over the one scenario vocabulary of the core (``cranejax.sim.factors``,
+``cranejax.sim.distributions``).
 
 ``ScenarioDistribution(**specs)`` takes factor specs named and written as in
 a robustness study's ``[factors]`` (``m_c = 1.2``, ``m_c = { uniform = [0.5,
 3.0] }``, ``kick_time = { choice = [8.0, inf], weights = [0.3, 0.7] }`` …;
-units in the names, angles in degrees) and draws a batch with the robustness
-sampler: ``sample(n, seed)`` is exactly the scenario set of a study with the
+units in the names, angles in degrees) and draws a batch with the sampler a
+study uses: ``sample(n, seed)`` is exactly the scenario set of a study with the
 same ``[factors]``, ``study.seed = seed`` and ``samples_per_cell = n``.
 
 Differences from a study: tuning's defaults are the robust Exp. 1 family
@@ -24,17 +25,9 @@ import numpy as np
 
 from cranejax.common.config import ConfigError, number
 from cranejax.common.units import RAD_PER_DEG
-from cranejax.robustness import (
-    FACTORS,
-    MAX_SCENARIOS,
-    OLD_NAMES,
-    TABLE_II_RESOLUTION,
-    ScenarioSet,
-    factors_within,
-    generate_columns,
-    parse_factors,
-    plant_defaults,
-)
+from cranejax.robustness import ScenarioSet
+from cranejax.sim.distributions import MAX_SCENARIOS, generate_columns, parse_factors
+from cranejax.sim.factors import FACTORS, OLD_NAMES, TABLE_II_RESOLUTION, factors_within, plant_defaults
 
 #: Factors a tuning distribution may name; the kinds of distribution it may use.
 SCENARIO_FACTORS = tuple(n for n in FACTORS if n != "control_period")

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import cranejax
-from cranejax.robustness import FACTORS
+from cranejax.sim.factors import FACTORS
 
 from . import config as cfgmod
 

@@ -14,8 +14,9 @@ per-scenario metrics (CSV), statistics (JSON) and figures (PNG).
 
 Command line: ``cranejax robustness --config FILE.toml --out DIR [--resume]``.
 Reference of the config keys: ``docs/robustness.md``.  The factors are the
-one scenario vocabulary of cranejax: tuning's ``[scenarios]`` uses the same
-names, parser and sampler (``tuning.ScenarioDistribution``).
+one scenario vocabulary of cranejax, kept in the core (``cranejax.sim.factors``,
+``cranejax.sim.distributions``, re-exported here): tuning's ``[scenarios]``
+uses the same names, parser and sampler (``tuning.ScenarioDistribution``).
 """
 
 from typing import TYPE_CHECKING
@@ -23,6 +24,9 @@ from typing import TYPE_CHECKING
 from cranejax.common import lazy
 
 if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.lazy)
+    from ..common.config import ConfigError
+    from ..sim.distributions import MAX_SCENARIOS, Distribution, generate_columns, parse_distribution, parse_factors, table_size
+    from ..sim.factors import FACTORS, OLD_NAMES, TABLE_II_RESOLUTION, factors_within, plant_defaults
     from ._config import (
         DEFAULT_CRITERIA,
         METRICS,
@@ -31,20 +35,6 @@ if TYPE_CHECKING:  # the public names, imported on first use (cranejax.common.la
         build_controller,
         load_config,
         parse_config,
-    )
-    from ._factors import (
-        FACTORS,
-        MAX_SCENARIOS,
-        OLD_NAMES,
-        TABLE_II_RESOLUTION,
-        ConfigError,
-        Distribution,
-        factors_within,
-        generate_columns,
-        parse_distribution,
-        parse_factors,
-        plant_defaults,
-        table_size,
     )
     from ._figures import heatmap_table, plot_cdfs, plot_heatmap, plot_swing_envelopes
     from ._runner import (

@@ -9,7 +9,7 @@ with the dotted key, e.g. ``factors.m_c.uniform: ...``)::
     [run]         batch_size, max_memory_mb, share_programs
     [controllers.NAME]   type = a law of cranejax.LAWS ("proposed", "lqr", ...), plus options;
                   or gains = "FILE", a controller file (its law and options)
-    [factors]     one entry per varied factor (see cranejax.robustness.FACTORS)
+    [factors]     one entry per varied factor (see cranejax.sim.factors.FACTORS)
     [sensors]     base resolutions that quantization/noise multiply (Table II)
     [metrics]     residual_after, sway_tolerance_m
     [criteria]    success thresholds
@@ -30,8 +30,9 @@ from dataclasses import dataclass, field
 
 from ..common.config import REQUIRED, ConfigError, choice, either, load_toml, number, section, sections, string, vector
 from ..common.units import RAD_PER_DEG
+from ..sim.distributions import parse_factors, table_size
+from ..sim.factors import FACTORS, TABLE_II_RESOLUTION, factors_within, plant_defaults
 from ..sim.timing import TimeSettings
-from ._factors import FACTORS, TABLE_II_RESOLUTION, factors_within, parse_factors, plant_defaults, table_size
 
 #: Per-scenario metric columns (CSV) and their meaning.
 METRICS = {

@@ -15,8 +15,8 @@ import os
 
 import numpy as np
 
+from ..sim.factors import FACTORS
 from ._config import SIGNED_METRICS
-from ._factors import FACTORS
 
 COLORS = ["tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown"]
 

@@ -53,10 +53,12 @@ import time
 import numpy as np
 
 from ..common import jsonio
+from ..common.config import ConfigError
 from ..common.io import atomic_write_bytes, check_out_dir, existing, make_out_dir
 from ..common.units import DEG_PER_RAD
+from ..sim.distributions import generate_columns
+from ..sim.factors import FACTORS
 from ._config import METRICS, StudyConfig, build_controller
-from ._factors import FACTORS, ConfigError, generate_columns
 from ._scenario_set import ScenarioSet
 from ._summary import batch_metrics, controller_summary, criteria_text, success
 

@@ -22,10 +22,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..common import jsonio
+from ..common.config import ConfigError
 from ..common.io import atomic_write_bytes
 from ..common.units import RAD_PER_DEG
+from ..sim.factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, factors_within
 from ..sim.timing import whole_multiple
-from ._factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, ConfigError, factors_within
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
 

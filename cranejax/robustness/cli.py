@@ -95,7 +95,7 @@ def _usage(msg):
 
 
 def list_factors() -> str:
-    from ._factors import FACTORS
+    from ..sim.factors import FACTORS
 
     lines = [f"{'factor':<20} {'unit':<11} {'default':<8} meaning"]
     for f in FACTORS.values():
@@ -109,7 +109,7 @@ def simulate_command(cfg, sset, i: int, controller: str):
     """(argv list for ``cranejax simulate`` reproducing scenario ``i`` under
     ``controller``, list of reasons it cannot) — the reasons name the
     factors or options that ``cranejax simulate`` does not expose."""
-    from ._factors import FACTORS
+    from ..sim.factors import FACTORS
 
     r = sset.row(i)
     spec = cfg.controllers[controller]

@@ -6,6 +6,11 @@ Benchmarks, tests, tuning, notebooks and docs' code use the public API or
 dunder): a module such as ``cranejax._x`` or ``cranejax.robustness._config``,
 or an attribute such as ``rollout._rollout_jit`` reached through any name
 bound to a cranejax module.
+
+Tuning takes the scenario vocabulary (``FACTORS``, ``parse_factors``,
+``generate_columns``, ...) from the core, ``cranejax.sim.factors`` and
+``cranejax.sim.distributions``, not from ``cranejax.robustness``, which only
+re-exports it for its users.
 """
 
 import ast
@@ -85,3 +90,74 @@ x = internal.smooth_step; y = cj.simulate; z = _batch; w = cj.__version__
 def test_nothing_outside_the_core_imports_a_private_name():
     offenders = [f"{path.relative_to(ROOT)}:{use}" for path, src in _sources() for use in private_uses(src)]
     assert not offenders, "private cranejax names used outside cranejax/ (use cranejax.internal):\n" + "\n".join(offenders)
+
+
+#: Application packages that take the scenario vocabulary from the core.
+VOCABULARY_USERS = ("tuning",)
+
+
+def forwarded_names() -> set[str]:
+    """The names ``cranejax.robustness`` only forwards from the core: its
+    facade's imports from ``cranejax.sim`` and ``cranejax.common`` (the
+    scenario vocabulary, ``ConfigError``), read from the source."""
+    tree = ast.parse((ROOT / "cranejax" / "robustness" / "__init__.py").read_text())
+    return {a.asname or a.name for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.level == 2
+            and (node.module or "").split(".")[0] in ("sim", "common") for a in node.names}
+
+
+def robustness_uses(source: str, names) -> list[str]:
+    """``line: what`` for every name of ``names`` that ``source`` takes from
+    ``cranejax.robustness`` (imported from it, or reached as an attribute of
+    a name bound to it)."""
+    tree = ast.parse(source)
+    found, bound = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name == "cranejax.robustness" or a.name.startswith("cranejax.robustness."):
+                    bound.add(a.asname or "cranejax")
+                elif a.name == "cranejax":
+                    bound.add(a.asname or "cranejax")
+        elif isinstance(node, ast.ImportFrom) and node.module:
+            if node.module == "cranejax.robustness" or node.module.startswith("cranejax.robustness."):
+                found += [f"{node.lineno}: from {node.module} import {a.name}" for a in node.names if a.name in names]
+            elif node.module == "cranejax":
+                bound.update(a.asname or a.name for a in node.names if a.name == "robustness")
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr in names:
+            text = ast.unparse(node.value)
+            if text.split(".")[0] in bound and (text.endswith("robustness") or text in bound - {"cranejax"}):
+                found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return found
+
+
+def test_vocabulary_checker_flags_robustness_uses():
+    names = {"FACTORS", "parse_factors", "MAX_SCENARIOS"}
+    bad = """
+from cranejax.robustness import FACTORS, ScenarioSet
+from cranejax.robustness._config import parse_factors
+import cranejax.robustness as rb
+import cranejax
+from cranejax import robustness
+x = rb.MAX_SCENARIOS; y = cranejax.robustness.FACTORS; z = robustness.parse_factors
+"""
+    assert [f.split(": ")[1] for f in robustness_uses(bad, names)] == [
+        "from cranejax.robustness import FACTORS", "from cranejax.robustness._config import parse_factors",
+        "rb.MAX_SCENARIOS", "cranejax.robustness.FACTORS", "robustness.parse_factors"]
+    good = """
+from cranejax.robustness import ScenarioSet
+from cranejax.sim.factors import FACTORS
+import cranejax.robustness as rb
+import cranejax.sim.distributions as dist
+x = rb.ScenarioSet; y = dist.MAX_SCENARIOS; z = cranejax.sim.factors.FACTORS
+"""
+    assert robustness_uses(good, names) == []
+    assert {"FACTORS", "parse_factors", "generate_columns", "OLD_NAMES", "plant_defaults"} <= forwarded_names()
+
+
+def test_tuning_takes_the_scenario_vocabulary_from_the_core():
+    names = forwarded_names()
+    offenders = [f"{path.relative_to(ROOT)}:{use}" for top in VOCABULARY_USERS for path in sorted((ROOT / top).rglob("*.py"))
+                 for use in robustness_uses(path.read_text(), names)]
+    assert not offenders, ("scenario vocabulary taken from cranejax.robustness (import it from cranejax.sim.factors or "
+                           "cranejax.sim.distributions):\n" + "\n".join(offenders))

@@ -74,14 +74,68 @@ def test_peers_agree_with_numpy_reference(bench):
         assert r["max_abs_err_vs_numpy_f64"] < tol, r
 
 
+#: Elementwise arithmetic primitives (XLA counts them as flops; sin, cos, sqrt, ... are its transcendentals).
+ARITHMETIC = {"add", "sub", "mul", "div", "neg", "max", "min", "abs", "sign", "select_n", "integer_pow", "square"}
+
+
+def jaxpr_arithmetic(jaxpr) -> int:
+    """Elements computed by the arithmetic equations of ``jaxpr`` and its sub-jaxprs."""
+    import math
+
+    import jax.extend
+
+    n = 0
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name in ARITHMETIC:
+            n += max(math.prod(v.aval.shape) for v in eqn.outvars)
+        for p in eqn.params.values():
+            for sub in p if isinstance(p, (tuple, list)) else (p,):
+                if isinstance(sub, (jax.extend.core.ClosedJaxpr, jax.extend.core.Jaxpr)):
+                    n += jaxpr_arithmetic(getattr(sub, "jaxpr", sub))
+    return n
+
+
+def closed_form_period_arithmetic() -> float:
+    """The closed-form control period's elementwise arithmetic per plant step, counted in its jaxpr
+    (another count than XLA's cost analysis of the compiled program, which benchmarks/flops reads)."""
+    import jax
+    import jax.numpy as jnp
+
+    from benchmarks import closed_form, flops
+    from benchmarks import controller as ctl
+    from benchmarks.scenario import Q0_EXP1, SUBSTEPS, TARGET_EXP1
+
+    q = jnp.asarray(Q0_EXP1, "float32")
+    args = (q, jnp.zeros_like(q), ctl.initial_ctrl_state(jnp, q), jnp.asarray(TARGET_EXP1, "float32"), q[2])
+    period = flops._period_fn(lambda q_, dq_, u_: closed_form.accel(jnp, q_, dq_, u_))
+    return jaxpr_arithmetic(jax.make_jaxpr(period)(*args).jaxpr) / SUBSTEPS
+
+
 @pytest.mark.slow
 def test_flops_ceiling(bench):
+    """The ceiling's numbers against independent expectations: the closed-form step's flops within
+    25 % of its jaxpr's arithmetic (XLA simplifies a little: 1819 against 2049 on jax 0.10), the peak
+    cores × clock × 32 flop/cycle in float32 (16 in float64) with this machine's cores and a real
+    clock, and each timed record's fraction of the peak its rate × those flops over its dtype's peak.
+    Mutation that fails it: ``/ SUBSTEPS`` dropped from ``flops_per_step`` in ``flops.count_period``."""
+    import os
+
     fl = bench["flops"]
-    assert fl["per_scenario_step"]["closed_form"]["flops_per_step"] > 100
-    assert fl["peak"]["float32"]["peak_flops"] > 0
-    for r in bench["records"]:
-        if not r.get("skipped"):
-            assert 0 < r["fraction_of_peak"] < 1, r
+    fps = fl["per_scenario_step"]["closed_form"]["flops_per_step"]
+    ref = closed_form_period_arithmetic()
+    assert 0.75 * ref < fps < 1.25 * ref, (fps, ref)
+    peak = fl["peak"]
+    for dtype, per_cycle in (("float32", 32), ("float64", 16)):
+        p = peak[dtype]
+        assert p["cores"] == os.cpu_count() and 0.5 < p["ghz"] < 6.0, p  # a CPU clock, GHz
+        assert p["peak_flops"] == pytest.approx(os.cpu_count() * p["ghz"] * 1e9 * per_cycle, rel=1e-12), p
+    timed = [r for r in bench["records"] if not r.get("skipped")]
+    assert {r["dtype"] for r in timed} == {"float32", "float64"}
+    for r in timed:
+        assert r["flops_per_step"] == fps, r
+        assert r["fraction_of_peak"] == pytest.approx(r["median_steps_per_s"] * fps / peak[r["dtype"]]["peak_flops"],
+                                                      rel=1e-12), r
+        assert r["fraction_of_peak"] < 1, r  # no machine runs above its peak
 
 
 @pytest.mark.slow

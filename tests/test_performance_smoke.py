@@ -12,6 +12,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import jax
 import jax.numpy as jnp
@@ -192,17 +193,37 @@ def test_two_host_devices_equal_one(tmp_path):
 
 @pytest.mark.slow
 def test_core_speed_benchmark_runs_at_tiny_sizes(tmp_path, strict_json):
+    """benchmarks/core_speed --quick, its numbers against expectations from
+    outside the record: the steps of B scenarios over the duration at 1 ms,
+    rates that are those steps over the times, times that fit in the wall time
+    this test measured around the run, a first call that compiles, XLA's flop
+    count within a factor of the jaxpr's count, and this machine's cores.
+    Mutation that fails it: ``"median_steps_per_s": steps / t["min_s"]`` in ``core_speed._stats``."""
+    t0 = time.perf_counter()
     res = subprocess.run([sys.executable, os.path.join(ROOT, "benchmarks", "core_speed.py"), "--quick",
                           "--skip", "gradient,compile,devices", "--out", str(tmp_path)],
                          capture_output=True, text=True, cwd=ROOT, env=dict(os.environ, PYTHONPATH=ROOT))
+    wall = time.perf_counter() - t0
     assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
     strict_json(tmp_path / "core_speed.json")  # no NaN / Infinity written
     data = jsonio.load(tmp_path / "core_speed.json")
     assert {r["impl"] for r in data["forward"]} == {"new"}  # no --baseline-rev: no baseline rows
-    assert {r["batch"] for r in data["forward"]} == {1, 64}
+    assert {(r["batch"], r["duration_s"]) for r in data["forward"]} == {(1, 0.1), (64, 0.05)}  # the quick sizes
     for r in data["forward"]:
-        assert r["median_steps_per_s"] > 0 and r["first_call_s"] > 0
-    assert data["flops"]["executed_flops_per_step"] > 0 and data["machine"]["cores"] >= 1
+        steps = r["batch"] * round(r["duration_s"] / 1e-3)  # B scenarios × the 1 ms steps of the duration
+        assert r["steps"] == steps and r["repeats"] == 2, r
+        assert r["median_steps_per_s"] == pytest.approx(steps / r["median_s"], rel=1e-12), r
+        assert r["max_steps_per_s"] == pytest.approx(steps / r["min_s"], rel=1e-12), r
+        assert r["min_s"] <= r["median_s"] < r["first_call_s"], r  # the first call compiles (seconds, not ms)
+    # every call the records time ran inside the subprocess this test timed
+    assert sum(r["first_call_s"] + r["repeats"] * r["min_s"] for r in data["forward"]) < wall
+    fl = data["flops"]
+    # XLA's cost analysis of the compiled step against another count of the same functions, the
+    # elementwise arithmetic of their jaxprs (docs/performance.md: 1.24e3 executed, 0.88e3 intrinsic, 1.41x;
+    # without the division of the controller's share by the 5 substeps of a period it would be 1.9x)
+    assert 0.8 < fl["executed_flops_per_step"] / fl["intrinsic_flops_per_step"] < 1.7, fl
+    assert fl["executed_plant_step_flops"] < fl["executed_flops_per_step"], fl  # the controller's share adds
+    assert data["machine"]["cores"] == os.cpu_count()
 
 
 #: the core before the performance work of issue 4 (the README's historical numbers)

@@ -238,7 +238,18 @@ def test_bad_config_exit_2_one_line(case, logs, tmp_path, capsys):
 
 
 def test_residual_scale_combines_quantisation_and_noise():
+    """σ = sqrt(r²/12 + n²): the rounding error of a step-r encoder is uniform on ±r/2 (variance
+    r²/12) and independent noise adds its variance, checked in closed form and against the spread of
+    drawn errors; an exact, noiseless sensor gets the 1e-6 floor (m or rad).
+    Mutation that fails it: ``s = np.sqrt(r * r / 12) + n`` (σ's added, not variances) in ``fit.run.residual_scale``."""
     from cranejax.fit.run import residual_scale
 
-    s = residual_scale([1.2e-3, 0, 0, 0, 0], [0, 0, 0, 0, 1e-3])
-    assert np.isclose(s[0], 1.2e-3 / np.sqrt(12)) and np.isclose(s[4], 1e-3) and s[1] > 0
+    r, n = [1.2e-3, 0, 3e-3, 0, 0], [0, 0, 4e-4, 0, 1e-3]
+    s = residual_scale(r, n)
+    np.testing.assert_allclose(s, [1.2e-3 / np.sqrt(12), 1e-6, np.sqrt(3e-3**2 / 12 + 4e-4**2), 1e-6, 1e-3], rtol=1e-12)
+    rng = np.random.default_rng(0)
+    truth = rng.uniform(-5.0, 5.0, 400_000)  # positions, m
+    err = 3e-3 * np.round(truth / 3e-3) - truth + rng.normal(0.0, 4e-4, truth.size)  # quantised, then noisy
+    assert abs(s[2] / err.std() - 1) < 0.01, (s[2], err.std())  # the sampling error of the std is ~0.1 %
+    np.testing.assert_allclose(residual_scale(r, None), [1.2e-3 / np.sqrt(12), 1e-6, 3e-3 / np.sqrt(12), 1e-6, 1e-6],
+                               rtol=1e-12)  # no noise: the quantisation alone

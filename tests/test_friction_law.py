@@ -112,7 +112,8 @@ def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction(
 def test_hard_envelope_draws_what_it_says():
     """The harder held-out envelope: friction 0.5–1.5× (f1 and f3, f2 kept), Table II sensors with
     noise, a one-period delay, m_t and J ±20 %, cargo 0.3–4 kg, targets 20–70° / 0.3–0.7 m / 0.35–0.7 m,
-    swings ±15°."""
+    swings ±15°.
+    Mutation that fails it: ``"noise": 0.5`` in ``tuning.evaluate.HARD_ENVELOPE`` (the sensors were only checked > 0)."""
     from tuning.evaluate import HARD_SEED, hard_distribution
 
     n = 64
@@ -130,8 +131,10 @@ def test_hard_envelope_draws_what_it_says():
     assert np.degrees(tgt[:, 0]).min() >= 20 and np.degrees(tgt[:, 0]).max() <= 70
     assert tgt[:, 1].min() >= 0.3 and tgt[:, 1].max() <= 0.7 and tgt[:, 2].min() >= 0.35 and tgt[:, 2].max() <= 0.7
     assert np.degrees(np.abs(np.asarray(sc.q0)[:, 3:])).max() <= 15
-    assert sc.sensor_noise_std is not None and np.all(np.asarray(sc.sensor_noise_std) > 0)
-    assert np.all(np.asarray(sc.sensor_resolution) > 0)
+    # Table II (θs 0.036°, x 0.013 mm, l 0.006 mm, θ1 = θ2 0.045°) in SI, and noise σ of one resolution each
+    table_ii = np.array([math.radians(0.036), 0.013e-3, 0.006e-3, math.radians(0.045), math.radians(0.045)])
+    np.testing.assert_allclose(np.asarray(sc.sensor_resolution), np.broadcast_to(table_ii, (n, 5)), rtol=1e-12)
+    np.testing.assert_allclose(np.asarray(sc.sensor_noise_std), np.broadcast_to(table_ii, (n, 5)), rtol=1e-12)
     np.testing.assert_array_equal(np.asarray(sc.delay), np.ones(n, np.int32))  # one control period, every move
     assert sc.actuator_lag is None
 

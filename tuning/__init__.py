@@ -6,7 +6,7 @@ Uses the simulator only through its public API (``cranejax.simulate``,
     ParamSpace                constraints: unconstrained z ↔ a valid controller (its PARAMS: positive/signed, bounds, frozen)
     costs.*, Objective        documented differentiable cost terms, mean/CVaR/worst aggregation
     loss                      z ↦ J(space.to_controller(z)) on a batch: the one objective of every optimiser
-    ScenarioDistribution      the scenario family, in the robustness factor vocabulary (m_c, start_*_deg, ...)
+    ScenarioDistribution      the scenario family, in the core's factor vocabulary (cranejax.sim.factors: m_c, start_*_deg, ...)
     Tuner                     optax loop: clipping, schedules, non-finite guard, history, resume
     run_cma                   CMA-ES baseline (population evaluated as one batch)
     evaluate_controllers      held-out comparison (paper gains vs LQR vs tuned;

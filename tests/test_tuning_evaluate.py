@@ -47,6 +47,9 @@ def test_statistics_skip_failed_scenarios(paper_run):
 
 
 def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
+    """Only failed scenarios: the statistics over the scenarios that did not fail are None, and the
+    peak swing, which counts up to the failure, is still the median and max of ``metrics.peak_swing``.
+    Mutation that fails it: ``"median": float(np.min(peak))`` in ``tuning.evaluate.summarize`` (it was only checked > 0)."""
     cfg, scen, ctrl, _, tr = paper_run
     i = np.flatnonzero(np.asarray(tr.failed))
     only = cranejax.index_scenarios(scen, i)
@@ -56,7 +59,8 @@ def test_all_failed_shows_not_available(paper_run, tmp_path, strict_json):
     r = evaluate.summarize(tr_failed, only, evaluate.evaluation_objective(cfg))
     assert r["final_error"]["x_m"] == {"mean_abs": None, "max_abs": None}
     assert r["final_m_hat_error_kg"]["mean_abs"] is None and r["residual_swing_10s_deg"]["median"] is None
-    assert r["peak_swing_deg"]["max"] > 0
+    peak = np.asarray(metrics.peak_swing(tr_failed)) * cranejax.DEG_PER_RAD
+    assert r["peak_swing_deg"] == pytest.approx({"median": np.median(peak), "max": np.max(peak)}, rel=1e-6)
     evaluate.write_evaluation({"paper": r}, tmp_path)
     assert strict_json(tmp_path / "evaluation.json")["paper"]["final_error"]["x_m"]["mean_abs"] is None
     md = (tmp_path / "evaluation.md").read_text()

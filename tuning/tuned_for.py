@@ -14,7 +14,7 @@ import math
 
 import cranejax
 from cranejax.plant.description import AXES
-from cranejax.robustness import FACTORS
+from cranejax.sim.factors import FACTORS
 
 from . import config as cfgmod
 

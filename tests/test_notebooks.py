@@ -60,9 +60,9 @@ def test_interactive_callback_redraws_without_a_browser():
     assert "kg" in ns["status"].get_text()
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_notebook_executes(path, tmp_path, monkeypatch):
+def execute_notebook(path, tmp_path, monkeypatch):
+    """Run ``path`` top to bottom at the small size in a fresh kernel; it must
+    write under CRANEJAX_NB_OUT and nothing into notebooks/."""
     from nbclient import NotebookClient
 
     monkeypatch.setenv("CRANEJAX_NB_SMALL", "1")
@@ -76,3 +76,14 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     client.execute()  # raises CellExecutionError naming the failing cell
     assert any(p.is_file() for p in tmp_path.rglob("*")), "the notebook wrote nothing under CRANEJAX_NB_OUT"
     assert sorted(p.name for p in path.parent.iterdir()) == before, "the notebook wrote into notebooks/"
+
+
+#: executed by tests/test_notebook_fit.py: a file of its own, so that the two
+#: test workers (``--dist loadfile``) can run it beside the others
+OWN_FILE = {"e_fit_your_crane"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("path", [p for p in NOTEBOOKS if p.stem not in OWN_FILE], ids=lambda p: p.stem)
+def test_notebook_executes(path, tmp_path, monkeypatch):
+    execute_notebook(path, tmp_path, monkeypatch)

@@ -242,3 +242,80 @@ def test_residual_scale_combines_quantisation_and_noise():
 
     s = residual_scale([1.2e-3, 0, 0, 0, 0], [0, 0, 0, 0, 1e-3])
     assert np.isclose(s[0], 1.2e-3 / np.sqrt(12)) and np.isclose(s[4], 1e-3) and s[1] > 0
+
+
+# ---------------------------------------------------------------- a parameter driven to its bound comes back
+# A toy model behind the fit's own solver (``Problem.solve``: Levenberg–Marquardt, the constraint layer's
+# log-sigmoid map, the block Jacobian): per window q(t) = q0 + dq0·t + (sin(5t/√J) − 0.01·c·t³)·(1, 2, 3, 4, 5),
+# J on (0.5, 100) and c (in the slot of slew f3) on (1e-9, 50), noise-free data at J = 1, c = 0.5.  c's column is
+# weak against the start's residual (J off), as slew f3's is on the worked example, so a step from J = 0.6 that
+# nobody bounds puts c at 1e-9, where dc/dz ≈ c vanishes and nothing brings it back (the old solver ended there,
+# cost 1e5).  Both remedies are checked on their own: the bounded step (STEP_FACTOR) and release-and-refit.
+TOY_TRUE = (1.0, 0.5)
+TOY_START = (0.6, 1.0)
+
+
+def _toy_shape(t, J, c):
+    import jax.numpy as jnp
+
+    return jnp.sin(5.0 * t / jnp.sqrt(J)) - 0.01 * c * t ** 3
+
+
+@pytest.fixture(scope="module")
+def toy_problem():
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    from cranejax.fit import model
+    from cranejax.plant.params import CraneParams, Friction
+
+    class Toy(model.Problem):
+        def simulate(self, params, q0, dq0, u):
+            t = (self.h * self.sub) * (jnp.arange(u.shape[0]) + 1.0)
+            return q0 + dq0 * t[:, None] + _toy_shape(t, params.J, params.friction.f3[0])[:, None] * jnp.arange(1.0, 6.0)
+
+    W, n, h = 4, 40, 0.05
+    rng = np.random.default_rng(0)
+    q0, dq = rng.normal(size=(W, 5)), rng.normal(size=(W, 5))
+    t = h * (np.arange(n) + 1.0)
+    y = (q0[:, None, :] + dq[:, None, :] * t[None, :, None]
+         + np.asarray(_toy_shape(jnp.asarray(t), *TOY_TRUE))[None, :, None] * np.arange(1.0, 6.0))
+    wins = model.Windows(q0, dq, np.zeros((W, n, 3)), y, np.zeros(W, int), np.arange(W) * n)
+    base = CraneParams(m_c=1.0, m_t=8.0, J=6.8, friction=Friction(np.ones(3), np.full(3, 30.0), np.ones(3)))
+    specs = [model.Spec("J", TOY_START[0], 0.5, 100.0), model.Spec("slew_f3", TOY_START[1], 1e-9, 50.0)]
+    return Toy(base, specs, wins, 1, 1, h, np.full(5, 1e-3))
+
+
+def _toy_solve(pb, release):
+    zg, zv, info = pb.solve(pb.z_of(TOY_START), None, 200, 1e-8, 1e-8, release=release)
+    return np.asarray(pb.values(zg)), pb.cost(zg, zv), info
+
+
+def test_toy_unbounded_steps_pin_the_weak_parameter(toy_problem, monkeypatch):
+    """The control case: without the step bound and without release, c ends at its floor (what the old solver
+    did), so the two tests below start from a problem that does pin."""
+    from cranejax.fit import model
+
+    monkeypatch.setattr(model, "STEP_FACTOR", float("inf"))
+    vals, cost, _ = _toy_solve(toy_problem, release=False)
+    assert vals[1] < 1e-6 and cost > 1e3, (vals, cost)
+
+
+def test_toy_bounded_steps_keep_the_weak_parameter_off_its_bound(toy_problem):
+    vals, cost, info = _toy_solve(toy_problem, release=False)
+    assert np.allclose(vals, TOY_TRUE, rtol=1e-6), (vals, info)
+    assert cost < 1e-12
+
+
+def test_toy_release_and_refit_brings_a_pinned_parameter_back(toy_problem, monkeypatch):
+    """Unbounded steps pin c; the release sets it back to its start, the refit finds the truth and is kept."""
+    from cranejax.fit import model
+
+    monkeypatch.setattr(model, "STEP_FACTOR", float("inf"))
+    vals, cost, info = _toy_solve(toy_problem, release=True)
+    assert [r["params"] for r in info["released"]][:1] == [["slew_f3"]] and info["released"][0]["kept"], info
+    assert info["released"][0]["cost_before"] > 1e3
+    assert np.allclose(vals, TOY_TRUE, rtol=1e-6), (vals, info)
+    assert cost < 1e-12

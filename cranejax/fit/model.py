@@ -62,6 +62,16 @@ INITIAL_STEP_SIZE = 1e4
 STALL_REFUSALS = 20
 #: A step whose cost change and predicted change are both below this fraction of the cost is taken (round-off).
 ROUND_OFF = 1e-12
+#: A step changes each global's distance to either of its bounds (θ − lo, hi − θ) by at most this factor: the whole
+#: step is shortened to fit (``_CappedDescent``).  Without it the first, nearly Gauss–Newton step from a far start
+#: put friction coefficients at 1e-9 (their floor), where the map's slope dθ/dz ≈ θ vanishes and no later step
+#: brings them back (measured on the worked example, docs/fit.md).
+STEP_FACTOR = 10.0
+#: After the solve, a global whose distance to a bound has shrunk below this fraction of its start's is *pinned*:
+#: it is released (set back to its start) and the problem refitted; the refit is kept only if the cost drops.
+PINNED = 1e-2
+#: At most this many release-and-refit rounds.
+RELEASE_ROUNDS = 2
 #: The residual given to a window whose simulation went non-finite.
 DIVERGED = 1e6
 #: Names of the global parameters a fit may free (per axis friction: ``AXIS_fK``).
@@ -247,19 +257,28 @@ class Problem:
                            l_max=float(p.l_max), friction=fr)
 
     # ------------------------------------------------------------ residuals
+    def simulate(self, params, q0, dq0, u):
+        """The positions (n, 5) at the n samples of one window: the plant
+        ``params`` from (q0, dq0) through the inputs ``u`` (n, 3), each held
+        over its sample interval (``sub`` plant steps of ``h``)."""
+        h, sub = self.h, self.sub
+
+        def body(carry, uk):
+            q, dq = carry
+            q, dq = plant_steps_rows(params, q, dq, tuple(uk[i] for i in range(3)), h, sub)
+            return (q, dq), jnp.stack(q)
+
+        _, qs = jax.lax.scan(body, (tuple(q0[i] for i in range(5)), tuple(dq0[i] for i in range(5))), u)
+        return qs
+
     def _build(self):
-        sub, h, every = self.sub, self.h, self.every
+        every = self.every
         scale = jnp.asarray(self.scale)
         vs = jnp.asarray(self.vel_scale)
         win = self.windows
 
         def one_window(params, q0, dq0, u, y):
-            def body(carry, uk):
-                q, dq = carry
-                q, dq = plant_steps_rows(params, q, dq, tuple(uk[i] for i in range(3)), h, sub)
-                return (q, dq), jnp.stack(q)
-
-            _, qs = jax.lax.scan(body, (tuple(q0[i] for i in range(5)), tuple(dq0[i] for i in range(5))), u)
+            qs = self.simulate(params, q0, dq0, u)
             return ((qs - y) / scale)[every - 1::every].ravel()
 
         def window(zg, zvw, q0, dqfd, u, y, k, c):
@@ -323,18 +342,59 @@ class Problem:
 
     # ------------------------------------------------------------ solving
     def solve(self, zg0=None, zv0=None, max_steps: int = 60, rtol: float = 1e-8, atol: float = 1e-8,
-              wmask=None, gmask=None):
+              wmask=None, gmask=None, release: bool = False):
         """Levenberg–Marquardt on (z_g, z_v) from (zg0, zv0) (default: the
         start, finite-difference velocities).  ``wmask`` (W,): windows in the
         residual (default all); ``gmask`` (n_g,): globals free (default all);
         the others keep their start (their Jacobian columns are zero, so the
-        damped step leaves them).  Returns (zg, zv, info)."""
+        damped step leaves them).  ``release``: after the solve, globals
+        pinned at a bound (``pinned``) are set back to their start and the
+        problem is solved again from there (``RELEASE_ROUNDS`` at most); a
+        refit is kept only if it lowers the cost.  Returns (zg, zv, info);
+        ``info["released"]`` lists each round (labels, cost before, cost
+        after, kept)."""
+        self.wmask = jnp.ones((self.windows.count,)) if wmask is None else jnp.asarray(wmask, jnp.float64)
+        self.gmask = jnp.ones((self.n_g,)) if gmask is None else jnp.asarray(gmask, jnp.float64)
+        zg0 = np.asarray(self.z_start() if zg0 is None else zg0, float)
+        zg, zv, info = self._solve_once(zg0, zv0, max_steps, rtol, atol)
+        info["released"] = []
+        if not release or not self.n_g:
+            return zg, zv, info
+        cost = self.cost(zg, zv)
+        for _ in range(RELEASE_ROUNDS):
+            pin = self.pinned(zg, zg0)
+            if not pin.any():
+                break
+            z_try = np.where(pin, zg0, zg)
+            zg2, zv2, info2 = self._solve_once(z_try, zv, max_steps, rtol, atol)
+            cost2 = self.cost(zg2, zv2)
+            kept = bool(cost2 < cost * (1 - 1e-9))
+            info["released"].append({"params": [s.label for s, p in zip(self.specs, pin) if p], "cost_before": cost,
+                                     "cost_after": cost2, "steps": info2["steps"], "kept": kept})
+            info["steps"] += info2["steps"]
+            info["evaluations"] += info2["evaluations"]
+            if not kept:
+                break
+            zg, zv, cost = zg2, zv2, cost2
+            info["converged"], info["message"] = info2["converged"], info2["message"]
+        return zg, zv, info
+
+    def pinned(self, zg, zg0) -> np.ndarray:
+        """(n_g,) bool: free globals whose distance to a bound at ``zg`` is
+        below ``PINNED`` times their distance to it at ``zg0``."""
+        th, th0 = (np.asarray(self.values(jnp.asarray(z, jnp.float64))) for z in (zg, zg0))
+        lo = np.array([s.lo for s in self.specs])
+        hi = np.array([s.hi for s in self.specs])
+        near_lo = (th - lo) < PINNED * (th0 - lo)
+        with np.errstate(invalid="ignore"):
+            near_hi = np.isfinite(hi) & ((hi - th) < PINNED * (hi - th0))
+        return (near_lo | near_hi) & (np.asarray(self.gmask) > 0)
+
+    def _solve_once(self, zg0, zv0, max_steps, rtol, atol):
         import lineax as lx
         import optimistix as optx
 
-        self.wmask = jnp.ones((self.windows.count,)) if wmask is None else jnp.asarray(wmask, jnp.float64)
-        self.gmask = jnp.ones((self.n_g,)) if gmask is None else jnp.asarray(gmask, jnp.float64)
-        zg0 = jnp.asarray(self.z_start() if zg0 is None else zg0, jnp.float64)
+        zg0 = jnp.asarray(zg0, jnp.float64)
         zv0 = jnp.zeros((self.windows.count, 5)) if zv0 is None else jnp.asarray(zv0, jnp.float64)
         # columns scaled to unit norm at the start (a diagonal preconditioner): the damped
         # least-squares steps are solved by LSMR on the block Jacobian, never a dense QR of it
@@ -343,7 +403,11 @@ class Problem:
         dv = np.sqrt(np.sum(jv * jv, axis=1))
         dg = np.where(dg > 0, 1.0 / np.where(dg > 0, dg, 1.0), 1.0)
         dv = np.where(dv > 0, 1.0 / np.where(dv > 0, dv, 1.0), 1.0)
-        solver = _nielsen_lm(rtol, atol, lx.LSMR(rtol=1e-12, atol=1e-12, max_steps=20_000))
+        cap = None
+        if self.n_g:
+            cap = (self.values, jnp.asarray(dg), jnp.asarray([s.lo for s in self.specs], jnp.float64),
+                   jnp.asarray([s.hi for s in self.specs], jnp.float64), STEP_FACTOR)
+        solver = _nielsen_lm(rtol, atol, lx.LSMR(rtol=1e-12, atol=1e-12, max_steps=20_000), cap=cap)
         before = self.evaluations
         args = (jnp.asarray(dg), jnp.asarray(dv))
         sol = optx.least_squares(self._fn, solver, (zg0 / args[0], zv0 / args[1]), args=args, max_steps=max_steps,
@@ -368,7 +432,7 @@ class Problem:
         return 0.5 * float(np.sum(r * r))
 
 
-def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False):
+def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False, cap=None):
     """optimistix's Levenberg–Marquardt (``AbstractGaussNewton`` with its
     ``DampedNewtonDescent``, λ = 1/step size) with Nielsen's damping update
     instead of ``ClassicalTrustRegion``'s defaults.
@@ -382,11 +446,20 @@ def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False):
     (measured on the suite's problem).  Nielsen's rule (H. B. Nielsen,
     "Damping parameter in Marquardt's method", IMM-REP-1999-05) accepts a step
     with ρ > 1e-4 and scales λ by max(1/3, 1 − (2ρ − 1)³): λ/3 at ρ ≈ 1,
-    unchanged at ρ = ½, larger below; a refused step multiplies λ by 4."""
+    unchanged at ρ = ½, larger below; a refused step multiplies λ by 4.
+
+    ``cap`` = (values, dg, lo, hi, factor): the damped step is shortened
+    (``_CappedDescent``) so that no global's distance to a bound changes by
+    more than ``factor``; ``values`` maps the unscaled globals z_g = y[0]·dg
+    to physical values with bounds ``lo``, ``hi``.  None: no cap."""
     import optimistix as optx
 
-    trust_region, lm = _lm_classes()
-    return lm(rtol=rtol, atol=atol, norm=optx.max_norm, descent=optx.DampedNewtonDescent(linear_solver=linear_solver),
+    trust_region, lm, capped = _lm_classes()
+    descent = optx.DampedNewtonDescent(linear_solver=linear_solver)
+    if cap is not None:
+        values, dg, lo, hi, factor = cap
+        descent = capped(inner=descent, values=values, dg=dg, lo=lo, hi=hi, log_factor=math.log(factor))
+    return lm(rtol=rtol, atol=atol, norm=optx.max_norm, descent=descent,
               search=trust_region(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
               verbose=verbose if callable(verbose) else _quiet)
 
@@ -397,10 +470,11 @@ def _quiet(**_):
 
 @functools.cache
 def _lm_classes():
-    """(trust region, solver) classes of ``_nielsen_lm``, made once: optimistix
+    """(trust region, solver, capped descent) classes of ``_nielsen_lm``, made once: optimistix
     compiles its loop once per solver type and problem, so classes made per
     solve would compile it again for every solve (the fit's and both
     held-out ones)."""
+    import equinox as eqx
     import optimistix as optx
 
     class NielsenTrustRegion(optx.ClassicalTrustRegion):
@@ -440,7 +514,61 @@ def _lm_classes():
             done, result = super().terminate(fn, y, args, options, state, tags)
             return done | (state.num_steps_since_acceptance >= STALL_REFUSALS), result
 
-    return NielsenTrustRegion, LM
+    class _CappedState(eqx.Module):
+        inner: object
+        y: object
+
+    class CappedDescent(optx.AbstractDescent):
+        """A damped Newton step shortened along its own direction so that each
+        global's log-distance to its bounds, log(θ − lo) and log(hi − θ),
+        changes by at most ``log_factor`` (bisection on the step length; the
+        window velocities are not bounded and do not count).  A shortened
+        damped step is still a descent step of the damped model (the model is
+        convex along the segment from 0 to the full step), so the trust
+        region's gain ratio stays meaningful."""
+
+        inner: object
+        values: object = eqx.field(static=True)
+        dg: object
+        lo: object
+        hi: object
+        log_factor: float = eqx.field(static=True)
+
+        def init(self, y, f_info_struct):
+            return _CappedState(self.inner.init(y, f_info_struct), y)
+
+        def query(self, y, f_info, state):
+            return _CappedState(self.inner.query(y, f_info, state.inner), y)
+
+        def step(self, step_size, state):
+            y_diff, result = self.inner.step(step_size, state.inner)
+            zg, dz = state.y[0] * self.dg, y_diff[0] * self.dg
+            lo, hi = self.lo, self.hi
+            finite = jnp.isfinite(hi)
+            hi_ = jnp.where(finite, hi, 1.0)
+
+            def dist(th):
+                a = jnp.log(jnp.maximum(th - lo, 1e-300))
+                b = jnp.where(finite, jnp.log(jnp.maximum(hi_ - th, 1e-300)), 0.0)
+                return a, b
+
+            a0, b0 = dist(self.values(zg))
+
+            def excess(t):
+                a, b = dist(self.values(zg + t * dz))
+                return jnp.maximum(jnp.max(jnp.abs(a - a0), initial=0.0), jnp.max(jnp.abs(b - b0), initial=0.0))
+
+            def bisect(_, ab):
+                lo_t, hi_t = ab
+                mid = 0.5 * (lo_t + hi_t)
+                ok = excess(mid) <= self.log_factor
+                return jnp.where(ok, mid, lo_t), jnp.where(ok, hi_t, mid)
+
+            full_ok = excess(1.0) <= self.log_factor
+            t = jnp.where(full_ok, 1.0, jax.lax.fori_loop(0, 40, bisect, (jnp.zeros(()), jnp.ones(())))[0])
+            return jax.tree.map(lambda d: t * d, y_diff), result
+
+    return NielsenTrustRegion, LM, CappedDescent
 
 
 def _value_and_jacfwd(f, a, b):

@@ -112,9 +112,12 @@ def fit(cfg, log=print) -> dict:
     t_compile = time.perf_counter() - t0
     log(f"fit: compiled in {t_compile:.1f} s; start cost {cost0:.6g}; solving (Levenberg–Marquardt) ...")
     t0 = time.perf_counter()
-    zg, zv, info = pb.solve(z0, None, cfg.max_steps, cfg.rtol, cfg.atol, fit_w, g_fit)
+    zg, zv, info = pb.solve(z0, None, cfg.max_steps, cfg.rtol, cfg.atol, fit_w, g_fit, release=True)
     t_solve = time.perf_counter() - t0
     cost = pb.cost(zg, zv)
+    for r in info["released"]:
+        log(f"fit: released {', '.join(r['params'])} (pinned at a bound) and refitted: cost {r['cost_before']:.6g} -> "
+            f"{r['cost_after']:.6g} in {r['steps']} steps, " + ("kept" if r["kept"] else "not kept"))
     log(f"fit: {info['steps']} steps in {t_solve:.1f} s; cost {cost:.6g}" + ("" if info["converged"] else
                                                                              f" (not converged: {info['message']})"))
     vals_all = np.asarray(pb.values(zg))

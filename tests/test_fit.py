@@ -249,8 +249,9 @@ def test_residual_scale_combines_quantisation_and_noise():
 # log-sigmoid map, the block Jacobian): per window q(t) = q0 + dq0·t + (sin(5t/√J) − 0.01·c·t³)·(1, 2, 3, 4, 5),
 # J on (0.5, 100) and c (in the slot of slew f3) on (1e-9, 50), noise-free data at J = 1, c = 0.5.  c's column is
 # weak against the start's residual (J off), as slew f3's is on the worked example, so a step from J = 0.6 that
-# nobody bounds puts c at 1e-9, where dc/dz ≈ c vanishes and nothing brings it back (the old solver ended there,
-# cost 1e5).  Both remedies are checked on their own: the bounded step (STEP_FACTOR) and release-and-refit.
+# nobody bounds puts c at 1e-9, where dc/dz ≈ c vanishes and nothing brings it back (the solver before this fix
+# ended there: J 0.998, c 1.0e-9, cost 1.1e5).  Both remedies are checked on their own: the bounded step
+# (STEP_FACTOR) and release-and-refit (on the worked example neither alone was enough, docs/fit.md).
 TOY_TRUE = (1.0, 0.5)
 TOY_START = (0.6, 1.0)
 
@@ -319,3 +320,24 @@ def test_toy_release_and_refit_brings_a_pinned_parameter_back(toy_problem, monke
     assert info["released"][0]["cost_before"] > 1e3
     assert np.allclose(vals, TOY_TRUE, rtol=1e-6), (vals, info)
     assert cost < 1e-12
+
+
+def test_heldout_subproblem_matches_the_masked_solve(toy_problem):
+    """The held-out error (``windowed_error``: a sub-problem of the held-out windows with the other globals held)
+    equals the masked solve over the whole problem that it replaced (the same windows and parameters)."""
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from cranejax.fit.run import windowed_error
+
+    pb = toy_problem
+    z = pb.z_of((1.2, 0.4))  # off the truth: the held-out windows' velocities have something to absorb
+    val_w, g_val = np.array([0.0, 0.0, 1.0, 1.0]), np.zeros(2)
+    cfg = SimpleNamespace(max_steps=100, rtol=1e-10, atol=1e-10)
+    got = windowed_error(pb, z, val_w, g_val, cfg)
+    zg, zv, _ = pb.solve(z, None, 100, 1e-10, 1e-10, val_w, g_val)
+    r = pb.residual_array(zg, zv)[val_w > 0]
+    assert np.allclose(np.asarray(pb.values(jnp.asarray(zg))), (1.2, 0.4), rtol=1e-12)  # held
+    assert got["rms"] > 1.0 and np.isclose(got["rms"], np.sqrt(np.mean(r * r)), rtol=1e-6), (got, r)
+    assert windowed_error(pb, z, val_w, g_val, cfg)["rms"] == got["rms"]  # the cached sub-problem, reused

@@ -63,12 +63,20 @@ STALL_REFUSALS = 20
 #: A step whose cost change and predicted change are both below this fraction of the cost is taken (round-off).
 ROUND_OFF = 1e-12
 #: A step changes each global's distance to either of its bounds (θ − lo, hi − θ) by at most this factor: the whole
-#: step is shortened to fit (``_CappedDescent``).  Without it the first, nearly Gauss–Newton step from a far start
-#: put friction coefficients at 1e-9 (their floor), where the map's slope dθ/dz ≈ θ vanishes and no later step
-#: brings them back (measured on the worked example, docs/fit.md).
+#: step is shortened to fit (``CappedDescent``).  It does not stop a weak parameter from being pulled to its bound
+#: over several steps (``PINNED`` and the release do that), but it keeps one far step from throwing the masses and
+#: friction into a distant basin: on the worked example the solve with release took 109 steps (287 s) to cost
+#: 36027 with it, and without it was still at 3.9e6 after 114 steps (J at its lower bound, trolley f3 at its upper).
 STEP_FACTOR = 10.0
+#: Distances to a bound below this fraction of the start's count as that fraction in the step bound: a global already
+#: that close is left to the release (``PINNED``), and one sitting at its bound (θ − lo = 0 in floating point) does
+#: not freeze every step (measured: without it the full example's solve stalled at J = hi after 26 steps).
+CAP_FLOOR = 1e-6
 #: After the solve, a global whose distance to a bound has shrunk below this fraction of its start's is *pinned*:
 #: it is released (set back to its start) and the problem refitted; the refit is kept only if the cost drops.
+#: Why: from a far start the first steps pull weak parameters (the worked example's slew and trolley f3) to their
+#: 1e-9 floor while the masses are still wrong, and there the log-sigmoid map's slope dθ/dz ≈ θ vanishes, so no
+#: later step brings them back; once the rest has converged, a restart of those alone finds their value.
 PINNED = 1e-2
 #: At most this many release-and-refit rounds.
 RELEASE_ROUNDS = 2
@@ -211,6 +219,44 @@ class Problem:
 
     def z_of(self, values) -> np.ndarray:
         return self.space.from_controller(_Box(np.asarray(values, float))) if self.n_g else np.zeros(0)
+
+    def restricted(self, wmask, gmask) -> "Problem":
+        """The sub-problem of the windows ``wmask`` > 0 with only the globals
+        ``gmask`` > 0 free (the held-out solves): the other globals are held
+        at the values last given to ``hold`` (default: their starts).  Its
+        Jacobian pass has (free globals + 5) tangents over its own windows
+        only, not (all globals + 5) over every window with the rest masked."""
+        keep_w = np.asarray(wmask) > 0
+        keep_g = np.asarray(gmask) > 0
+        w = self.windows
+        sub = Windows(w.q0[keep_w], w.dq_fd[keep_w], w.u[keep_w], w.y[keep_w], w.log[keep_w], w.start_row[keep_w])
+        out = type(self)(self.base, [s for s, k in zip(self.specs, keep_g) if k], sub, self.n_logs, self.sub, self.h,
+                      self.scale, self.every, self.vel_scale)
+        out._parent, out._keep_g = self, keep_g
+        out.hold(np.asarray(self.values(jnp.asarray(self.z_start()))))
+        return out
+
+    def hold(self, parent_values):
+        """Hold the globals that a ``restricted`` problem does not free at
+        ``parent_values`` (the parent's physical globals, (parent n_g,))."""
+        c = self._parent.consts()
+        c["f0"] = np.array(c["f0"], float)  # a copy: consts() hands out the parent's own array
+        for s, v, free in zip(self._parent.specs, np.asarray(parent_values, float), self._keep_g):
+            if free:
+                continue
+            if s.name in ("m_t", "J"):
+                c["mech"][MECHANICS.index(s.name)] = v
+            elif s.name == "m_c":
+                if s.log is None:
+                    c["m_c"][:] = v
+                else:
+                    c["m_c"][s.log] = v
+            else:
+                axis, k_ = AXES.index(s.name.split("_")[0]), int(s.name[-1]) - 1
+                c["f0"][k_, axis] = v
+        w = self.windows
+        c.update(q0=w.q0, dqfd=w.dq_fd, u=w.u, y=w.y, log=w.log)
+        self._consts = jax.tree.map(jnp.asarray, c)
 
     def consts(self) -> dict:
         """The arrays the compiled residual reads as arguments (not as
@@ -405,8 +451,12 @@ class Problem:
         dv = np.where(dv > 0, 1.0 / np.where(dv > 0, dv, 1.0), 1.0)
         cap = None
         if self.n_g:
-            cap = (self.values, jnp.asarray(dg), jnp.asarray([s.lo for s in self.specs], jnp.float64),
-                   jnp.asarray([s.hi for s in self.specs], jnp.float64), STEP_FACTOR)
+            lo = np.array([s.lo for s in self.specs])
+            hi = np.array([s.hi for s in self.specs])
+            th0 = np.asarray(self.values(zg0))
+            with np.errstate(invalid="ignore"):
+                floor = CAP_FLOOR * np.stack([th0 - lo, np.where(np.isfinite(hi), hi - th0, 1.0)])
+            cap = (self.values, jnp.asarray(dg), jnp.asarray(lo), jnp.asarray(hi), jnp.asarray(floor), STEP_FACTOR)
         solver = _nielsen_lm(rtol, atol, lx.LSMR(rtol=1e-12, atol=1e-12, max_steps=20_000), cap=cap)
         before = self.evaluations
         args = (jnp.asarray(dg), jnp.asarray(dv))
@@ -448,17 +498,18 @@ def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False, cap=None
     with ρ > 1e-4 and scales λ by max(1/3, 1 − (2ρ − 1)³): λ/3 at ρ ≈ 1,
     unchanged at ρ = ½, larger below; a refused step multiplies λ by 4.
 
-    ``cap`` = (values, dg, lo, hi, factor): the damped step is shortened
-    (``_CappedDescent``) so that no global's distance to a bound changes by
-    more than ``factor``; ``values`` maps the unscaled globals z_g = y[0]·dg
-    to physical values with bounds ``lo``, ``hi``.  None: no cap."""
+    ``cap`` = (values, dg, lo, hi, floor, factor): the damped step is
+    shortened (``CappedDescent``) so that no global's distance to a bound
+    changes by more than ``factor``; ``values`` maps the unscaled globals
+    z_g = y[0]·dg to physical values with bounds ``lo``, ``hi``; ``floor``
+    (2, n_g): the least distance counted (to lo, to hi).  None: no cap."""
     import optimistix as optx
 
     trust_region, lm, capped = _lm_classes()
     descent = optx.DampedNewtonDescent(linear_solver=linear_solver)
     if cap is not None:
-        values, dg, lo, hi, factor = cap
-        descent = capped(inner=descent, values=values, dg=dg, lo=lo, hi=hi, log_factor=math.log(factor))
+        values, dg, lo, hi, floor, factor = cap
+        descent = capped(inner=descent, values=values, dg=dg, lo=lo, hi=hi, floor=floor, log_factor=math.log(factor))
     return lm(rtol=rtol, atol=atol, norm=optx.max_norm, descent=descent,
               search=trust_region(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
               verbose=verbose if callable(verbose) else _quiet)
@@ -522,7 +573,8 @@ def _lm_classes():
         """A damped Newton step shortened along its own direction so that each
         global's log-distance to its bounds, log(θ − lo) and log(hi − θ),
         changes by at most ``log_factor`` (bisection on the step length; the
-        window velocities are not bounded and do not count).  A shortened
+        window velocities are not bounded and do not count), distances below
+        ``floor`` counting as ``floor``.  A shortened
         damped step is still a descent step of the damped model (the model is
         convex along the segment from 0 to the full step), so the trust
         region's gain ratio stays meaningful."""
@@ -532,6 +584,7 @@ def _lm_classes():
         dg: object
         lo: object
         hi: object
+        floor: object
         log_factor: float = eqx.field(static=True)
 
         def init(self, y, f_info_struct):
@@ -548,8 +601,8 @@ def _lm_classes():
             hi_ = jnp.where(finite, hi, 1.0)
 
             def dist(th):
-                a = jnp.log(jnp.maximum(th - lo, 1e-300))
-                b = jnp.where(finite, jnp.log(jnp.maximum(hi_ - th, 1e-300)), 0.0)
+                a = jnp.log(jnp.maximum(th - lo, jnp.maximum(self.floor[0], 1e-300)))
+                b = jnp.where(finite, jnp.log(jnp.maximum(hi_ - th, jnp.maximum(self.floor[1], 1e-300))), 0.0)
                 return a, b
 
             a0, b0 = dist(self.values(zg))

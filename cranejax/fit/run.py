@@ -159,11 +159,29 @@ def fit(cfg, log=print) -> dict:
 def windowed_error(pb, zg, val_w, g_val, cfg) -> dict:
     """RMS scaled residual of the windows ``val_w`` with the globals ``zg``
     held (except those in ``g_val``: a held-out log's own m_c), the window
-    velocities (and ``g_val``) estimated by Levenberg–Marquardt."""
-    zg_v, zv_v, info = pb.solve(zg, None, cfg.max_steps, cfg.rtol, cfg.atol, val_w, g_val)
-    r = pb.residual_array(zg_v, zv_v)[np.asarray(val_w) > 0]
+    velocities (and ``g_val``) estimated by Levenberg–Marquardt.  The solve
+    runs on ``pb.restricted(val_w, g_val)`` (made once per masks and kept on
+    ``pb``, so that the solves at the start and at the fitted values share
+    its compiled Jacobian pass and solver loop)."""
+    key = (tuple(np.asarray(val_w) > 0), tuple(np.asarray(g_val) > 0))
+    cache = pb.__dict__.setdefault("_restricted", {})
+    if key not in cache:
+        cache[key] = pb.restricted(val_w, g_val)
+    sub = cache[key]
+    vals = np.asarray(pb.values(jax_array(zg)))
+    sub.hold(vals)
+    free = np.asarray(g_val) > 0
+    zs = sub.z_of(vals[free]) if sub.n_g else np.zeros(0)
+    zg_v, zv_v, info = sub.solve(zs, None, cfg.max_steps, cfg.rtol, cfg.atol)
+    r = sub.residual_array(zg_v, zv_v)
     return {"rms": float(np.sqrt(np.mean(r * r))), "steps": info["steps"],
-            "m_c": [float(v) for v, g in zip(np.asarray(pb.values(zg_v)), g_val) if g]}
+            "m_c": [float(v) for v in np.asarray(sub.values(jax_array(zg_v)))]}
+
+
+def jax_array(x):
+    import jax.numpy as jnp
+
+    return jnp.asarray(x, jnp.float64)
 
 
 def fitted_description(result):

@@ -13,6 +13,17 @@ the same compiled residual as NumPy.  Writes both final costs (½Σr²), wall
 times (solve only, and the first compile of each residual apart) and the
 ratio of wall times; ``reached`` says whether our final cost is at most
 scipy's (+1e-6 relative).
+
+Ours runs as ``cranejax fit`` does (``release=True``: release-and-refit of
+parameters pinned at a bound).  scipy's residual is the same one restricted
+to the fit's windows and free globals (``Problem.restricted``), so that its
+evaluations do not also simulate the held-out windows (ours does: its pass
+covers every window, the held-out ones masked).  Both cost traces are kept
+(wall time from the start of each solve, ½Σr² of every evaluation), and
+``ours.reach_s`` is when ours first reached scipy's final cost:
+``reach_ratio`` = ours.reach_s / scipy.solve_s is the issue's speed target
+(≤ 0.1).  ``--max-nfev`` stops scipy early (then say so: its final cost is
+not its optimum).
 """
 
 from __future__ import annotations
@@ -57,50 +68,72 @@ def main(argv=None) -> int:
     pb.wmask, pb.gmask = jnp.asarray(wmask), jnp.asarray(gmask)
     cost0 = pb.cost(z0, zv0)
     ours_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    zg, zv, info = pb.solve(z0, zv0, cfg.max_steps, cfg.rtol, cfg.atol, wmask, gmask)
-    ours_s = time.perf_counter() - t0
-    ours_cost = pb.cost(zg, zv)
-    # scipy: the same residual (forward only), the free variables only
-    c = pb._consts
-    wm = jnp.asarray(wmask)
+    trace = []
+    blocks = pb.blocks
 
-    def unpack(x):
-        g = z0.copy()
-        g[keep] = x[: keep.sum()]
-        v = zv0.copy()
-        v[fit_rows] = x[keep.sum():].reshape(-1, 5)
-        return g, v
+    def traced(*args):
+        out = blocks(*args)
+        r = np.asarray(out[0])
+        trace.append((time.perf_counter() - t_start, 0.5 * float(np.sum(r * r))))
+        return out
+
+    pb.blocks = traced
+    t_start = t0 = time.perf_counter()
+    zg, zv, info = pb.solve(z0, zv0, cfg.max_steps, cfg.rtol, cfg.atol, wmask, gmask, release=True)
+    ours_s = time.perf_counter() - t0
+    pb.blocks = blocks
+    ours_cost = pb.cost(zg, zv)
+    # scipy: the same residual (forward only) over the fit's windows and free globals only
+    sp = pb.restricted(wmask, gmask)
+    c = sp._consts
+    ones = jnp.ones((sp.windows.count,))
+    n_free = int(keep.sum())
+    straces = []
 
     def fun(x):
-        g, v = unpack(x)
-        r = np.asarray(pb.forward(jnp.asarray(g), jnp.asarray(v), wm, c))
-        return r[fit_rows].ravel()
+        r = np.asarray(sp.forward(jnp.asarray(x[:n_free]), jnp.asarray(x[n_free:].reshape(-1, 5)), ones, c)).ravel()
+        straces.append((time.perf_counter() - s_start, 0.5 * float(r @ r)))
+        return r
 
     x0 = np.concatenate([z0[keep], zv0[fit_rows].ravel()])
     t0 = time.perf_counter()
+    s_start = t0
     f0 = fun(x0)
     scipy_compile = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    straces.clear()
+    s_start = t0 = time.perf_counter()
     sol = least_squares(fun, x0, jac="2-point", method="trf", x_scale="jac", max_nfev=a.max_nfev)
     scipy_s = time.perf_counter() - t0
     scipy_cost = float(sol.cost)
+    target = scipy_cost * (1 + 1e-6)
+    reach = next((t for t, f in trace if f <= target), None)
+
+    def values_of(zgf):
+        return dict(zip([s.label for s in specs if s.log is None or s.log < n_fit],
+                        np.asarray(pb.values(jnp.asarray(zgf)))[keep].tolist()))
+
+    zs = z0.copy()
+    zs[keep] = sol.x[:n_free]
     body = {"config": a.config, "variables": int(x0.size), "residuals": int(f0.size),
+            "windows": int(fit_rows.sum()), "free_globals": n_free,
             "start_cost": float(cost0), "ours": {"cost": ours_cost, "solve_s": ours_s, "compile_s": ours_compile,
-                                                 "steps": info["steps"], "jacobians": info["evaluations"],
-                                                 "solver": "LM (optimistix parts), block Jacobian"},
+                                                 "reach_s": reach, "steps": info["steps"],
+                                                 "jacobians": info["evaluations"], "released": info["released"],
+                                                 "converged": info["converged"], "message": info["message"],
+                                                 "solver": "LM (optimistix parts), block Jacobian, release-and-refit",
+                                                 "trace": trace},
             "scipy": {"cost": scipy_cost, "solve_s": scipy_s, "compile_s": scipy_compile, "nfev": int(sol.nfev),
                       "njev": int(sol.njev or 0), "status": int(sol.status), "message": str(sol.message),
-                      "solver": "scipy.optimize.least_squares trf, jac='2-point'"},
+                      "max_nfev": a.max_nfev, "solver": "scipy.optimize.least_squares trf, jac='2-point'",
+                      "trace_every_10th": straces[::10]},
             "time_ratio_ours_over_scipy": ours_s / scipy_s,
-            "reached": bool(ours_cost <= scipy_cost * (1 + 1e-6)),
-            "values": {"ours": dict(zip([s.label for s in specs if s.log is None or s.log < n_fit],
-                                        np.asarray(pb.values(zg))[keep].tolist())),
-                       "scipy": dict(zip([s.label for s in specs if s.log is None or s.log < n_fit],
-                                         np.asarray(pb.values(jnp.asarray(unpack(sol.x)[0])))[keep].tolist()))}}
+            "reach_ratio": None if reach is None else reach / scipy_s,
+            "reached": bool(ours_cost <= target),
+            "values": {"ours": values_of(zg), "scipy": values_of(zs)}}
     jsonio.write(a.out, body)
-    print(f"ours: cost {ours_cost:.6g} in {ours_s:.1f} s; scipy: cost {scipy_cost:.6g} in {scipy_s:.1f} s; "
-          f"ratio {ours_s / scipy_s:.3f}; wrote {a.out}")
+    print(f"ours: cost {ours_cost:.6g} in {ours_s:.1f} s (scipy's final cost reached at "
+          f"{'never' if reach is None else f'{reach:.1f} s'}); scipy: cost {scipy_cost:.6g} in {scipy_s:.1f} s "
+          f"({sol.nfev} evaluations); ratio {ours_s / scipy_s:.3f}, to reach {body['reach_ratio']}; wrote {a.out}")
     return 0
 
 

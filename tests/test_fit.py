@@ -262,8 +262,8 @@ def _toy_shape(t, J, c):
     return jnp.sin(5.0 * t / jnp.sqrt(J)) - 0.01 * c * t ** 3
 
 
-@pytest.fixture(scope="module")
-def toy_problem():
+def _toy(W=4, noise=None, seed=0):
+    """The toy problem with W windows; ``noise`` = (iid σ, per-window offset σ) in units of the residual scale."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -277,16 +277,23 @@ def toy_problem():
             t = (self.h * self.sub) * (jnp.arange(u.shape[0]) + 1.0)
             return q0 + dq0 * t[:, None] + _toy_shape(t, params.J, params.friction.f3[0])[:, None] * jnp.arange(1.0, 6.0)
 
-    W, n, h = 4, 40, 0.05
-    rng = np.random.default_rng(0)
+    n, h, scale = 40, 0.05, 1e-3
+    rng = np.random.default_rng(seed)
     q0, dq = rng.normal(size=(W, 5)), rng.normal(size=(W, 5))
     t = h * (np.arange(n) + 1.0)
     y = (q0[:, None, :] + dq[:, None, :] * t[None, :, None]
          + np.asarray(_toy_shape(jnp.asarray(t), *TOY_TRUE))[None, :, None] * np.arange(1.0, 6.0))
+    if noise is not None:
+        y = y + scale * (noise[0] * rng.normal(size=y.shape) + noise[1] * rng.normal(size=(W, 1, 5)))
     wins = model.Windows(q0, dq, np.zeros((W, n, 3)), y, np.zeros(W, int), np.arange(W) * n)
     base = CraneParams(m_c=1.0, m_t=8.0, J=6.8, friction=Friction(np.ones(3), np.full(3, 30.0), np.ones(3)))
     specs = [model.Spec("J", TOY_START[0], 0.5, 100.0), model.Spec("slew_f3", TOY_START[1], 1e-9, 50.0)]
-    return Toy(base, specs, wins, 1, 1, h, np.full(5, 1e-3))
+    return Toy(base, specs, wins, 1, 1, h, np.full(5, scale))
+
+
+@pytest.fixture(scope="module")
+def toy_problem():
+    return _toy()
 
 
 def _toy_solve(pb, release):
@@ -341,3 +348,20 @@ def test_heldout_subproblem_matches_the_masked_solve(toy_problem):
     assert np.allclose(np.asarray(pb.values(jnp.asarray(zg))), (1.2, 0.4), rtol=1e-12)  # held
     assert got["rms"] > 1.0 and np.isclose(got["rms"], np.sqrt(np.mean(r * r)), rtol=1e-6), (got, r)
     assert windowed_error(pb, z, val_w, g_val, cfg)["rms"] == got["rms"]  # the cached sub-problem, reused
+
+
+def test_robust_se_sees_offsets_shared_by_a_window():
+    """Each window starts at the logged position, so its noise offsets the whole window.  With iid noise the
+    window-clustered sandwich SE agrees with the Gauss–Newton one; with an offset per window (3× the noise), the
+    Gauss–Newton SE (independent residuals) is too small for c, whose column t³ does not average out over a window
+    (J's, a sine, nearly does)."""
+    from cranejax.fit import model
+
+    ratios = {}
+    for label, noise in (("iid", (1.0, 0.0)), ("offset", (1.0, 3.0))):
+        pb = _toy(W=60, noise=noise, seed=3)
+        zg, zv, _ = pb.solve(pb.z_of(TOY_TRUE), None, 100, 1e-10, 1e-10)
+        _, cov, _, _, cov_rob = model.covariance(pb, zg, zv, robust=True)
+        ratios[label] = np.sqrt(np.diag(cov_rob) / np.diag(cov))
+    assert np.all((0.7 < ratios["iid"]) & (ratios["iid"] < 1.4)), ratios
+    assert ratios["offset"][1] > 2.5 and np.all(ratios["offset"] > 0.9), ratios

@@ -59,10 +59,16 @@ def main(argv=None) -> int:
     for r in body["parameters"]:
         true = t[r["name"]]
         err = (r["value"] - true) / true
+        rob = r.get("se_robust")
         rows.append({"name": r["name"], "true": true, "value": r["value"], "se": r["se"], "rel_error": err,
-                     "within_3se": bool(abs(r["value"] - true) <= 3 * r["se"]), "warning": r["warning"]})
+                     "error_over_se": abs(r["value"] - true) / r["se"] if r["se"] > 0 else None,
+                     "within_3se": bool(abs(r["value"] - true) <= 3 * r["se"]), "se_robust": rob,
+                     "within_3se_robust": None if rob is None else bool(abs(r["value"] - true) <= 3 * rob),
+                     "warning": r["warning"]})
         print(f"{r['name']:<12} true {true:<8.4g} fitted {r['value']:<10.5g} ± {r['se']:<9.2g} error {err:+.2%}  "
-              f"{'inside' if rows[-1]['within_3se'] else 'OUTSIDE'} ±3 SE  {r['warning']}")
+              f"{'inside' if rows[-1]['within_3se'] else 'OUTSIDE'} ±3 SE"
+              + ("" if rob is None else f" (robust SE {rob:.2g}: "
+                 f"{'inside' if rows[-1]['within_3se_robust'] else 'OUTSIDE'})") + f"  {r['warning']}")
     out = {"parameters": rows}
     cfg = load_fit_config(a.config)
     if cfg.validate_logs:

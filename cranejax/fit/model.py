@@ -70,7 +70,7 @@ ROUND_OFF = 1e-12
 STEP_FACTOR = 10.0
 #: Distances to a bound below this fraction of the start's count as that fraction in the step bound: a global already
 #: that close is left to the release (``PINNED``), and one sitting at its bound (θ − lo = 0 in floating point) does
-#: not freeze every step (measured: without it the full example's solve stalled at J = hi after 26 steps).
+#: not freeze every step (measured: without it the full example's solve stalled after 26 steps, with J at a bound).
 CAP_FLOOR = 1e-6
 #: After the solve, a global whose distance to a bound has shrunk below this fraction of its start's is *pinned*:
 #: it is released (set back to its start) and the problem refitted; the refit is kept only if the cost drops.
@@ -636,11 +636,18 @@ def _value_and_jacfwd(f, a, b):
     return r, jt[:na].T, jt[na:].T
 
 
-def covariance(problem: Problem, zg, zv):
+def covariance(problem: Problem, zg, zv, robust: bool = False):
     """Gauss–Newton covariance of the physical globals: σ² (JᵀJ)⁻¹ with
     σ² = Σr²/(N − p), the window velocities eliminated (Schur complement).
     Returns (values (n_g,), cov (n_g, n_g), sigma2, weak) where ``weak`` is
-    the list of (eigenvalue ratio, direction) of near-singular directions."""
+    the list of (eigenvalue ratio, direction) of near-singular directions.
+
+    ``robust``: also return (5th item) the window-clustered sandwich
+    covariance A⁻¹ (Σ_w s_w s_wᵀ) A⁻¹ · W/(W − 1), A the Schur complement
+    above and s_w = Ĝ_wᵀ r_w the score of window w (Ĝ_w its globals' block
+    with its velocities projected out).  It does not assume the residuals
+    independent inside a window: each window starts at the *logged*
+    position, whose noise offsets all of its samples alike."""
     vals = np.asarray(problem.values(jnp.asarray(zg)))
     r, jg, jv = (np.asarray(a) for a in problem.blocks(jnp.asarray(zg), jnp.asarray(zv), problem.wmask,
                                                       problem.gmask, problem._consts))
@@ -658,16 +665,23 @@ def covariance(problem: Problem, zg, zv):
     # Schur complement of the window blocks: A = Σ_w Jg_wᵀ (I − Jv_w (Jv_wᵀJv_w)⁻¹ Jv_wᵀ) Jg_w
     vals = vals[keep_g]
     A = np.zeros((jgp.shape[2], jgp.shape[2]))
+    B = np.zeros_like(A)
     for w in range(jv.shape[0]):
         V, G = jv[w], jgp[w]
         VtV = V.T @ V
         proj = G - V @ np.linalg.lstsq(VtV, V.T @ G, rcond=None)[0]
         A += G.T @ proj
+        score = proj.T @ r[w]
+        B += np.outer(score, score)
     d = np.sqrt(np.maximum(np.diag(A), 1e-300))
     An = A / np.outer(d, d)
     ev, evec = np.linalg.eigh(An)
     weak = [(float(ev[i] / ev[-1]), evec[:, i]) for i in range(len(ev)) if ev[i] < 1e-8 * ev[-1]]
-    cov = sigma2 * np.linalg.pinv(A, rcond=1e-14)
+    Ainv = np.linalg.pinv(A, rcond=1e-14)
+    cov = sigma2 * Ainv
+    if robust:
+        n_w = jv.shape[0]
+        return vals, cov, sigma2, weak, Ainv @ B @ Ainv * (n_w / max(n_w - 1, 1))
     return vals, cov, sigma2, weak
 
 

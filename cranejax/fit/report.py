@@ -13,7 +13,7 @@ from ..common.io import atomic_write_bytes
 from .run import fitted_description
 
 COORDS = ("theta_s", "x", "l", "theta_1", "theta_2")
-COLUMNS = ("name", "unit", "start", "value", "se", "rel_se", "lo", "hi", "warning")
+COLUMNS = ("name", "unit", "start", "value", "se", "se_robust", "rel_se", "lo", "hi", "warning")
 
 
 def write_outputs(out, result, cfg, figure: bool = True) -> list:

@@ -121,8 +121,9 @@ def fit(cfg, log=print) -> dict:
     log(f"fit: {info['steps']} steps in {t_solve:.1f} s; cost {cost:.6g}" + ("" if info["converged"] else
                                                                              f" (not converged: {info['message']})"))
     vals_all = np.asarray(pb.values(zg))
-    vals, cov, sigma2, weak = model.covariance(pb, zg, zv)
+    vals, cov, sigma2, weak, cov_rob = model.covariance(pb, zg, zv, robust=True)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se_rob = np.sqrt(np.maximum(np.diag(cov_rob), 0.0))
     fit_specs = [s for s, g in zip(specs, g_fit) if g]
     weak_names = set()
     for ratio, vec in weak:
@@ -140,7 +141,8 @@ def fit(cfg, log=print) -> dict:
         if at_bound:
             warn.append("at a bound")
         table.append({"name": s.label, "unit": model.UNITS[s.name], "start": s.start, "value": float(vals[i]),
-                      "se": float(se[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi, "warning": "; ".join(warn)})
+                      "se": float(se[i]), "se_robust": float(se_rob[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi,
+                      "warning": "; ".join(warn)})
     # validation: the held-out windows, the shared globals fixed (per-log m_c and velocities estimated)
     validation = None
     if vlogs:

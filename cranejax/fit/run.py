@@ -131,7 +131,9 @@ def fit(cfg, log=print) -> dict:
             weak_names.add(fit_specs[i].label)
     table = []
     for i, s in enumerate(fit_specs):
-        rel = se[i] / abs(vals[i]) if vals[i] else math.inf
+        # the larger of the two SEs: the Gauss–Newton one assumes a window's residuals independent, which its
+        # logged start position (noise shared by all of its samples) breaks; the sandwich one does not
+        rel = max(se[i], se_rob[i]) / abs(vals[i]) if vals[i] else math.inf
         warn = []
         if rel > REL_SE_LIMIT:
             warn.append(f"not identified: relative SE {rel:.0%} > {REL_SE_LIMIT:.0%}")

@@ -253,3 +253,126 @@ def test_residual_scale_combines_quantisation_and_noise():
     assert abs(s[2] / err.std() - 1) < 0.01, (s[2], err.std())  # the sampling error of the std is ~0.1 %
     np.testing.assert_allclose(residual_scale(r, None), [1.2e-3 / np.sqrt(12), 1e-6, 3e-3 / np.sqrt(12), 1e-6, 1e-6],
                                rtol=1e-12)  # no noise: the quantisation alone
+
+
+# ---------------------------------------------------------------- a parameter driven to its bound comes back
+# A toy model behind the fit's own solver (``Problem.solve``: Levenberg–Marquardt, the constraint layer's
+# log-sigmoid map, the block Jacobian): per window q(t) = q0 + dq0·t + (sin(5t/√J) − 0.01·c·t³)·(1, 2, 3, 4, 5),
+# J on (0.5, 100) and c (in the slot of slew f3) on (1e-9, 50), noise-free data at J = 1, c = 0.5.  c's column is
+# weak against the start's residual (J off), as slew f3's is on the worked example, so a step from J = 0.6 that
+# nobody bounds puts c at 1e-9, where dc/dz ≈ c vanishes and nothing brings it back (the solver before this fix
+# ended there: J 0.998, c 1.0e-9, cost 1.1e5).  Both remedies are checked on their own: the bounded step
+# (STEP_FACTOR) and release-and-refit (on the worked example neither alone was enough, docs/fit.md).
+TOY_TRUE = (1.0, 0.5)
+TOY_START = (0.6, 1.0)
+
+
+def _toy_shape(t, J, c):
+    import jax.numpy as jnp
+
+    return jnp.sin(5.0 * t / jnp.sqrt(J)) - 0.01 * c * t ** 3
+
+
+def _toy(W=4, noise=None, seed=0):
+    """The toy problem with W windows; ``noise`` = (iid σ, per-window offset σ) in units of the residual scale."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+
+    from cranejax.fit import model
+    from cranejax.plant.params import CraneParams, Friction
+
+    class Toy(model.Problem):
+        def simulate(self, params, q0, dq0, u):
+            t = (self.h * self.sub) * (jnp.arange(u.shape[0]) + 1.0)
+            return q0 + dq0 * t[:, None] + _toy_shape(t, params.J, params.friction.f3[0])[:, None] * jnp.arange(1.0, 6.0)
+
+    n, h, scale = 40, 0.05, 1e-3
+    rng = np.random.default_rng(seed)
+    q0, dq = rng.normal(size=(W, 5)), rng.normal(size=(W, 5))
+    t = h * (np.arange(n) + 1.0)
+    y = (q0[:, None, :] + dq[:, None, :] * t[None, :, None]
+         + np.asarray(_toy_shape(jnp.asarray(t), *TOY_TRUE))[None, :, None] * np.arange(1.0, 6.0))
+    if noise is not None:
+        y = y + scale * (noise[0] * rng.normal(size=y.shape) + noise[1] * rng.normal(size=(W, 1, 5)))
+    wins = model.Windows(q0, dq, np.zeros((W, n, 3)), y, np.zeros(W, int), np.arange(W) * n)
+    base = CraneParams(m_c=1.0, m_t=8.0, J=6.8, friction=Friction(np.ones(3), np.full(3, 30.0), np.ones(3)))
+    specs = [model.Spec("J", TOY_START[0], 0.5, 100.0), model.Spec("slew_f3", TOY_START[1], 1e-9, 50.0)]
+    return Toy(base, specs, wins, 1, 1, h, np.full(5, scale))
+
+
+@pytest.fixture(scope="module")
+def toy_problem():
+    return _toy()
+
+
+def _toy_solve(pb, release):
+    zg, zv, info = pb.solve(pb.z_of(TOY_START), None, 200, 1e-8, 1e-8, release=release)
+    return np.asarray(pb.values(zg)), pb.cost(zg, zv), info
+
+
+def test_toy_unbounded_steps_pin_the_weak_parameter(toy_problem, monkeypatch):
+    """The control case: without the step bound and without release, c ends at its floor (what the old solver
+    did), so the two tests below start from a problem that does pin."""
+    from cranejax.fit import model
+
+    monkeypatch.setattr(model, "STEP_FACTOR", float("inf"))
+    vals, cost, _ = _toy_solve(toy_problem, release=False)
+    assert vals[1] < 1e-6 and cost > 1e3, (vals, cost)
+
+
+def test_toy_bounded_steps_keep_the_weak_parameter_off_its_bound(toy_problem):
+    vals, cost, info = _toy_solve(toy_problem, release=False)
+    assert np.allclose(vals, TOY_TRUE, rtol=1e-6), (vals, info)
+    assert cost < 1e-12
+
+
+def test_toy_release_and_refit_brings_a_pinned_parameter_back(toy_problem, monkeypatch):
+    """Unbounded steps pin c; the release sets it back to its start, the refit finds the truth and is kept."""
+    from cranejax.fit import model
+
+    monkeypatch.setattr(model, "STEP_FACTOR", float("inf"))
+    vals, cost, info = _toy_solve(toy_problem, release=True)
+    assert [r["params"] for r in info["released"]][:1] == [["slew_f3"]] and info["released"][0]["kept"], info
+    assert info["released"][0]["cost_before"] > 1e3
+    assert np.allclose(vals, TOY_TRUE, rtol=1e-6), (vals, info)
+    assert cost < 1e-12
+
+
+def test_heldout_subproblem_matches_the_masked_solve(toy_problem):
+    """The held-out error (``windowed_error``: a sub-problem of the held-out windows with the other globals held)
+    equals the masked solve over the whole problem that it replaced (the same windows and parameters)."""
+    from types import SimpleNamespace
+
+    import jax.numpy as jnp
+
+    from cranejax.fit.run import windowed_error
+
+    pb = toy_problem
+    z = pb.z_of((1.2, 0.4))  # off the truth: the held-out windows' velocities have something to absorb
+    val_w, g_val = np.array([0.0, 0.0, 1.0, 1.0]), np.zeros(2)
+    cfg = SimpleNamespace(max_steps=100, rtol=1e-10, atol=1e-10)
+    got = windowed_error(pb, z, val_w, g_val, cfg)
+    zg, zv, _ = pb.solve(z, None, 100, 1e-10, 1e-10, val_w, g_val)
+    r = pb.residual_array(zg, zv)[val_w > 0]
+    assert np.allclose(np.asarray(pb.values(jnp.asarray(zg))), (1.2, 0.4), rtol=1e-12)  # held
+    assert got["rms"] > 1.0 and np.isclose(got["rms"], np.sqrt(np.mean(r * r)), rtol=1e-6), (got, r)
+    assert windowed_error(pb, z, val_w, g_val, cfg)["rms"] == got["rms"]  # the cached sub-problem, reused
+
+
+def test_robust_se_sees_offsets_shared_by_a_window():
+    """Each window starts at the logged position, so its noise offsets the whole window.  With iid noise the
+    window-clustered sandwich SE agrees with the Gauss–Newton one; with an offset per window (3× the noise), the
+    Gauss–Newton SE (independent residuals) is too small for c, whose column t³ does not average out over a window
+    (J's, a sine, nearly does)."""
+    from cranejax.fit import model
+
+    ratios = {}
+    for label, noise in (("iid", (1.0, 0.0)), ("offset", (1.0, 3.0))):
+        pb = _toy(W=60, noise=noise, seed=3)
+        zg, zv, _ = pb.solve(pb.z_of(TOY_TRUE), None, 100, 1e-10, 1e-10)
+        _, cov, _, _, cov_rob = model.covariance(pb, zg, zv, robust=True)
+        ratios[label] = np.sqrt(np.diag(cov_rob) / np.diag(cov))
+    assert np.all((0.7 < ratios["iid"]) & (ratios["iid"] < 1.4)), ratios
+    assert ratios["offset"][1] > 2.5 and np.all(ratios["offset"] > 0.9), ratios

@@ -13,7 +13,7 @@ from ..common.io import atomic_write_bytes
 from .run import fitted_description
 
 COORDS = ("theta_s", "x", "l", "theta_1", "theta_2")
-COLUMNS = ("name", "unit", "start", "value", "se", "rel_se", "lo", "hi", "warning")
+COLUMNS = ("name", "unit", "start", "value", "se", "se_robust", "rel_se", "lo", "hi", "warning")
 
 
 def write_outputs(out, result, cfg, figure: bool = True) -> list:
@@ -38,7 +38,8 @@ def write_outputs(out, result, cfg, figure: bool = True) -> list:
                 np.asarray(result["problem"].windows.log) < result["n_fit"])),
             "parameters": result["table"], "cost_start": result["cost0"], "cost": result["cost"],
             "sigma2": result["sigma2"], "steps": info["steps"], "converged": info["converged"],
-            "message": info["message"], "compile_s": result["t_compile"], "solve_s": result["t_solve"],
+            "message": info["message"], "released": info.get("released", []),
+            "compile_s": result["t_compile"], "solve_s": result["t_solve"],
             "not_identified": [r["name"] for r in result["table"] if r["warning"]],
             **covariance_body(result),
             "validation": result["validation"], "residual_scale": result["problem"].scale.tolist(),

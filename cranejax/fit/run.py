@@ -112,14 +112,18 @@ def fit(cfg, log=print) -> dict:
     t_compile = time.perf_counter() - t0
     log(f"fit: compiled in {t_compile:.1f} s; start cost {cost0:.6g}; solving (Levenberg–Marquardt) ...")
     t0 = time.perf_counter()
-    zg, zv, info = pb.solve(z0, None, cfg.max_steps, cfg.rtol, cfg.atol, fit_w, g_fit)
+    zg, zv, info = pb.solve(z0, None, cfg.max_steps, cfg.rtol, cfg.atol, fit_w, g_fit, release=True)
     t_solve = time.perf_counter() - t0
     cost = pb.cost(zg, zv)
+    for r in info["released"]:
+        log(f"fit: released {', '.join(r['params'])} (pinned at a bound) and refitted: cost {r['cost_before']:.6g} -> "
+            f"{r['cost_after']:.6g} in {r['steps']} steps, " + ("kept" if r["kept"] else "not kept"))
     log(f"fit: {info['steps']} steps in {t_solve:.1f} s; cost {cost:.6g}" + ("" if info["converged"] else
                                                                              f" (not converged: {info['message']})"))
     vals_all = np.asarray(pb.values(zg))
-    vals, cov, sigma2, weak = model.covariance(pb, zg, zv)
+    vals, cov, sigma2, weak, cov_rob = model.covariance(pb, zg, zv, robust=True)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    se_rob = np.sqrt(np.maximum(np.diag(cov_rob), 0.0))
     fit_specs = [s for s, g in zip(specs, g_fit) if g]
     weak_names = set()
     for ratio, vec in weak:
@@ -127,7 +131,9 @@ def fit(cfg, log=print) -> dict:
             weak_names.add(fit_specs[i].label)
     table = []
     for i, s in enumerate(fit_specs):
-        rel = se[i] / abs(vals[i]) if vals[i] else math.inf
+        # the larger of the two SEs: the Gauss–Newton one assumes a window's residuals independent, which its
+        # logged start position (noise shared by all of its samples) breaks; the sandwich one does not
+        rel = max(se[i], se_rob[i]) / abs(vals[i]) if vals[i] else math.inf
         warn = []
         if rel > REL_SE_LIMIT:
             warn.append(f"not identified: relative SE {rel:.0%} > {REL_SE_LIMIT:.0%}")
@@ -137,7 +143,8 @@ def fit(cfg, log=print) -> dict:
         if at_bound:
             warn.append("at a bound")
         table.append({"name": s.label, "unit": model.UNITS[s.name], "start": s.start, "value": float(vals[i]),
-                      "se": float(se[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi, "warning": "; ".join(warn)})
+                      "se": float(se[i]), "se_robust": float(se_rob[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi,
+                      "warning": "; ".join(warn)})
     # validation: the held-out windows, the shared globals fixed (per-log m_c and velocities estimated)
     validation = None
     if vlogs:
@@ -156,11 +163,29 @@ def fit(cfg, log=print) -> dict:
 def windowed_error(pb, zg, val_w, g_val, cfg) -> dict:
     """RMS scaled residual of the windows ``val_w`` with the globals ``zg``
     held (except those in ``g_val``: a held-out log's own m_c), the window
-    velocities (and ``g_val``) estimated by Levenberg–Marquardt."""
-    zg_v, zv_v, info = pb.solve(zg, None, cfg.max_steps, cfg.rtol, cfg.atol, val_w, g_val)
-    r = pb.residual_array(zg_v, zv_v)[np.asarray(val_w) > 0]
+    velocities (and ``g_val``) estimated by Levenberg–Marquardt.  The solve
+    runs on ``pb.restricted(val_w, g_val)`` (made once per masks and kept on
+    ``pb``, so that the solves at the start and at the fitted values share
+    its compiled Jacobian pass and solver loop)."""
+    key = (tuple(np.asarray(val_w) > 0), tuple(np.asarray(g_val) > 0))
+    cache = pb.__dict__.setdefault("_restricted", {})
+    if key not in cache:
+        cache[key] = pb.restricted(val_w, g_val)
+    sub = cache[key]
+    vals = np.asarray(pb.values(jax_array(zg)))
+    sub.hold(vals)
+    free = np.asarray(g_val) > 0
+    zs = sub.z_of(vals[free]) if sub.n_g else np.zeros(0)
+    zg_v, zv_v, info = sub.solve(zs, None, cfg.max_steps, cfg.rtol, cfg.atol)
+    r = sub.residual_array(zg_v, zv_v)
     return {"rms": float(np.sqrt(np.mean(r * r))), "steps": info["steps"],
-            "m_c": [float(v) for v, g in zip(np.asarray(pb.values(zg_v)), g_val) if g]}
+            "m_c": [float(v) for v in np.asarray(sub.values(jax_array(zg_v)))]}
+
+
+def jax_array(x):
+    import jax.numpy as jnp
+
+    return jnp.asarray(x, jnp.float64)
 
 
 def fitted_description(result):

@@ -34,6 +34,15 @@ inputs held) with friction, with respect to the 9 friction parameters
 "window_jvp1" and "window_jvp3" are ``jax.vmap`` of ``jax.jvp`` over the first
 1 and 3 unit tangents (how the cost grows with the directions).
 
+``--setups`` runs every variant under each of these XLA:CPU set-ups (one
+fresh process each, the pair frictionless / friction back to back):
+``default`` (one JAX device, XLA's thread pool as it starts: one thread
+per core), ``one-thread`` (one device, ``PJRT_NPROC=1``) and ``all-cores``
+(``cranejax.use_all_cores()``: one device per core, the batch split over
+them, as the ``cranejax`` commands and tuning run).  On a shared 2-core
+machine the friction gradient suffers more than the frictionless one from
+the default pool (docs/model.md §6, "Threads").
+
 ``--baseline-rev REV`` runs every variant also on revision REV of this
 repository (exported with ``git archive`` into a temporary folder, which the
 workers import instead of this tree), in the same invocation; ``--rev REV``
@@ -160,8 +169,13 @@ def window_replay():
     return replay, theta0
 
 
-def worker(name: str, batch: int, duration: float, repeats: int) -> dict:
+def worker(name: str, batch: int, duration: float, repeats: int, all_cores: bool = False) -> dict:
     import jax
+
+    if all_cores:
+        import cranejax as cj
+
+        cj.use_all_cores()
 
     kind, friction, scale = VARIANTS[name]
     if scale == "window":
@@ -191,15 +205,22 @@ def worker(name: str, batch: int, duration: float, repeats: int) -> dict:
     return {"variant": name, "kind": kind, "friction": friction, **size, "first_call_s": first,
             "second_call_s": second, "best_call_s": best, "best_call_cpu_s": best_cpu,
             "peak_rss_gb": _peak_rss_gb(), "finite": finite,
-            "max_abs_output": max(leaves), "backend": jax.default_backend()}
+            "max_abs_output": max(leaves), "backend": jax.default_backend(), "devices": jax.device_count(),
+            "pjrt_nproc": os.environ.get("PJRT_NPROC")}
 
 
-def run_variant(name: str, tree: str, args) -> dict:
-    """``name`` in a fresh process importing cranejax from ``tree``."""
-    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"))
+#: the XLA:CPU set-ups of ``--setups``: environment of the worker, and whether it calls ``use_all_cores``
+SETUPS = {"default": ({}, False), "one-thread": ({"PJRT_NPROC": "1"}, False), "all-cores": ({}, True)}
+
+
+def run_variant(name: str, tree: str, args, setup: str = "default") -> dict:
+    """``name`` in a fresh process importing cranejax from ``tree``, under
+    the XLA:CPU set-up ``setup`` (``SETUPS``)."""
+    extra, all_cores = SETUPS[setup]
+    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"), **extra)
     cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, "--tree", tree,
            "--tuning-batch", str(args.tuning_batch), "--tuning-duration", str(args.tuning_duration),
-           "--repeats", str(args.repeats)]
+           "--repeats", str(args.repeats)] + (["--all-cores"] if all_cores else [])
     t0 = time.perf_counter()
     try:
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout, check=False)
@@ -252,7 +273,10 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per variant")
     ap.add_argument("--only", nargs="*", choices=sorted(VARIANTS), help="run these variants only")
+    ap.add_argument("--setups", nargs="+", choices=sorted(SETUPS), default=["default"],
+                    help="XLA:CPU set-ups to run every variant under (default: default)")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--all-cores", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--tree", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
     if a.worker:
@@ -260,7 +284,7 @@ def main(argv=None) -> int:
             sys.path.insert(0, a.tree)
         small = VARIANTS[a.worker][2] == "small"
         print(json.dumps(worker(a.worker, 2 if small else a.tuning_batch, 1.0 if small else a.tuning_duration,
-                                a.repeats)))
+                                a.repeats, a.all_cores)))
         return 0
     tmp = tempfile.mkdtemp(prefix="friction_grad_") if (a.baseline_rev or a.rev) else None
     trees = {}
@@ -273,10 +297,11 @@ def main(argv=None) -> int:
                 trees[a.baseline_rev] = export_tree(a.baseline_rev, tmp)
         names = a.only or list(VARIANTS)
         runs = {}
-        for label, tree in trees.items():
+        for (tree_label, tree), setup in [(t, st) for t in trees.items() for st in a.setups]:
+            label = tree_label if a.setups == ["default"] else f"{tree_label} / {setup}"
             rows = {}
             for name in names:
-                rows[name] = r = run_variant(name, tree, a)
+                rows[name] = r = run_variant(name, tree, a, setup)
                 print(f"[{label}] {name}: " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
                                                        for k, v in r.items() if k != "variant"), flush=True)
             runs[label] = {"variants": rows, "ratios": ratios(rows)}

@@ -14,7 +14,7 @@ import math
 
 import cranejax
 from cranejax.plant.description import AXES
-from cranejax.sim.factors import FACTORS
+from cranejax.sim.factors import FACTORS, scaled_friction
 
 from . import config as cfgmod
 
@@ -59,7 +59,7 @@ def tuned_for_record(cfg: dict, source: str | None = None) -> dict:
                         "l_min": float(plant.l_min), "l_max": float(plant.l_max), "friction": dist.friction},
               "envelope": envelope}
     if dist.friction:  # the nominal Coulomb levels that friction_scale multiplies (the paper's without a plant file)
-        fr = plant.friction if plant.friction is not None else cranejax.PAPER_FRICTION
+        fr = scaled_friction(1.0, plant.friction)
         record["plant"]["friction_f1"] = {a: float(v) for a, v in zip(AXES, fr.f1)}
     if source:
         record["source"] = source

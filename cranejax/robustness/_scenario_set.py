@@ -25,21 +25,10 @@ from ..common import jsonio
 from ..common.config import ConfigError
 from ..common.io import atomic_write_bytes
 from ..common.units import RAD_PER_DEG
-from ..sim.factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, factors_within
+from ..sim.factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, factors_within, scaled_friction
 from ..sim.timing import whole_multiple
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
-
-
-def scaled_friction(scale, base=None):
-    """``base`` friction (default the paper's) with f1 and f3 × ``scale``
-    (scalar or (N,): then (N, 3) leaves); f2 kept."""
-    import cranejax as cj
-
-    s = np.asarray(scale, dtype=float)[..., None]
-    f = cj.PAPER_FRICTION if base is None else base
-    return cj.Friction(f1=np.asarray(f.f1) * s, f2=np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
-                       f3=np.asarray(f.f3) * s)
 
 
 def resolution_vector(base: dict) -> np.ndarray:

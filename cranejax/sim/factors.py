@@ -218,3 +218,17 @@ def plant_defaults(plant, named=()) -> tuple:
         specs["noise"] = 1.0
     base = {"theta_s_deg": res[0] / RAD_PER_DEG, "x_mm": res[1] * 1e3, "l_mm": res[2] * 1e3, "swing_deg": res[3] / RAD_PER_DEG}
     return plant, specs, base
+
+
+def scaled_friction(scale, base=None):
+    """The friction that the factor ``friction_scale`` gives: ``base`` (a
+    ``cranejax.Friction``; None: the paper's, ``cranejax.PAPER_FRICTION``)
+    with f1 and f3 × ``scale`` (scalar, or (N,): then (N, 3) leaves), f2
+    kept.  The one home of "the paper's friction where the plant has none"
+    for robustness studies and for tuning's ``tuned_for`` records."""
+    from ..plant.params import PAPER_FRICTION, Friction
+
+    s = np.asarray(scale, dtype=float)[..., None]
+    f = PAPER_FRICTION if base is None else base
+    return Friction(f1=np.asarray(f.f1) * s, f2=np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
+                    f3=np.asarray(f.f3) * s)

@@ -43,6 +43,13 @@ them, as the ``cranejax`` commands and tuning run).  On a shared 2-core
 machine the friction gradient suffers more than the frictionless one from
 the default pool (docs/model.md §6, "Threads").
 
+``--alternate ROUNDS`` measures the gradient pair differently: one fresh
+process per set-up compiles both gradients at the tuning scale ahead of
+time (``lower().compile()``), then calls them alternately, ROUNDS times each,
+and records each call's process CPU and wall time and the ratio within
+each round.  On a shared machine whose load changes by the minute this is
+the steadier comparison: both programs meet the same load.
+
 ``--baseline-rev REV`` runs every variant also on revision REV of this
 repository (exported with ``git archive`` into a temporary folder, which the
 workers import instead of this tree), in the same invocation; ``--rev REV``
@@ -213,6 +220,52 @@ def worker(name: str, batch: int, duration: float, repeats: int, all_cores: bool
 SETUPS = {"default": ({}, False), "one-thread": ({"PJRT_NPROC": "1"}, False), "all-cores": ({}, True)}
 
 
+def alternate_worker(batch: int, duration: float, rounds: int, all_cores: bool = False) -> dict:
+    """The frictionless and the friction gradient at ``batch`` × ``duration``
+    s, compiled ahead of time in this process, then called alternately
+    ``rounds`` times each (see the module docstring)."""
+    import jax
+
+    if all_cores:
+        import cranejax as cj
+
+        cj.use_all_cores()
+    from benchmarks.timing import time_alternating
+
+    fns, compile_cpu = {}, {}
+    for friction, name in ((False, "frictionless"), (True, "friction")):
+        fn, arg = _rollout_case("gradient", friction, batch, duration)
+        c0 = time.process_time()
+        compiled = fn.lower(arg).compile()
+        compile_cpu[name] = time.process_time() - c0
+        fns[name] = lambda c=compiled, x=arg: jax.block_until_ready(c(x))
+    t = time_alternating(fns, rounds)  # first calls, then the rounds in turn
+    ratio = lambda k: [a / b for a, b in zip(t["friction"][k], t["frictionless"][k])]
+    return {"batch": batch, "duration_s": duration, "rounds": rounds, "devices": jax.device_count(),
+            "pjrt_nproc": os.environ.get("PJRT_NPROC"), "loadavg_end": os.getloadavg(),
+            "compile_cpu_s": compile_cpu, "timings": t,
+            "round_cpu_ratios": ratio("cpu_s"), "round_wall_ratios": ratio("times_s"),
+            "best_cpu_ratio": min(t["friction"]["cpu_s"]) / min(t["frictionless"]["cpu_s"]),
+            "best_wall_ratio": t["friction"]["min_s"] / t["frictionless"]["min_s"]}
+
+
+def run_alternate(tree: str, args, setup: str) -> dict:
+    """``alternate_worker`` in a fresh process under ``setup``."""
+    extra, all_cores = SETUPS[setup]
+    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"), **extra)
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", "alternate", "--tree", tree,
+           "--tuning-batch", str(args.tuning_batch), "--tuning-duration", str(args.tuning_duration),
+           "--alternate", str(args.alternate)] + (["--all-cores"] if all_cores else [])
+    try:
+        res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout, check=False)
+    except subprocess.TimeoutExpired:
+        return {"setup": setup, "timed_out": True, "timeout_s": args.timeout}
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
+    if res.returncode != 0 or not lines:
+        return {"setup": setup, "error": (res.stderr.strip().splitlines() or ["no output"])[-1]}
+    return {"setup": setup, **json.loads(lines[-1])}
+
+
 def run_variant(name: str, tree: str, args, setup: str = "default") -> dict:
     """``name`` in a fresh process importing cranejax from ``tree``, under
     the XLA:CPU set-up ``setup`` (``SETUPS``)."""
@@ -275,6 +328,8 @@ def main(argv=None) -> int:
     ap.add_argument("--only", nargs="*", choices=sorted(VARIANTS), help="run these variants only")
     ap.add_argument("--setups", nargs="+", choices=sorted(SETUPS), default=["default"],
                     help="XLA:CPU set-ups to run every variant under (default: default)")
+    ap.add_argument("--alternate", type=int, metavar="ROUNDS",
+                    help="only the tuning-scale gradient pair, compiled in one process and called alternately")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--all-cores", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--tree", help=argparse.SUPPRESS)
@@ -282,6 +337,9 @@ def main(argv=None) -> int:
     if a.worker:
         if a.tree:
             sys.path.insert(0, a.tree)
+        if a.worker == "alternate":
+            print(json.dumps(alternate_worker(a.tuning_batch, a.tuning_duration, a.alternate, a.all_cores)))
+            return 0
         small = VARIANTS[a.worker][2] == "small"
         print(json.dumps(worker(a.worker, 2 if small else a.tuning_batch, 1.0 if small else a.tuning_duration,
                                 a.repeats, a.all_cores)))
@@ -297,7 +355,12 @@ def main(argv=None) -> int:
                 trees[a.baseline_rev] = export_tree(a.baseline_rev, tmp)
         names = a.only or list(VARIANTS)
         runs = {}
-        for (tree_label, tree), setup in [(t, st) for t in trees.items() for st in a.setups]:
+        if a.alternate:
+            for (tree_label, tree), setup in [(t, st) for t in trees.items() for st in a.setups]:
+                runs[f"{tree_label} / {setup}"] = r = run_alternate(tree, a, setup)
+                print(f"[{tree_label} / {setup}] alternated: " + json.dumps(
+                    {k: r.get(k) for k in ("round_cpu_ratios", "round_wall_ratios", "error")}), flush=True)
+        for (tree_label, tree), setup in [] if a.alternate else [(t, st) for t in trees.items() for st in a.setups]:
             label = tree_label if a.setups == ["default"] else f"{tree_label} / {setup}"
             rows = {}
             for name in names:

@@ -29,7 +29,8 @@ LAWS = {
     "swing_feedback": lambda **o: cj.SwingFeedbackController(k_swing=(2.0, 1.0), **o),
     "enhanced_coupling": lambda **o: cj.EnhancedCouplingController(lam=(-0.5, -0.2), **o),
     "scheduled": lambda **o: cj.ScheduledController(k_swing=(2.0, 1.0), schedule=SCHEDULE, **o),
-    "friction_swing": lambda **o: cj.FrictionSwingController(k_swing=(2.0, 1.0), k_i=(3.0, 20.0), **o),
+    "friction_swing": lambda **o: cj.FrictionSwingController(k_swing=(2.0, 1.0), k_i=(3.0, 20.0),
+                                                             dither=(5.0, 70.0, -20.0), **o),
 }
 ADAPTIVE_LAWS = sorted(LAWS)
 COMBOS = [(law, est, ff) for law in ADAPTIVE_LAWS for est in ("paper", "integral") for ff in (False, True)]
@@ -46,6 +47,8 @@ def test_adaptive_law_output_has_zero_velocity_derivative(law, estimator, ff):
     q = jnp.array([0.2, 0.1, 0.35, 0.1, -0.2])
     dq = jnp.array([0.3, -0.2, 0.1, 0.5, 0.4])
     state = ctrl.init(q, sc.target).replace(I=jnp.asarray(0.7), xi=jnp.array([0.1, 0.2, 0.3]))
+    if hasattr(state, "ds"):  # friction_swing: its dither switched on (sign +1)
+        state = state.replace(ds=jnp.asarray(1.0))
     J = jax.jacfwd(lambda v: _applied_force(ctrl, sc, state, q, v))(dq)
     assert J.shape == (3, 5)
     np.testing.assert_array_equal(J, np.zeros((3, 5)))

@@ -36,7 +36,7 @@ CONTROLLERS = {
     "friction_swing": cj.FrictionSwingController(gains=SANE, k_swing=RNG.normal(size=2) * 7,
                                                  f_c=RNG.uniform(1, 90, 3), eps=RNG.uniform(1e-3, 3e-2, 3),
                                                  k_i=RNG.uniform(1, 50, 2), i_limit=RNG.uniform(5, 60, 2),
-                                                 estimator="integral", **ODD),
+                                                 dither=(0.1 + 1e-12, -60.0 / 7, 20.0 / 3), estimator="integral", **ODD),
     "lqr": cj.LQRController(k=RNG.normal(size=10) * 30, m_nominal=1.2345678901234567, g=9.8),
 }
 

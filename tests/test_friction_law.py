@@ -15,6 +15,7 @@ from cranejax.control.friction_law import stall_band, static_stiffness
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 ROBUST = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing.json")
+DITHER = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing_dither.json")
 TARGET = jnp.array([math.pi / 4, 0.5, 0.5])
 OPTS = dict(k_swing=(2.0, 3.0), f_c=(4.0, 40.0, 30.0), eps=(0.01, 0.005, 0.008), k_i=(3.0, 50.0),
             i_limit=(6.0, 20.0), estimator="integral", filter_init="plant", mcp0=1.5)
@@ -67,6 +68,30 @@ def test_continuous_integration_stops_at_the_clamp_only_outward():
     np.testing.assert_allclose(np.asarray(at([-lim[0], lim[1]])), e)  # inward: integrates
 
 
+def test_dither_is_a_square_wave_at_half_the_sampling_rate_and_absent_in_continuous_mode():
+    """u(dither d) − u(dither 0) = d·(0, +1, −1, +1, −1, …) over consecutive samples, whatever the
+    measurements; no state but the dither's sign differs; ``rates`` keeps the sign at 0.
+    Mutation that fails it: ``ds = jnp.where(state.ds == 0, 1, state.ds)`` in ``advance`` (no flip)."""
+    d = np.array([1.5, 60.0, -20.0])
+    law, _ = _pair(dither=tuple(d))
+    off, _ = _pair()
+    rng = np.random.default_rng(5)
+    q0 = jnp.array([0.0, 0.0, 0.3, 0.05, -0.05])
+    st, st0 = law.init(q0, TARGET), off.init(q0, TARGET)
+    diffs = []
+    for _ in range(5):
+        meas = cj.Measurement(q0 + jnp.asarray(rng.normal(0, 0.01, 5)))
+        diffs.append(np.asarray(law.force(st, meas, TARGET)) - np.asarray(off.force(st0, meas, TARGET)))
+        st, st0 = law.advance(st, meas, TARGET, 0.005), off.advance(st0, meas, TARGET, 0.005)
+    np.testing.assert_allclose(np.array(diffs), np.array([0, 1, -1, 1, -1])[:, None] * d[None, :], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(st.Ia), np.asarray(st0.Ia))
+    np.testing.assert_array_equal(np.asarray(st.qv), np.asarray(st0.qv))
+    r = law.rates(law.init(q0, TARGET).replace(ds=jnp.asarray(0.0)), cj.Measurement(q0), TARGET)
+    assert float(r.ds) == 0.0  # continuous mode: the sign never leaves 0, the term is absent
+    with pytest.raises(ValueError, match="dither"):
+        cj.build_controller("friction_swing", dither=(1.0, 2.0))
+
+
 def test_bad_parameters_name_the_field():
     with pytest.raises(ValueError, match="f_c"):
         cj.build_controller("friction_swing", f_c=(1.0, -1.0, 1.0))
@@ -90,11 +115,35 @@ def test_stall_band_formula_and_the_measured_stall_of_the_papers_law():
     assert 0.3 < abs(ex) <= band[1]
 
 
+def test_dither_damps_the_swing_below_the_stall_floor_of_the_trolley():
+    """The dither file with the paper's friction × 1 and × 1.5, θ1(0) = 12°, 20 s sampled: with its
+    dither the swing after 10 s stays below 0.25°; the same file with the dither set to 0 is left
+    near the stall floor f1/k_swing[1] (1.25° and 1.88° here; docs/friction_laws.md), above the 0.5°
+    target.  Mutation that fails it: dropping ``+ dither·ds`` from ``FrictionSwingController.force``."""
+    ctrl = cj.load_controller(DITHER)
+    assert float(np.asarray(ctrl.dither)[1]) > 1.5 * cj.PAPER_FRICTION.f1[1]  # above the trolley's f1 at 1.5×
+    fr = cj.PAPER_FRICTION
+    batch = cj.stack_scenarios([
+        cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr.replace(f1=np.asarray(fr.f1) * k, f3=np.asarray(fr.f3) * k)),
+                    start=(0.0, 0.0, 0.3, math.radians(12.0), 0.0)) for k in (1.0, 1.5)])
+    res = {}
+    for name, c in (("on", ctrl), ("off", ctrl.replace(dither=np.zeros(3)))):
+        tr = cj.simulate(c, batch, duration=20.0, record_every=0.05)
+        assert not np.asarray(tr.failed).any()
+        q, t = np.asarray(tr.q), np.asarray(tr.t)
+        res[name] = np.degrees(np.abs(q[:, t >= 10.0, 3:]).max(axis=(1, 2)))
+        assert np.all(np.abs(q[:, -1, 1] - 0.5) <= 0.01), name  # both reach the trolley's target
+    assert np.all(res["on"] < 0.25), res
+    assert np.all(res["off"] > 0.5), res
+
+
 @pytest.mark.slow
-def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction():
+@pytest.mark.parametrize("path", [ROBUST, DITHER], ids=["robust", "dither"])
+def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction(path):
     """Exp. 1, 2 (m_c 1.5 kg), 3a (initial swings) with the paper's friction, 30 s, sampled:
-    the shipped robust controller ends within 10 mm (x, l) and 0.5° (θs) with the swing below 0.5°."""
-    ctrl = cj.load_controller(ROBUST)
+    the shipped robust controller (and the one with the dither) ends within 10 mm (x, l) and 0.5° (θs)
+    with the swing below 0.5°."""
+    ctrl = cj.load_controller(path)
     fr = cj.PAPER_FRICTION
     batch = cj.stack_scenarios([
         cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr)),

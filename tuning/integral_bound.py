@@ -36,6 +36,13 @@ import cranejax
 from cranejax.common import jsonio
 
 
+def _movable(st):
+    """The state without its constants: l(0), and the dither's sign of ``friction_swing``
+    (held at its value at rest, 0: the linear loop is the one without the dither)."""
+    st = st.replace(l0=None)
+    return st.replace(ds=None) if hasattr(st, "ds") else st
+
+
 def _rest(controller, m_c, target):
     """(q*, controller state at rest, flatten, unflatten) about ``target``."""
     import jax.numpy as jnp
@@ -50,9 +57,13 @@ def _rest(controller, m_c, target):
     else:
         I, l0 = 0.0, tgt[2] - k.km1 * (m_c - controller.mcp0) / controller.g
     st = st.replace(qv=tgt, xi=k.phi * tgt, I=jnp.asarray(I, jnp.float64), l0=jnp.asarray(l0, jnp.float64))
-    movable = st.replace(l0=None)  # l0 is a constant of the run, not a state
-    c_star, unravel = ravel_pytree(movable)
-    return tgt, q_star, st, c_star, lambda c: unravel(c).replace(l0=st.l0)
+    c_star, unravel = ravel_pytree(_movable(st))  # l0 is a constant of the run, not a state
+
+    def unflat(c):
+        full = unravel(c).replace(l0=st.l0)
+        return full.replace(ds=st.ds) if hasattr(st, "ds") else full
+
+    return tgt, q_star, st, c_star, unflat
 
 
 def loop_matrix(controller, m_c, target=(math.pi / 4, 0.5, 0.5)):
@@ -68,7 +79,7 @@ def loop_matrix(controller, m_c, target=(math.pi / 4, 0.5, 0.5)):
         st = unflat(c)
         meas = cranejax.Measurement(q)
         r = controller.rates(st, meas, tgt)
-        return controller.force(st, meas, tgt), ravel_pytree(r.replace(l0=None))[0]
+        return controller.force(st, meas, tgt), ravel_pytree(_movable(r))[0]
 
     u_star, r_star = loop(q_star, c_star)
     assert np.allclose(u_star, [0.0, 0.0, -m_c * 9.8], atol=1e-9) and np.allclose(r_star, 0.0, atol=1e-9)
@@ -102,7 +113,7 @@ def sampled_map(controller, m_c, period=0.005, target=(math.pi / 4, 0.5, 0.5)):
         meas = cranejax.Measurement(z[:5])
         u = controller.force(st, meas, tgt) - u0
         nxt = controller.advance(st, meas, tgt, period)
-        return jnp.concatenate([Ad @ (z - z_star) + Bd @ u]), ravel_pytree(nxt.replace(l0=None))[0]
+        return jnp.concatenate([Ad @ (z - z_star) + Bd @ u]), ravel_pytree(_movable(nxt))[0]
 
     (zz, zc), (cz, cc) = jax.jacfwd(step, argnums=(0, 1))(z_star, c_star)
     return np.block([[np.asarray(zz), np.asarray(zc)], [np.asarray(cz), np.asarray(cc)]])

@@ -38,12 +38,30 @@ position-only terms on the actuated axes a ∈ (θs, x, l), e_a = q_a − q_da:
    no longer sticks; after an overshoot it must unwind 2 f1 at the rate
    k_i |e|, which is why (1) carries the friction and (2) only trims.
 
+3. **Stiction-breaking dither** (sampled mode only; default 0: off)::
+
+       u_a += d[a] · s_k,   s_0 = 0,  s_{k+1} = 1 if s_k = 0 else −s_k   (d: N·m, N, N)
+
+   a square wave of amplitude d[a] at half the sampling rate, 1/(2T)
+   (100 Hz at T = 5 ms), open loop: s_k is the law's own state, no
+   measurement enters it.  With d[a] above the axis's Coulomb level f1 the
+   axis never sticks: it vibrates by about d·T²/(8 m) (≈ 0.03 mm on the
+   trolley) and, on the slow time scale, its Coulomb friction f1·sign(v)
+   averages to a viscous one, ≈ f1·v/v_d (v_d the dither's velocity
+   amplitude).  Friction then still dissipates (unlike a friction
+   compensation, which removes that dissipation), and the swing force
+   k_swing[1]·θ1 moves the trolley at every amplitude instead of only above
+   the stall level f1/k_swing[1].  In continuous mode (``rates``) s stays 0:
+   the term is absent (a Nyquist-rate square wave has no continuous-time
+   counterpart), and the law is the one with d = 0.
+
 **Sampled step** (what an export runs every period T, with q the 5 measured
 positions): u = force(state, q) = eqs. (10)–(12) + k_swing·(θ2, θ1)
-− f_c tanh(e/ε) − (k_i I, 0); then state ← advance(state, q, T): the exact
-ZOH filter step of ``AdaptiveController.advance``, ∫e_l += T e_l, and the
-clamped I_a step above.  Only positions enter: the law is velocity-free.
-With f_c → 0 and k_i → 0 it is ``SwingFeedbackController``.
+− f_c tanh(e/ε) − (k_i I, 0) + d·s; then state ← advance(state, q, T): the
+exact ZOH filter step of ``AdaptiveController.advance``, ∫e_l += T e_l, the
+clamped I_a step above and the dither's sign step.  Only positions enter:
+the law is velocity-free.  With f_c → 0, k_i → 0 and d = 0 it is
+``SwingFeedbackController``.
 """
 
 from __future__ import annotations
@@ -59,9 +77,11 @@ from .swing import SwingFeedbackController
 
 @pytree_dataclass
 class IntegralState(AdaptiveState):
-    """``AdaptiveState`` plus Ia: shape (2,), ∫e_θs dt (rad·s) and ∫e_x dt (m·s), clamped."""
+    """``AdaptiveState`` plus Ia: shape (2,), ∫e_θs dt (rad·s) and ∫e_x dt (m·s), clamped;
+    and ds: shape (), the dither's sign s_k (0 before the first step, then ±1)."""
 
     Ia: jnp.ndarray = None
+    ds: jnp.ndarray = None
 
 
 def _positive(name, value, n):
@@ -81,6 +101,8 @@ class FrictionSwingController(SwingFeedbackController):
     eps: (3,) error widths of the compensation (rad, m, m), positive.
     k_i: (2,) integral gains (N·m/(rad·s) on θs, N/(m·s) on x), positive.
     i_limit: (2,) anti-windup clamp of the integral input (N·m, N), positive.
+    dither: (3,) amplitudes d of the stiction-breaking dither (N·m, N, N) on
+    (θs, x, l), any sign (the sign is the dither's phase); default 0: none.
     Every other field as in ``SwingFeedbackController`` (estimator="integral"
     gives the hoist integral action too).
     """
@@ -89,14 +111,21 @@ class FrictionSwingController(SwingFeedbackController):
     eps: jnp.ndarray = (0.005, 0.005, 0.005)
     k_i: jnp.ndarray = (1.0, 5.0)
     i_limit: jnp.ndarray = (20.0, 20.0)
+    dither: jnp.ndarray = (0.0, 0.0, 0.0)
 
     PARAMS = {"gains": "positive", "k_swing": "signed", "f_c": "positive", "eps": "positive",
-              "k_i": "positive", "i_limit": "positive"}
+              "k_i": "positive", "i_limit": "positive", "dither": "signed"}
 
     def __post_init__(self):
         super().__post_init__()
         for name, n in (("f_c", 3), ("eps", 3), ("k_i", 2), ("i_limit", 2)):
             object.__setattr__(self, name, _positive(f"FrictionSwingController.{name}", getattr(self, name), n))
+        d = self.dither
+        if isinstance(d, (list, tuple)):
+            d = np.asarray(d, dtype=float)
+        check_shape("FrictionSwingController.dither", d, (3,))
+        check_finite("FrictionSwingController.dither", d)
+        object.__setattr__(self, "dither", d)
 
     def _bound(self, dtype):
         """The clamp of I_a, i_limit / k_i, shape (2,)."""
@@ -104,21 +133,23 @@ class FrictionSwingController(SwingFeedbackController):
 
     def init(self, q0, target) -> IntegralState:
         s = super().init(q0, target)
-        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=jnp.zeros_like(s.qv[:2]))
+        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=jnp.zeros_like(s.qv[:2]), ds=jnp.zeros_like(s.I))
 
     def rates(self, state: IntegralState, meas, target) -> IntegralState:
         r = super().rates(state, meas, target)
         e = meas.q[:2] - target[:2]
         lim = self._bound(e.dtype)
         outward = ((state.Ia >= lim) & (e > 0)) | ((state.Ia <= -lim) & (e < 0))
-        return IntegralState(qv=r.qv, xi=r.xi, I=r.I, l0=r.l0, Ia=jnp.where(outward, 0.0, e))
+        return IntegralState(qv=r.qv, xi=r.xi, I=r.I, l0=r.l0, Ia=jnp.where(outward, 0.0, e),
+                             ds=jnp.zeros_like(state.ds))  # no dither in continuous mode
 
     def advance(self, state: IntegralState, meas, target, period) -> IntegralState:
         s = super().advance(state, meas, target, period)
         h = jnp.asarray(period, dtype=state.Ia.dtype)
         lim = self._bound(state.Ia.dtype)
         Ia = jnp.clip(state.Ia + h * (meas.q[:2] - target[:2]), -lim, lim)
-        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=Ia)
+        ds = jnp.where(state.ds == 0, jnp.ones_like(state.ds), -state.ds)
+        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=Ia, ds=ds)
 
     def friction_compensation(self, meas, target):
         """−f_c · tanh(e / eps), shape (3,) (τs N·m, Fx N, Fl N)."""
@@ -126,10 +157,12 @@ class FrictionSwingController(SwingFeedbackController):
         return -jnp.asarray(self.f_c, e.dtype) * jnp.tanh(e / jnp.asarray(self.eps, e.dtype))
 
     def force(self, state: IntegralState, meas, target):
-        """``SwingFeedbackController.force`` + ``friction_compensation`` − (k_i I_a, 0), shape (3,)."""
+        """``SwingFeedbackController.force`` + ``friction_compensation`` − (k_i I_a, 0) + d·s,
+        shape (3,)."""
         u = super().force(state, meas, target) + self.friction_compensation(meas, target)
         ki = jnp.asarray(self.k_i, u.dtype)
-        return u - jnp.concatenate([ki * state.Ia, jnp.zeros_like(u[:1])])
+        u = u - jnp.concatenate([ki * state.Ia, jnp.zeros_like(u[:1])])
+        return u + jnp.asarray(self.dither, u.dtype) * state.ds
 
 
 def static_stiffness(gains):

@@ -53,6 +53,8 @@ def header(spec: Spec, name: str) -> str:
               "    real_t qd[3];       /* target (θsd rad, x_d m, l_d m) */\n")
     if spec.flags.get("coulomb_integral"):
         fields += "    real_t ia[2];       /* clamped integrals (∫e_θs dt rad·s, ∫e_x dt m·s) */\n"
+    if spec.flags.get("dither"):
+        fields += "    real_t ds;          /* the dither's sign: 0 at the first sample, then +1, -1, ... */\n"
     return f"""/* {name}.h: the cranejax controller law "{spec.law}", exported by `cranejax export`.
  * C99, no allocation, no dependencies beyond <tgmath.h>.  Units SI, angles in rad.
  * Build with -D{up}_REAL=float for single precision (default double). */
@@ -128,6 +130,10 @@ def _adaptive_source(spec: Spec, name: str) -> str:
         consts.append("/* Coulomb compensation −F_C tanh(e/EPS) on (θs, x, l); clamped integral −K_I I_a on (θs, x),\n"
                       " * |K_I I_a| <= I_LIMIT */")
         consts += [_array(k.upper(), v[k], "real") for k in ("f_c", "eps", "k_i", "i_limit")]
+    dz = fl.get("dither", False)
+    if dz:
+        consts.append("/* dither DITHER * ds on (θs, x, l) */")
+        consts.append(_array("DITHER", v["dither"], "real"))
     if fl["filter_init"] == "paper":
         init = ("    for (i = 0; i < 3; ++i) { s->qv[i] = R(0.0); s->xi[i] = R(0.0); }\n"
                 "    s->qv[2] = q0[2];\n")
@@ -194,6 +200,12 @@ def _adaptive_source(spec: Spec, name: str) -> str:
     }
 """
         ia_init = "    s->ia[0] = R(0.0); s->ia[1] = R(0.0);\n"
+    if dz:
+        comp += """    for (i = 0; i < 3; ++i)     /* dither, the sign from before this sample */
+        u[i] = u[i] + DITHER[i] * s->ds;
+"""
+        ia_step += "    s->ds = s->ds == R(0.0) ? R(1.0) : -s->ds;\n"
+        ia_init += "    s->ds = R(0.0);\n"
     body = f"""void {name}_init({name}_state *s, const real q0[5], const real qd[3])
 {{
     int i;

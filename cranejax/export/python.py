@@ -52,6 +52,10 @@ def _adaptive(spec: Spec) -> str:
         lines.append("# Coulomb compensation -F_C tanh(e/EPS) on (θs, x, l); clamped integral -K_I I_a on (θs, x),\n"
                      "# |K_I I_a| <= I_LIMIT")
         lines += [f"{k.upper()} = {_vec(v[k])}" for k in ("f_c", "eps", "k_i", "i_limit")]
+    dz = fl.get("dither", False)
+    if dz:
+        lines.append("# dither DITHER * s on (θs, x, l): s = 0 at the first sample, then +1, -1, +1, ...")
+        lines.append(f"DITHER = {_vec(v['dither'])}")
     consts = "\n".join(lines)
     if fl["filter_init"] == "paper":
         init = "    qv = (0.0, 0.0, float(q0[2]))\n    xi = (0.0, 0.0, 0.0)\n"
@@ -123,10 +127,19 @@ def _expm_terms(th, d2):
         lim = I_LIMIT[i] / K_I[i]
         nia.append(min(max(ia[i] + H * (q[i] - qd[i]), -lim), lim))
 """
+    if dz:
+        comp += """    for i in range(3):  # dither, the sign from before this sample
+        u[i] = u[i] + DITHER[i] * ds
+"""
     unpack = "qv, xi, I, l0, qd, ia = state" if ci else "qv, xi, I, l0, qd = state"
     doc_state = "(qv, xi, I, l0, qd, Ia)" if ci else "(qv, xi, I, l0, qd)"
     init_extra = ", (0.0, 0.0)" if ci else ""
     ret_extra = ", tuple(nia)" if ci else ""
+    if dz:
+        unpack = "qv, xi, I, l0, qd, ia, ds = state"
+        doc_state = "(qv, xi, I, l0, qd, Ia, s)"
+        init_extra += ", 0.0"
+        ret_extra += ", (1.0 if ds == 0.0 else -ds)"
     return f"""{consts}
 N_MEAS = 5
 {expm}

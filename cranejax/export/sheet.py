@@ -16,7 +16,7 @@ UNITS = {
     "k_swing": ("N·m/rad (θ2 into τs)", "N/rad (θ1 into Fx)"), "m_nominal": "kg", "k": ("see below",) * 10,
     "l_center": "m", "l_scale": "m", "m_center": "kg", "m_scale": "kg",
     "f_c": ("N·m", "N", "N"), "eps": ("rad", "m", "m"), "k_i": ("N·m/(rad·s) on θs", "N/(m·s) on x"),
-    "i_limit": ("N·m on θs", "N on x"),
+    "i_limit": ("N·m on θs", "N on x"), "dither": ("N·m", "N", "N"),
     "ff_f1": ("N·m", "N", "N"), "ff_f2": ("s/rad", "s/m", "s/m"), "ff_f3": ("N·m·s²/rad²", "N·s²/m²", "N·s²/m²"),
 }
 DESCRIPTION = {
@@ -27,7 +27,8 @@ DESCRIPTION = {
     "scheduled": "swing feedback with its 17 gains scheduled on (l, m̂_c): g = g₀·exp(W·φ(l, m̂_c))",
     "friction_swing": "swing feedback plus an error-driven Coulomb compensation u += −f_c·tanh(e/eps) on "
                       "(θs, x, l) and a clamped integral (τs, Fx) += −k_i·I_a, I_a ← clip(I_a + T_s·e, ±i_limit/k_i) "
-                      "on (θs, x), e = q − q_d (positions only)",
+                      "on (θs, x), e = q − q_d (positions only); with a dither, u += d·s, s = 0, +1, −1, +1, … "
+                      "(one step per sample, open loop)",
     "lqr": "the full-state LQR of the paper's Section IV (reads velocities)",
 }
 LQR_NAMES = ("k1 e_θs (N·m/rad)", "k2 θ̇s (N·m·s/rad)", "k3 θ2 (N·m/rad)", "k4 θ̇2 (N·m·s/rad)", "k5 e_x (N/m)",
@@ -97,6 +98,9 @@ def sheet(spec: Spec, name: str, tuned_for=None) -> str:
                   "integral gains k_i on (θs, x) with the clamp |k_i·I_a| ≤ i_limit (N·m, N), i.e. "
                   f"|I_a| ≤ ({_fmt(lim[0])} rad·s, {_fmt(lim[1])} m·s). The integral term uses I_a from before "
                   "the sample; the step then updates and clamps it.", ""]
+    if spec.flags.get("dither"):
+        lines += ["Dither d (N·m, N, N) on (θs, x, l): u += d·s with s = 0 at the first sample, then +1, −1, +1, … "
+                  "(a square wave at half the sampling rate; the drive must pass it).", ""]
     lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
     lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
     if "zoh" in spec.values:

@@ -17,9 +17,11 @@ is described in exactly one place: its entry in ``SPECS`` (law name ->
       u   = −k_p (s − q_d) + k_v1 (q_v − s) + (k_sw,1 θ2, k_sw,2 θ1, 0)
             + (0, 0, −y(l) − m̂_c g) [+ friction feed-forward f(q̇_v)]
             [− f_c tanh((q − q_d)/ε) − (k_i I_a, 0)]   (``friction_swing`` only)
+            [+ d·s]                                   (``friction_swing`` with a dither d ≠ 0)
       (q_v, ξ) ← the exact zero-order-hold step over the period (eq. 6),
       I ← I + T_s (l − l_d)
       [I_a ← clip(I_a + T_s (q − q_d)[θs, x], ∓ i_limit/k_i)]   (``friction_swing`` only)
+      [s ← 1 if s = 0 else −s  (s(0) = 0)]      (``friction_swing`` with a dither d ≠ 0)
 
   For fixed gains the 2×2 transition matrix of each axis's filter is
   evaluated here, once, with the very code the simulator uses
@@ -55,7 +57,7 @@ class Spec:
     u_max: (3,) actuator limits |u_i| ≤ u_max_i (N·m, N, N), inf for none.
     values: name -> float or array (see ``adaptive_values``, ``lqr_values``).
     flags: name -> str or bool (estimator, filter_init, scheduled, friction_ff,
-    coulomb_integral).
+    coulomb_integral, dither).
     """
 
     law: str
@@ -116,10 +118,16 @@ def adaptive_values(c, period):
 def friction_swing_values(c, period):
     """(values, flags) of a ``FrictionSwingController``: the adaptive family's
     plus the Coulomb compensation (f_c, eps on θs, x, l) and the clamped
-    integral (k_i, i_limit on θs, x); flag ``coulomb_integral``."""
+    integral (k_i, i_limit on θs, x); flag ``coulomb_integral``; and, when any
+    amplitude is nonzero, the dither (``dither`` on θs, x, l; flag ``dither``:
+    the exported state then carries the dither's sign)."""
     values, flags = adaptive_values(c, period)
     values.update(f_c=_f(c.f_c), eps=_f(c.eps), k_i=_f(c.k_i), i_limit=_f(c.i_limit))
     flags["coulomb_integral"] = True
+    dither = _f(getattr(c, "dither", (0.0, 0.0, 0.0)))
+    flags["dither"] = bool(np.any(dither != 0))
+    if flags["dither"]:
+        values["dither"] = dither
     return values, flags
 
 

@@ -7,7 +7,8 @@ on the nominal plant) for Exp. 1, 2, 3a, 3b × {5 ms sampled, continuous} ×
 {frictionless, the paper's friction}, plus Exp. 1 with friction and the
 paper's friction feed-forward, Exp. 1–3 with the paper's friction under the
 robust friction law (``docs/tuning/robust/friction_swing.json``, runs
-``*_sampled_fric_robust``), and writes each run's folder (CSV, JSON, PNG)
+``*_sampled_fric_robust``) and with its dither (``friction_swing_dither.json``,
+runs ``*_sampled_fric_dither``), and writes each run's folder (CSV, JSON, PNG)
 and ``table.md`` summarising metrics.json.  ``--only RUN ...`` re-runs only
 those runs and takes the other rows from their metrics.json.
 """
@@ -44,6 +45,10 @@ def variants():
     robust = os.path.join(here, "tuning", "robust", "friction_swing.json")
     for exp in ("1", "2", "3a", "3b"):
         yield f"exp{exp}_sampled_fric_robust", ["--experiment", exp, "--friction", "--gains", robust]
+    # the same law with its stiction-breaking dither on the trolley (docs/friction_laws.md)
+    dither = os.path.join(here, "tuning", "robust", "friction_swing_dither.json")
+    for exp in ("1", "2", "3a", "3b"):
+        yield f"exp{exp}_sampled_fric_dither", ["--experiment", exp, "--friction", "--gains", dither]
     yield "exp2_sampled_nofric_damped_integral", ["--experiment", "2", "--duration", "60", "--estimator", "integral",
                                                   "--gains", os.path.join(here, "damped_gains_integral.json")]
 
@@ -74,8 +79,14 @@ def _controllers(m):
     return [(c, m[c]) for c in ("proposed", "lqr") if c in m]
 
 
+#: Suffixes of the runs of one controller file (its law fixed by the file).
+FILE_RUNS = ("_robust", "_dither")
+
+
 def _label(name, ctrl):
     """The table's law column: the controller file's law for the robust runs."""
+    if ctrl == "proposed" and name.endswith("_dither"):
+        return "friction_swing + dither"
     return "friction_swing" if ctrl == "proposed" and name.endswith("_robust") else ctrl
 
 
@@ -94,7 +105,7 @@ def main(argv=None):
             m = jsonio.load(os.path.join(out, "metrics.json"))
             lines += [row(name, _label(name, ctrl), mc) for ctrl, mc in _controllers(m)]
             continue
-        both = [] if name.endswith("_robust") else ["--controller", "both"]  # a controller file fixes its law
+        both = [] if name.endswith(FILE_RUNS) else ["--controller", "both"]  # a controller file fixes its law
         rc = cli(["simulate", *both, "--out", out] + extra)
         if rc != 0:
             raise SystemExit(f"{name}: cranejax simulate exited {rc}")

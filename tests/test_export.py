@@ -11,7 +11,8 @@ what cranejax's controller output for the same samples:
 
 ``friction_swing`` runs with k_i / i_limit small enough that its integral
 clamp is reached (asserted from the measurements alone, ``_integral_clamp``),
-and once more with a nonzero dither on all three axes (``friction_swing_dither``).
+and once more with a nonzero dither on all three axes, each sign held for 3 samples
+(``friction_swing_dither``).
 
 Bounds (docs/export.md): double, max |Δu| ≤ 1e-9 N (N·m); float,
 max_k |Δu_k,i| ≤ 1e-4 · max_k |u_k,i| per axis; looser for the friction
@@ -68,7 +69,8 @@ def _controllers():
         ("friction_swing", _friction_swing(), None),
         ("friction_swing_paper_opts", _friction_swing().replace(estimator="paper", filter_init="paper"),
          (40.0, 200.0, 60.0)),
-        ("friction_swing_dither", _friction_swing().replace(dither=np.array([1.5, 60.0, -20.0])), None),
+        ("friction_swing_dither", _friction_swing().replace(dither=np.array([1.5, 60.0, -20.0]), dither_periods=3),
+         None),
     ]
 
 
@@ -174,9 +176,10 @@ def test_export_matches_controller_on_random_walks(case, tmp_path):
     if case.startswith("friction_swing"):
         at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
         assert np.all(at_bound > 0) and np.all(gap > 0.1), (at_bound, gap)
-    if case.endswith("_dither"):  # the dither is in the reference: d·(0, +1, −1, …) against the law without it
+    if case.endswith("_dither"):  # the dither is in the reference: d·(0, +1 ×3, −1 ×3, …) against the law without it
         u_off = _reference(controller.replace(dither=np.zeros(3)), q0, jnp.asarray(target), meas, 5e-3, u_max)
-        sign = np.where(np.arange(n) == 0, 0.0, np.where(np.arange(n) % 2 == 1, 1.0, -1.0))
+        k = np.arange(n)
+        sign = np.where(k == 0, 0.0, np.where(((k - 1) // 3) % 2 == 0, 1.0, -1.0))
         np.testing.assert_allclose(u_ref - u_off, sign[:, None] * np.array([1.5, 60.0, -20.0]), rtol=0, atol=1e-9)
     exes, mod = _build(tmp_path, controller, u_max)
     _check(u_ref, exes, mod, q0, target, meas, 1e-9, 5e-4 if case.endswith("_ff") else 1e-4)
@@ -221,12 +224,13 @@ def test_export_cli_writes_four_files_and_refuses_bad_input(tmp_path, capsys):
     fs = (out / "fs.md").read_text()
     assert "Law: **friction_swing**" in fs and "| i_limit | 20, 20 | N·m on θs; N on x |" in fs
     assert "| eps | 0.005, 0.009429526445, 0.01715403936 | rad; m |" in fs and "|I_a| ≤ (20 rad·s, 4 m·s)" in fs
-    assert "s->ia[i]" in (out / "fs.c").read_text() and "ds" not in (out / "fs.c").read_text()  # no dither: as before
+    assert "s->ia[i]" in (out / "fs.c").read_text() and "DITHER" not in (out / "fs.c").read_text()  # none: as before
     assert main(["export", "--gains", "docs/tuning/robust/friction_swing_dither.json", "--out", str(out),
                  "--name", "fd"]) == 0
     fd = (out / "fd.md").read_text()
-    assert "| dither | 0, 76.04281529, 0 | N·m; N |" in fd and "+1, −1, +1" in fd
-    assert "s->ds" in (out / "fd.c").read_text() and "DITHER" in (out / "fd.py").read_text()
+    assert "| dither | 0, 76.04281529, 0 | N·m; N |" in fd and "| dither_periods | 4 | control periods per sign" in fd
+    assert "then +1 for 4 sample(s), −1 for 4" in fd and "period 8·T_s = 0.04 s" in fd
+    assert "s->dk" in (out / "fd.c").read_text() and "DITHER_PERIODS = 4.0" in (out / "fd.py").read_text()
     ff = cranejax.load_controller(f"{SWING}/paper_law.json").replace(friction_feedforward=cranejax.PAPER_FRICTION)
     export(ff, tmp_path / "ff", name="ff")
     assert "Build in double" in (tmp_path / "ff" / "ff.md").read_text()

@@ -68,28 +68,36 @@ def test_continuous_integration_stops_at_the_clamp_only_outward():
     np.testing.assert_allclose(np.asarray(at([-lim[0], lim[1]])), e)  # inward: integrates
 
 
-def test_dither_is_a_square_wave_at_half_the_sampling_rate_and_absent_in_continuous_mode():
-    """u(dither d) − u(dither 0) = d·(0, +1, −1, +1, −1, …) over consecutive samples, whatever the
-    measurements; no state but the dither's sign differs; ``rates`` keeps the sign at 0.
-    Mutation that fails it: ``ds = jnp.where(state.ds == 0, 1, state.ds)`` in ``advance`` (no flip)."""
+@pytest.mark.parametrize("n_hold,signs", [(1, [0, 1, -1, 1, -1, 1, -1]), (3, [0, 1, 1, 1, -1, -1, -1, 1, 1])])
+def test_dither_is_a_square_wave_holding_each_sign_n_samples_and_absent_in_continuous_mode(n_hold, signs):
+    """u(dither d) − u(dither 0) = d·s_k over consecutive samples, s = (0, then +1 for N samples, −1 for N, …),
+    whatever the measurements; no state but the dither's counter differs; ``rates`` keeps the counter at 0.
+    Mutation that fails it: ``dk = jnp.mod(state.dk, 1.0 * self.dither_periods) + 1.0`` in ``advance``
+    (half the period: every sample +1 for N = 1)."""
     d = np.array([1.5, 60.0, -20.0])
-    law, _ = _pair(dither=tuple(d))
+    law, _ = _pair(dither=tuple(d), dither_periods=n_hold)
     off, _ = _pair()
     rng = np.random.default_rng(5)
     q0 = jnp.array([0.0, 0.0, 0.3, 0.05, -0.05])
     st, st0 = law.init(q0, TARGET), off.init(q0, TARGET)
     diffs = []
-    for _ in range(5):
+    for _ in signs:
         meas = cj.Measurement(q0 + jnp.asarray(rng.normal(0, 0.01, 5)))
         diffs.append(np.asarray(law.force(st, meas, TARGET)) - np.asarray(off.force(st0, meas, TARGET)))
         st, st0 = law.advance(st, meas, TARGET, 0.005), off.advance(st0, meas, TARGET, 0.005)
-    np.testing.assert_allclose(np.array(diffs), np.array([0, 1, -1, 1, -1])[:, None] * d[None, :], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.array(diffs), np.array(signs)[:, None] * d[None, :], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(np.asarray(st.Ia), np.asarray(st0.Ia))
     np.testing.assert_array_equal(np.asarray(st.qv), np.asarray(st0.qv))
-    r = law.rates(law.init(q0, TARGET).replace(ds=jnp.asarray(0.0)), cj.Measurement(q0), TARGET)
-    assert float(r.ds) == 0.0  # continuous mode: the sign never leaves 0, the term is absent
+    r = law.rates(law.init(q0, TARGET), cj.Measurement(q0), TARGET)
+    assert float(r.dk) == 0.0  # continuous mode: the counter never leaves 0, the term is absent
+
+
+def test_bad_dither_names_the_field():
     with pytest.raises(ValueError, match="dither"):
         cj.build_controller("friction_swing", dither=(1.0, 2.0))
+    for bad in (0, 1.5, -2, True):
+        with pytest.raises(ValueError, match="dither_periods"):
+            cj.build_controller("friction_swing", dither_periods=bad)
 
 
 def test_bad_parameters_name_the_field():
@@ -119,7 +127,7 @@ def test_dither_damps_the_swing_below_the_stall_floor_of_the_trolley():
     """The dither file with the paper's friction × 1 and × 1.5, θ1(0) = 12°, 20 s sampled: with its
     dither the swing after 10 s stays below 0.25°; the same file with the dither set to 0 is left
     near the stall floor f1/k_swing[1] (1.25° and 1.88° here; docs/friction_laws.md), above the 0.5°
-    target.  Mutation that fails it: dropping ``+ dither·ds`` from ``FrictionSwingController.force``."""
+    target.  Mutation that fails it: dropping ``+ dither·dither_sign(state)`` from ``FrictionSwingController.force``."""
     ctrl = cj.load_controller(DITHER)
     assert float(np.asarray(ctrl.dither)[1]) > 1.5 * cj.PAPER_FRICTION.f1[1]  # above the trolley's f1 at 1.5×
     fr = cj.PAPER_FRICTION

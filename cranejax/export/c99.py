@@ -54,7 +54,7 @@ def header(spec: Spec, name: str) -> str:
     if spec.flags.get("coulomb_integral"):
         fields += "    real_t ia[2];       /* clamped integrals (∫e_θs dt rad·s, ∫e_x dt m·s) */\n"
     if spec.flags.get("dither"):
-        fields += "    real_t ds;          /* the dither's sign: 0 at the first sample, then +1, -1, ... */\n"
+        fields += "    real_t dk;          /* the dither's phase counter: 0 at the first sample, then 1 ... 2N */\n"
     return f"""/* {name}.h: the cranejax controller law "{spec.law}", exported by `cranejax export`.
  * C99, no allocation, no dependencies beyond <tgmath.h>.  Units SI, angles in rad.
  * Build with -D{up}_REAL=float for single precision (default double). */
@@ -132,8 +132,10 @@ def _adaptive_source(spec: Spec, name: str) -> str:
         consts += [_array(k.upper(), v[k], "real") for k in ("f_c", "eps", "k_i", "i_limit")]
     dz = fl.get("dither", False)
     if dz:
-        consts.append("/* dither DITHER * ds on (θs, x, l) */")
+        consts.append("/* dither DITHER * s on (θs, x, l): s = 0 at the first sample, then +1 for DITHER_PERIODS\n"
+                      " * samples, -1 for DITHER_PERIODS samples, +1, ... (from the phase counter dk) */")
         consts.append(_array("DITHER", v["dither"], "real"))
+        consts.append(f"static const real DITHER_PERIODS = R({num(v['dither_periods'])});")
     if fl["filter_init"] == "paper":
         init = ("    for (i = 0; i < 3; ++i) { s->qv[i] = R(0.0); s->xi[i] = R(0.0); }\n"
                 "    s->qv[2] = q0[2];\n")
@@ -201,11 +203,13 @@ def _adaptive_source(spec: Spec, name: str) -> str:
 """
         ia_init = "    s->ia[0] = R(0.0); s->ia[1] = R(0.0);\n"
     if dz:
-        comp += """    for (i = 0; i < 3; ++i)     /* dither, the sign from before this sample */
-        u[i] = u[i] + DITHER[i] * s->ds;
+        comp += """    {   /* dither, the phase from before this sample */
+        real sd = s->dk == R(0.0) ? R(0.0) : (s->dk <= DITHER_PERIODS ? R(1.0) : R(-1.0));
+        for (i = 0; i < 3; ++i) u[i] = u[i] + DITHER[i] * sd;
+    }
 """
-        ia_step += "    s->ds = s->ds == R(0.0) ? R(1.0) : -s->ds;\n"
-        ia_init += "    s->ds = R(0.0);\n"
+        ia_step += "    s->dk = fmod(s->dk, R(2.0) * DITHER_PERIODS) + R(1.0);\n"
+        ia_init += "    s->dk = R(0.0);\n"
     body = f"""void {name}_init({name}_state *s, const real q0[5], const real qd[3])
 {{
     int i;

@@ -54,8 +54,10 @@ def _adaptive(spec: Spec) -> str:
         lines += [f"{k.upper()} = {_vec(v[k])}" for k in ("f_c", "eps", "k_i", "i_limit")]
     dz = fl.get("dither", False)
     if dz:
-        lines.append("# dither DITHER * s on (θs, x, l): s = 0 at the first sample, then +1, -1, +1, ...")
+        lines.append("# dither DITHER * s on (θs, x, l): s = 0 at the first sample, then +1 for DITHER_PERIODS samples,\n"
+                     "# -1 for DITHER_PERIODS samples, +1, ... (from the phase counter dk)")
         lines.append(f"DITHER = {_vec(v['dither'])}")
+        lines.append(f"DITHER_PERIODS = {_lit(v['dither_periods'])}")
     consts = "\n".join(lines)
     if fl["filter_init"] == "paper":
         init = "    qv = (0.0, 0.0, float(q0[2]))\n    xi = (0.0, 0.0, 0.0)\n"
@@ -128,18 +130,19 @@ def _expm_terms(th, d2):
         nia.append(min(max(ia[i] + H * (q[i] - qd[i]), -lim), lim))
 """
     if dz:
-        comp += """    for i in range(3):  # dither, the sign from before this sample
-        u[i] = u[i] + DITHER[i] * ds
+        comp += """    sd = 0.0 if dk == 0.0 else (1.0 if dk <= DITHER_PERIODS else -1.0)
+    for i in range(3):  # dither, the phase from before this sample
+        u[i] = u[i] + DITHER[i] * sd
 """
     unpack = "qv, xi, I, l0, qd, ia = state" if ci else "qv, xi, I, l0, qd = state"
     doc_state = "(qv, xi, I, l0, qd, Ia)" if ci else "(qv, xi, I, l0, qd)"
     init_extra = ", (0.0, 0.0)" if ci else ""
     ret_extra = ", tuple(nia)" if ci else ""
     if dz:
-        unpack = "qv, xi, I, l0, qd, ia, ds = state"
-        doc_state = "(qv, xi, I, l0, qd, Ia, s)"
+        unpack = "qv, xi, I, l0, qd, ia, dk = state"
+        doc_state = "(qv, xi, I, l0, qd, Ia, dk)"
         init_extra += ", 0.0"
-        ret_extra += ", (1.0 if ds == 0.0 else -ds)"
+        ret_extra += ", math.fmod(dk, 2.0 * DITHER_PERIODS) + 1.0"
     return f"""{consts}
 N_MEAS = 5
 {expm}

@@ -17,6 +17,7 @@ UNITS = {
     "l_center": "m", "l_scale": "m", "m_center": "kg", "m_scale": "kg",
     "f_c": ("N·m", "N", "N"), "eps": ("rad", "m", "m"), "k_i": ("N·m/(rad·s) on θs", "N/(m·s) on x"),
     "i_limit": ("N·m on θs", "N on x"), "dither": ("N·m", "N", "N"),
+    "dither_periods": "control periods per sign of the dither",
     "ff_f1": ("N·m", "N", "N"), "ff_f2": ("s/rad", "s/m", "s/m"), "ff_f3": ("N·m·s²/rad²", "N·s²/m²", "N·s²/m²"),
 }
 DESCRIPTION = {
@@ -27,8 +28,8 @@ DESCRIPTION = {
     "scheduled": "swing feedback with its 17 gains scheduled on (l, m̂_c): g = g₀·exp(W·φ(l, m̂_c))",
     "friction_swing": "swing feedback plus an error-driven Coulomb compensation u += −f_c·tanh(e/eps) on "
                       "(θs, x, l) and a clamped integral (τs, Fx) += −k_i·I_a, I_a ← clip(I_a + T_s·e, ±i_limit/k_i) "
-                      "on (θs, x), e = q − q_d (positions only); with a dither, u += d·s, s = 0, +1, −1, +1, … "
-                      "(one step per sample, open loop)",
+                      "on (θs, x), e = q − q_d (positions only); with a dither, u += d·s, s = 0, then ±1 "
+                      "alternating every dither_periods samples (open loop)",
     "lqr": "the full-state LQR of the paper's Section IV (reads velocities)",
 }
 LQR_NAMES = ("k1 e_θs (N·m/rad)", "k2 θ̇s (N·m·s/rad)", "k3 θ2 (N·m/rad)", "k4 θ̇2 (N·m·s/rad)", "k5 e_x (N/m)",
@@ -99,8 +100,10 @@ def sheet(spec: Spec, name: str, tuned_for=None) -> str:
                   f"|I_a| ≤ ({_fmt(lim[0])} rad·s, {_fmt(lim[1])} m·s). The integral term uses I_a from before "
                   "the sample; the step then updates and clamps it.", ""]
     if spec.flags.get("dither"):
-        lines += ["Dither d (N·m, N, N) on (θs, x, l): u += d·s with s = 0 at the first sample, then +1, −1, +1, … "
-                  "(a square wave at half the sampling rate; the drive must pass it).", ""]
+        n = int(spec.values["dither_periods"])
+        lines += [f"Dither d (N·m, N, N) on (θs, x, l): u += d·s with s = 0 at the first sample, then +1 for {n} "
+                  f"sample(s), −1 for {n}, +1, … (a square wave of period {2 * n}·T_s = "
+                  f"{_fmt(2 * n * spec.period)} s; the drive must pass it).", ""]
     lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
     lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
     if "zoh" in spec.values:

@@ -17,11 +17,11 @@ is described in exactly one place: its entry in ``SPECS`` (law name ->
       u   = −k_p (s − q_d) + k_v1 (q_v − s) + (k_sw,1 θ2, k_sw,2 θ1, 0)
             + (0, 0, −y(l) − m̂_c g) [+ friction feed-forward f(q̇_v)]
             [− f_c tanh((q − q_d)/ε) − (k_i I_a, 0)]   (``friction_swing`` only)
-            [+ d·s]                                   (``friction_swing`` with a dither d ≠ 0)
+            [+ d·s, s = 0 if c = 0, +1 if c ≤ N, else −1]   (``friction_swing`` with a dither d ≠ 0)
       (q_v, ξ) ← the exact zero-order-hold step over the period (eq. 6),
       I ← I + T_s (l − l_d)
       [I_a ← clip(I_a + T_s (q − q_d)[θs, x], ∓ i_limit/k_i)]   (``friction_swing`` only)
-      [s ← 1 if s = 0 else −s  (s(0) = 0)]      (``friction_swing`` with a dither d ≠ 0)
+      [c ← (c mod 2N) + 1  (c(0) = 0)]          (``friction_swing`` with a dither d ≠ 0)
 
   For fixed gains the 2×2 transition matrix of each axis's filter is
   evaluated here, once, with the very code the simulator uses
@@ -120,7 +120,7 @@ def friction_swing_values(c, period):
     plus the Coulomb compensation (f_c, eps on θs, x, l) and the clamped
     integral (k_i, i_limit on θs, x); flag ``coulomb_integral``; and, when any
     amplitude is nonzero, the dither (``dither`` on θs, x, l; flag ``dither``:
-    the exported state then carries the dither's sign)."""
+    the exported state then carries the dither's phase counter; ``dither_periods`` N)."""
     values, flags = adaptive_values(c, period)
     values.update(f_c=_f(c.f_c), eps=_f(c.eps), k_i=_f(c.k_i), i_limit=_f(c.i_limit))
     flags["coulomb_integral"] = True
@@ -128,6 +128,7 @@ def friction_swing_values(c, period):
     flags["dither"] = bool(np.any(dither != 0))
     if flags["dither"]:
         values["dither"] = dither
+        values["dither_periods"] = _f(float(c.dither_periods))
     return values, flags
 
 

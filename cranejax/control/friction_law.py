@@ -48,13 +48,15 @@ position-only terms on the actuated axes a ∈ (θs, x, l), e_a = q_a − q_da:
    law's own phase counter c_k (c_0 = 0, c_{k+1} = (c_k mod 2N) + 1,
    s = +1 for 1 ≤ c ≤ N, −1 for N < c ≤ 2N); no measurement enters it.
    With d[a] above the axis's Coulomb level f1 the axis never sticks: it
-   vibrates by about d·(NT)²/(8 m) (≈ 0.03 mm on the trolley at N = 1)
-   and, on the slow time scale, its Coulomb friction f1·sign(v) averages
-   to a viscous one, ≈ f1·v/v_d (v_d the dither's velocity amplitude).  Friction then still dissipates (unlike a friction
-   compensation, which removes that dissipation), and the swing force
-   k_swing[1]·θ1 moves the trolley at every amplitude instead of only above
-   the stall level f1/k_swing[1].  In continuous mode (``rates``) s stays 0:
-   the term is absent (a Nyquist-rate square wave has no continuous-time
+   vibrates (the trolley at rest under the shipped dither file: 0.5–2.9 mm
+   peak to peak at N = 4, 0.02–0.3 mm at N = 1; docs/friction_laws.md) and,
+   on the slow time scale, its Coulomb friction f1·sign(v) averages to a
+   viscous one, ≈ f1·v/v_d (v_d the dither's velocity amplitude).  Friction
+   then still dissipates (unlike a friction compensation, which removes
+   that dissipation), and the swing force k_swing[1]·θ1 moves the trolley
+   at every amplitude instead of only above the stall level f1/k_swing[1].
+   In continuous mode (``rates``) the counter stays 0, so s = 0: the term
+   is absent (a Nyquist-rate square wave has no continuous-time
    counterpart), and the law is the one with d = 0.  A drive that lags the
    commanded force attenuates a fast dither; a larger N keeps it above f1
    (docs/friction_laws.md measures both).

@@ -11,8 +11,8 @@ what cranejax's controller output for the same samples:
 
 ``friction_swing`` runs with k_i / i_limit small enough that its integral
 clamp is reached (asserted from the measurements alone, ``_integral_clamp``),
-and once more with a nonzero dither on all three axes, each sign held for 3 samples
-(``friction_swing_dither``).
+and once more with a nonzero dither on all three axes, each sign held for 3 samples and faded
+below a swing peak of 0.5 rad (``friction_swing_dither``).
 
 Bounds (docs/export.md): double, max |Δu| ≤ 1e-9 N (N·m); float,
 max_k |Δu_k,i| ≤ 1e-4 · max_k |u_k,i| per axis; looser for the friction
@@ -69,8 +69,8 @@ def _controllers():
         ("friction_swing", _friction_swing(), None),
         ("friction_swing_paper_opts", _friction_swing().replace(estimator="paper", filter_init="paper"),
          (40.0, 200.0, 60.0)),
-        ("friction_swing_dither", _friction_swing().replace(dither=np.array([1.5, 60.0, -20.0]), dither_periods=3),
-         None),
+        ("friction_swing_dither", _friction_swing().replace(dither=np.array([1.5, 60.0, -20.0]), dither_periods=3,
+                                                            dither_gate=0.5, dither_tau=0.3), None),
     ]
 
 
@@ -176,11 +176,16 @@ def test_export_matches_controller_on_random_walks(case, tmp_path):
     if case.startswith("friction_swing"):
         at_bound, gap = _integral_clamp(meas, target, controller.k_i, controller.i_limit)
         assert np.all(at_bound > 0) and np.all(gap > 0.1), (at_bound, gap)
-    if case.endswith("_dither"):  # the dither is in the reference: d·(0, +1 ×3, −1 ×3, …) against the law without it
+    if case.endswith("_dither"):  # the dither is in the reference: w·d·(0, +1 ×3, −1 ×3, …) against the law without it
         u_off = _reference(controller.replace(dither=np.zeros(3)), q0, jnp.asarray(target), meas, 5e-3, u_max)
         k = np.arange(n)
         sign = np.where(k == 0, 0.0, np.where(((k - 1) // 3) % 2 == 0, 1.0, -1.0))
-        np.testing.assert_allclose(u_ref - u_off, sign[:, None] * np.array([1.5, 60.0, -20.0]), rtol=0, atol=1e-9)
+        peak = np.maximum.accumulate(np.r_[np.abs(q0[3:]).max(), np.abs(meas[:-1, 3:5]).max(axis=1)]
+                                     * np.exp(k * 5e-3 / 0.3)) * np.exp(-k * 5e-3 / 0.3)  # E_k, decaying peak
+        w = np.minimum(1.0, peak / 0.5)
+        assert 0.05 < w.min() and w.max() < 1.0  # the fade acts on every sample after the first
+        np.testing.assert_allclose(u_ref - u_off, (w * sign)[:, None] * np.array([1.5, 60.0, -20.0]), rtol=0,
+                                   atol=1e-9)
     exes, mod = _build(tmp_path, controller, u_max)
     _check(u_ref, exes, mod, q0, target, meas, 1e-9, 5e-4 if case.endswith("_ff") else 1e-4)
 

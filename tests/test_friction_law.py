@@ -92,12 +92,38 @@ def test_dither_is_a_square_wave_holding_each_sign_n_samples_and_absent_in_conti
     assert float(r.dk) == 0.0  # continuous mode: the counter never leaves 0, the term is absent
 
 
+def test_dither_fades_with_the_decaying_peak_of_the_measured_swing():
+    """With a gate g the dither is min(1, E_k/g)·d·s_k, E_0 = max|θ(0)|, E_{k+1} = max(|θ1_k|, |θ2_k|,
+    E_k·exp(−T/τ)) (the recurrence rebuilt here from the measurements); no gate: the full dither.
+    Mutation that fails it: ``env = jnp.maximum(jnp.max(jnp.abs(meas.q[3:])), state.env)`` (no decay)."""
+    d, g, tau, T = np.array([0.0, 60.0, 0.0]), math.radians(0.8), 0.05, 0.005
+    law, _ = _pair(dither=tuple(d), dither_periods=2, dither_gate=g, dither_tau=tau)
+    off, _ = _pair()
+    swing = [0.0, 2 * g, 0.3 * g, -0.2 * g] + [0.0] * 60  # θ1 per sample (rad); θ2 = θ1 / 2
+    q0 = jnp.array([0.0, 0.0, 0.3, 0.5 * g, 0.0])
+    st, st0 = law.init(q0, TARGET), off.init(q0, TARGET)
+    got, want, E = [], [], 0.5 * g
+    for k, th in enumerate(swing):
+        meas = cj.Measurement(jnp.array([0.1, 0.2, 0.4, th, th / 2]))
+        got.append(float(law.force(st, meas, TARGET)[1] - off.force(st0, meas, TARGET)[1]))
+        sign = 0.0 if k == 0 else (1.0 if ((k - 1) // 2) % 2 == 0 else -1.0)
+        want.append(min(1.0, E / g) * sign * d[1])
+        E = max(abs(th), abs(th / 2), E * math.exp(-T / tau))
+        st, st0 = law.advance(st, meas, TARGET, T), off.advance(st0, meas, TARGET, T)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert abs(got[2]) == pytest.approx(60.0) and 0 < abs(got[-1]) < 1.0  # full after the 2g sample, then fades
+    assert float(law.rates(st, cj.Measurement(q0), TARGET).env) == 0.0
+
+
 def test_bad_dither_names_the_field():
     with pytest.raises(ValueError, match="dither"):
         cj.build_controller("friction_swing", dither=(1.0, 2.0))
     for bad in (0, 1.5, -2, True):
         with pytest.raises(ValueError, match="dither_periods"):
             cj.build_controller("friction_swing", dither_periods=bad)
+    for name, bad in (("dither_gate", -0.1), ("dither_tau", 0.0), ("dither_gate", float("nan"))):
+        with pytest.raises(ValueError, match=name):
+            cj.build_controller("friction_swing", **{name: bad})
 
 
 def test_bad_parameters_name_the_field():

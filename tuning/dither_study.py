@@ -12,6 +12,7 @@ failures, share below 0.5° after 10 s (and per swing angle), median residual, s
     python -m tuning.dither_study periods  [--seed 7] [--n 64]   # dither_periods N and amplitude against a drive lag
     python -m tuning.dither_study check    [--seed S] [--n N]    # the dither file: amplitude, friction, lag
     python -m tuning.dither_study vibration                      # the trolley's dither motion at rest, Exp. 1
+    python -m tuning.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
 
 ``sign`` uses ``SignCompensated``, a study-only law (not registered, not exported): the
 friction_swing law with u ← u + f̂·w(e)·tanh(u/δ), u the law's own commanded force on that axis
@@ -171,28 +172,51 @@ def variants_check(dither):
         yield f"dither × {s:g}", _with(dither, dither=d * s)
 
 
+def gate_table(cfg, scen) -> int:
+    """The dither file with its dither faded below a swing peak of 0.1–0.8° (``dither_gate``, τ 2 s) and
+    never: the figures of ``score`` plus the trolley's median and worst peak-to-peak x over the last 5 s
+    of the 30 s (recorded every 5 ms)."""
+    d = cranejax.load_controller(DITHER)
+    obj = evaluate.evaluation_objective(cfg).replace(duration=30.0, record_every=cfg["simulation"]["control_period"])
+    print(HEADER.replace(" |\n", " | x peak-to-peak at rest, median / max (mm) |\n", 1) + "---|")
+    variants = [("dither file", d), ("never faded (dither_gate 0)", _with(d, dither_gate=0.0)),
+                ("dither × 0", _with(d, dither=np.zeros(3)))]
+    for g in (0.1, 0.2, 0.4, 0.8):
+        variants.append((f"faded below {g:g}° (τ 2 s)", _with(d, dither_gate=float(np.radians(g)), dither_tau=2.0)))
+    for label, c in variants:
+        sc = score(cfg, c, scen)
+        tr = obj.simulate(c, scen)
+        t, q, failed = np.asarray(tr.t), np.asarray(tr.q), np.asarray(tr.failed)
+        ptp = 1000 * np.ptp(q[~failed][:, t >= 25.0, 1], axis=1)
+        print(row(label, sc) + f" {np.median(ptp):.3f} / {ptp.max():.3f} |", flush=True)
+    return 0
+
+
 def vibration() -> int:
     """Exp. 1 with the paper's friction × 0.5, 1, 1.5, 30 s sampled, recorded every 5 ms: the trolley's
-    peak-to-peak motion x and speed ẋ over the last 5 s, for the dither file with N = 4 and N = 1."""
+    peak-to-peak motion x and speed ẋ over the last 5 s, for the dither file (N = 4, faded below 0.8°) and
+    with N = 1, each also never faded (dither_gate 0)."""
     d = cranejax.load_controller(DITHER)
     fr = cranejax.PAPER_FRICTION
     batch = cranejax.stack_scenarios([cranejax.scenario(plant=cranejax.CraneParams(
         m_c=1.0, friction=fr.replace(f1=np.asarray(fr.f1) * k, f3=np.asarray(fr.f3) * k))) for k in (0.5, 1.0, 1.5)])
-    print("| dither_periods | friction × | x peak-to-peak, last 5 s (mm) | ẋ peak-to-peak (mm/s) | final e_x (mm) |\n"
-          "|---|---|---|---|---|")
-    for n_hold in (4, 1):
-        tr = cranejax.simulate(_with(d, dither_periods=n_hold), batch, duration=30.0, record_every=0.005)
+    print("| dither_periods | faded | friction × | x peak-to-peak, last 5 s (mm) | ẋ peak-to-peak (mm/s) | "
+          "final e_x (mm) |\n|---|---|---|---|---|---|")
+    for n_hold, gate in ((4, d.dither_gate), (4, 0.0), (1, d.dither_gate), (1, 0.0)):
+        tr = cranejax.simulate(_with(d, dither_periods=n_hold, dither_gate=gate), batch, duration=30.0,
+                               record_every=0.005)
         t, q, dq = np.asarray(tr.t), np.asarray(tr.q), np.asarray(tr.dq)
         last = t >= 25.0
         for i, k in enumerate((0.5, 1.0, 1.5)):
             x, v = q[i, last, 1], dq[i, last, 1]
-            print(f"| {n_hold} | {k:g} | {1000 * np.ptp(x):.3f} | {1000 * np.ptp(v):.1f} | {1000 * (q[i, -1, 1] - 0.5):.2f} |")
+            print(f"| {n_hold} | {'below %.2g°' % np.degrees(gate) if gate else 'never'} | {k:g} | "
+                  f"{1000 * np.ptp(x):.3f} | {1000 * np.ptp(v):.1f} | {1000 * (q[i, -1, 1] - 0.5):.2f} |")
     return 0
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tuning.dither_study", description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration"))
+    p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration", "gate"))
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--n", type=int, default=64)
     p.add_argument("--draws", type=int, default=120)
@@ -214,6 +238,8 @@ def main(argv=None) -> int:
         for r in rows[:15]:
             print(row(f"draw {r['draw']}: " + ", ".join(f"{k} {v:.4g}" for k, v in r["params"].items()), r["score"]))
         return 0
+    if a.what == "gate":
+        return gate_table(cfg, scen)
     print(HEADER)
     if a.what == "periods":  # the search's point (the file) with N = 1, 2, 4, 8 and the dither × 0.5 … 1.5
         d = cranejax.load_controller(DITHER)

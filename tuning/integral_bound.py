@@ -37,10 +37,10 @@ from cranejax.common import jsonio
 
 
 def _movable(st):
-    """The state without its constants: l(0), and the dither's phase counter of ``friction_swing``
-    (held at its value at rest, 0: the linear loop is the one without the dither)."""
+    """The state without its constants: l(0), and the dither's phase counter and swing peak of
+    ``friction_swing`` (held at their values at rest, 0: the linear loop is the one without the dither)."""
     st = st.replace(l0=None)
-    return st.replace(dk=None) if hasattr(st, "dk") else st
+    return st.replace(dk=None, env=None) if hasattr(st, "dk") else st
 
 
 def _rest(controller, m_c, target):
@@ -61,7 +61,7 @@ def _rest(controller, m_c, target):
 
     def unflat(c):
         full = unravel(c).replace(l0=st.l0)
-        return full.replace(dk=st.dk) if hasattr(st, "dk") else full
+        return full.replace(dk=st.dk, env=st.env) if hasattr(st, "dk") else full
 
     return tgt, q_star, st, c_star, unflat
 

@@ -48,8 +48,9 @@ position-only terms on the actuated axes a ∈ (θs, x, l), e_a = q_a − q_da:
    law's own phase counter c_k (c_0 = 0, c_{k+1} = (c_k mod 2N) + 1,
    s = +1 for 1 ≤ c ≤ N, −1 for N < c ≤ 2N); no measurement enters it.
    With d[a] above the axis's Coulomb level f1 the axis never sticks: it
-   vibrates (the trolley at rest under the shipped dither file: 0.5–2.9 mm
-   peak to peak at N = 4, 0.02–0.3 mm at N = 1; docs/friction_laws.md) and,
+   vibrates (the trolley at rest, never faded: 0.5–2.9 mm peak to peak at
+   N = 4, 0.02–0.3 mm at N = 1; faded as in the shipped dither file: below
+   0.08 mm; docs/friction_laws.md) and,
    on the slow time scale, its Coulomb friction f1·sign(v) averages to a
    viscous one, ≈ f1·v/v_d (v_d the dither's velocity amplitude).  Friction
    then still dissipates (unlike a friction compensation, which removes
@@ -61,11 +62,20 @@ position-only terms on the actuated axes a ∈ (θs, x, l), e_a = q_a − q_da:
    commanded force attenuates a fast dither; a larger N keeps it above f1
    (docs/friction_laws.md measures both).
 
+   Optionally the dither fades with the swing (``dither_gate`` g > 0 rad;
+   default 0: never)::
+
+       u_a += min(1, E_k/g) · d[a] · s_k,
+       E_0 = max(|θ1(0)|, |θ2(0)|),  E_{k+1} = max(|θ1_k|, |θ2_k|, E_k·exp(−T/τ))
+
+   E the measured swing's peak, decaying with ``dither_tau`` τ (s): once the
+   swing has stayed below g the dither dies out and the trolley rests.
+
 **Sampled step** (what an export runs every period T, with q the 5 measured
 positions): u = force(state, q) = eqs. (10)–(12) + k_swing·(θ2, θ1)
 − f_c tanh(e/ε) − (k_i I, 0) + d·s; then state ← advance(state, q, T): the
 exact ZOH filter step of ``AdaptiveController.advance``, ∫e_l += T e_l, the
-clamped I_a step above and the dither's counter step.  Only positions enter:
+clamped I_a step above and the dither's counter and peak steps.  Only positions enter:
 the law is velocity-free.  With f_c → 0, k_i → 0 and d = 0 it is
 ``SwingFeedbackController``.
 """
@@ -84,10 +94,12 @@ from .swing import SwingFeedbackController
 @pytree_dataclass
 class IntegralState(AdaptiveState):
     """``AdaptiveState`` plus Ia: shape (2,), ∫e_θs dt (rad·s) and ∫e_x dt (m·s), clamped;
-    and dk: shape (), the dither's phase counter c_k (0 before the first step, then 1 … 2N)."""
+    dk: shape (), the dither's phase counter c_k (0 before the first step, then 1 … 2N);
+    env: shape (), the decaying peak E of max(|θ1|, |θ2|) (rad) that fades the dither."""
 
     Ia: jnp.ndarray = None
     dk: jnp.ndarray = None
+    env: jnp.ndarray = None
 
 
 def _positive(name, value, n):
@@ -111,6 +123,9 @@ class FrictionSwingController(SwingFeedbackController):
     (θs, x, l), any sign (the sign is the dither's phase); default 0: none.
     dither_periods: N, the control periods the dither holds each sign (a
     whole number ≥ 1; default 1: a square wave at half the sampling rate).
+    dither_gate: g (rad) ≥ 0, the swing peak below which the dither fades
+    (× E/g); default 0: it never fades.  dither_tau: τ (s) > 0, the decay
+    time of that peak (default 2).
     Every other field as in ``SwingFeedbackController`` (estimator="integral"
     gives the hoist integral action too).
     """
@@ -121,6 +136,8 @@ class FrictionSwingController(SwingFeedbackController):
     i_limit: jnp.ndarray = (20.0, 20.0)
     dither: jnp.ndarray = (0.0, 0.0, 0.0)
     dither_periods: int = static_field(default=1)
+    dither_gate: float = 0.0
+    dither_tau: float = 2.0
 
     PARAMS = {"gains": "positive", "k_swing": "signed", "f_c": "positive", "eps": "positive",
               "k_i": "positive", "i_limit": "positive", "dither": "signed"}
@@ -139,6 +156,15 @@ class FrictionSwingController(SwingFeedbackController):
         if isinstance(n, bool) or not float(n) == int(n) or int(n) < 1:
             raise ValueError(f"FrictionSwingController.dither_periods must be a whole number >= 1, got {n!r}")
         object.__setattr__(self, "dither_periods", int(n))
+        for name, ok in (("dither_gate", lambda v: v >= 0), ("dither_tau", lambda v: v > 0)):
+            v = getattr(self, name)
+            if isinstance(v, (bool, str)):
+                raise ValueError(f"FrictionSwingController.{name} must be a number, got {v!r}")
+            if isinstance(v, (int, float, np.floating, np.integer)):  # a traced or batched leaf passes as is
+                if not (np.isfinite(v) and ok(v)):
+                    raise ValueError(f"FrictionSwingController.{name} must be a finite number "
+                                     f"{'>= 0' if name == 'dither_gate' else '> 0'}, got {v!r}")
+                object.__setattr__(self, name, float(v))
 
     def _bound(self, dtype):
         """The clamp of I_a, i_limit / k_i, shape (2,)."""
@@ -146,7 +172,8 @@ class FrictionSwingController(SwingFeedbackController):
 
     def init(self, q0, target) -> IntegralState:
         s = super().init(q0, target)
-        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=jnp.zeros_like(s.qv[:2]), dk=jnp.zeros_like(s.I))
+        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=jnp.zeros_like(s.qv[:2]), dk=jnp.zeros_like(s.I),
+                             env=jnp.max(jnp.abs(q0[3:])).astype(s.I.dtype))
 
     def rates(self, state: IntegralState, meas, target) -> IntegralState:
         r = super().rates(state, meas, target)
@@ -154,7 +181,7 @@ class FrictionSwingController(SwingFeedbackController):
         lim = self._bound(e.dtype)
         outward = ((state.Ia >= lim) & (e > 0)) | ((state.Ia <= -lim) & (e < 0))
         return IntegralState(qv=r.qv, xi=r.xi, I=r.I, l0=r.l0, Ia=jnp.where(outward, 0.0, e),
-                             dk=jnp.zeros_like(state.dk))  # no dither in continuous mode
+                             dk=jnp.zeros_like(state.dk), env=jnp.zeros_like(state.env))  # no dither here
 
     def advance(self, state: IntegralState, meas, target, period) -> IntegralState:
         s = super().advance(state, meas, target, period)
@@ -162,7 +189,14 @@ class FrictionSwingController(SwingFeedbackController):
         lim = self._bound(state.Ia.dtype)
         Ia = jnp.clip(state.Ia + h * (meas.q[:2] - target[:2]), -lim, lim)
         dk = jnp.mod(state.dk, 2.0 * self.dither_periods) + 1.0
-        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=Ia, dk=dk)
+        decay = jnp.exp(-h / jnp.asarray(self.dither_tau, h.dtype))
+        env = jnp.maximum(jnp.max(jnp.abs(meas.q[3:])), state.env * decay).astype(state.env.dtype)
+        return IntegralState(qv=s.qv, xi=s.xi, I=s.I, l0=s.l0, Ia=Ia, dk=dk, env=env)
+
+    def dither_weight(self, state: IntegralState):
+        """min(1, E/g) for a gate g > 0, else 1: the dither's fade, shape ()."""
+        g = jnp.asarray(self.dither_gate, state.env.dtype)
+        return jnp.where(g > 0, jnp.minimum(1.0, state.env / jnp.where(g > 0, g, 1.0)), 1.0).astype(state.env.dtype)
 
     def dither_sign(self, state: IntegralState):
         """s_k of the dither from the phase counter: 0 at c = 0, +1 for 1 ≤ c ≤ N, −1 above."""
@@ -180,7 +214,7 @@ class FrictionSwingController(SwingFeedbackController):
         u = super().force(state, meas, target) + self.friction_compensation(meas, target)
         ki = jnp.asarray(self.k_i, u.dtype)
         u = u - jnp.concatenate([ki * state.Ia, jnp.zeros_like(u[:1])])
-        return u + jnp.asarray(self.dither, u.dtype) * self.dither_sign(state)
+        return u + jnp.asarray(self.dither, u.dtype) * (self.dither_weight(state) * self.dither_sign(state))
 
 
 def static_stiffness(gains):

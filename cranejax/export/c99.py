@@ -55,6 +55,7 @@ def header(spec: Spec, name: str) -> str:
         fields += "    real_t ia[2];       /* clamped integrals (∫e_θs dt rad·s, ∫e_x dt m·s) */\n"
     if spec.flags.get("dither"):
         fields += "    real_t dk;          /* the dither's phase counter: 0 at the first sample, then 1 ... 2N */\n"
+        fields += "    real_t env;         /* the swing's decaying peak max(|θ1|, |θ2|), rad, that fades the dither */\n"
     return f"""/* {name}.h: the cranejax controller law "{spec.law}", exported by `cranejax export`.
  * C99, no allocation, no dependencies beyond <tgmath.h>.  Units SI, angles in rad.
  * Build with -D{up}_REAL=float for single precision (default double). */
@@ -136,6 +137,10 @@ def _adaptive_source(spec: Spec, name: str) -> str:
                       " * samples, -1 for DITHER_PERIODS samples, +1, ... (from the phase counter dk) */")
         consts.append(_array("DITHER", v["dither"], "real"))
         consts.append(f"static const real DITHER_PERIODS = R({num(v['dither_periods'])});")
+        consts.append("/* the dither fades by min(1, env/DITHER_GATE) (DITHER_GATE > 0), env decaying by DITHER_DECAY\n"
+                      " * = exp(-H/tau) per sample */")
+        consts.append(f"static const real DITHER_GATE = R({num(v['dither_gate'])});")
+        consts.append(f"static const real DITHER_DECAY = R({num(math.exp(-spec.period / float(v['dither_tau'])))});")
     if fl["filter_init"] == "paper":
         init = ("    for (i = 0; i < 3; ++i) { s->qv[i] = R(0.0); s->xi[i] = R(0.0); }\n"
                 "    s->qv[2] = q0[2];\n")
@@ -205,11 +210,20 @@ def _adaptive_source(spec: Spec, name: str) -> str:
     if dz:
         comp += """    {   /* dither, the phase from before this sample */
         real sd = s->dk == R(0.0) ? R(0.0) : (s->dk <= DITHER_PERIODS ? R(1.0) : R(-1.0));
+        if (DITHER_GATE > R(0.0)) {   /* faded with the swing's peak from before this sample */
+            real w = s->env / DITHER_GATE;
+            sd = (w < R(1.0) ? w : R(1.0)) * sd;
+        }
         for (i = 0; i < 3; ++i) u[i] = u[i] + DITHER[i] * sd;
     }
 """
-        ia_step += "    s->dk = fmod(s->dk, R(2.0) * DITHER_PERIODS) + R(1.0);\n"
-        ia_init += "    s->dk = R(0.0);\n"
+        ia_step += ("    s->dk = fmod(s->dk, R(2.0) * DITHER_PERIODS) + R(1.0);\n"
+                    "    {   /* the swing's peak, decaying */\n"
+                    "        real a = fabs(q[3]) > fabs(q[4]) ? fabs(q[3]) : fabs(q[4]), e = s->env * DITHER_DECAY;\n"
+                    "        s->env = a > e ? a : e;\n"
+                    "    }\n")
+        ia_init += ("    s->dk = R(0.0);\n"
+                    "    s->env = fabs(q0[3]) > fabs(q0[4]) ? fabs(q0[3]) : fabs(q0[4]);\n")
     body = f"""void {name}_init({name}_state *s, const real q0[5], const real qd[3])
 {{
     int i;

@@ -58,6 +58,10 @@ def _adaptive(spec: Spec) -> str:
                      "# -1 for DITHER_PERIODS samples, +1, ... (from the phase counter dk)")
         lines.append(f"DITHER = {_vec(v['dither'])}")
         lines.append(f"DITHER_PERIODS = {_lit(v['dither_periods'])}")
+        lines.append("# the dither fades by min(1, E/DITHER_GATE) (DITHER_GATE > 0), E the swing's peak decaying\n"
+                     "# by DITHER_DECAY = exp(-H/tau) per sample")
+        lines.append(f"DITHER_GATE = {_lit(v['dither_gate'])}")
+        lines.append(f"DITHER_DECAY = {_lit(math.exp(-spec.period / float(v['dither_tau'])))}")
     consts = "\n".join(lines)
     if fl["filter_init"] == "paper":
         init = "    qv = (0.0, 0.0, float(q0[2]))\n    xi = (0.0, 0.0, 0.0)\n"
@@ -131,6 +135,8 @@ def _expm_terms(th, d2):
 """
     if dz:
         comp += """    sd = 0.0 if dk == 0.0 else (1.0 if dk <= DITHER_PERIODS else -1.0)
+    if DITHER_GATE > 0.0:  # faded with the swing's peak from before this sample
+        sd = min(1.0, env / DITHER_GATE) * sd
     for i in range(3):  # dither, the phase from before this sample
         u[i] = u[i] + DITHER[i] * sd
 """
@@ -139,10 +145,11 @@ def _expm_terms(th, d2):
     init_extra = ", (0.0, 0.0)" if ci else ""
     ret_extra = ", tuple(nia)" if ci else ""
     if dz:
-        unpack = "qv, xi, I, l0, qd, ia, dk = state"
-        doc_state = "(qv, xi, I, l0, qd, Ia, dk)"
-        init_extra += ", 0.0"
-        ret_extra += ", math.fmod(dk, 2.0 * DITHER_PERIODS) + 1.0"
+        unpack = "qv, xi, I, l0, qd, ia, dk, env = state"
+        doc_state = "(qv, xi, I, l0, qd, Ia, dk, E)"
+        init_extra += ", 0.0, max(abs(float(q0[3])), abs(float(q0[4])))"
+        ret_extra += (", math.fmod(dk, 2.0 * DITHER_PERIODS) + 1.0"
+                      ", max(max(abs(q[3]), abs(q[4])), env * DITHER_DECAY)")
     return f"""{consts}
 N_MEAS = 5
 {expm}

@@ -18,6 +18,7 @@ UNITS = {
     "f_c": ("N·m", "N", "N"), "eps": ("rad", "m", "m"), "k_i": ("N·m/(rad·s) on θs", "N/(m·s) on x"),
     "i_limit": ("N·m on θs", "N on x"), "dither": ("N·m", "N", "N"),
     "dither_periods": "control periods per sign of the dither",
+    "dither_gate": "rad (swing peak below which the dither fades; 0: never)", "dither_tau": "s (decay of that peak)",
     "ff_f1": ("N·m", "N", "N"), "ff_f2": ("s/rad", "s/m", "s/m"), "ff_f3": ("N·m·s²/rad²", "N·s²/m²", "N·s²/m²"),
 }
 DESCRIPTION = {
@@ -103,7 +104,10 @@ def sheet(spec: Spec, name: str, tuned_for=None) -> str:
         n = int(spec.values["dither_periods"])
         lines += [f"Dither d (N·m, N, N) on (θs, x, l): u += d·s with s = 0 at the first sample, then +1 for {n} "
                   f"sample(s), −1 for {n}, +1, … (a square wave of period {2 * n}·T_s = "
-                  f"{_fmt(2 * n * spec.period)} s; the drive must pass it).", ""]
+                  f"{_fmt(2 * n * spec.period)} s; the drive must pass it)"
+                  + (f", faded by min(1, E/{_fmt(spec.values['dither_gate'])} rad) with E the swing's peak "
+                     f"max(|θ1|, |θ2|) decaying over {_fmt(spec.values['dither_tau'])} s."
+                     if float(spec.values["dither_gate"]) > 0 else "."), ""]
     lines += ["## Gains", "", "| name | value (θs, x, l) | unit |", "|---|---|---|"]
     lines += [f"| {n} | {v} | {u} |" for n, v, u in _rows(spec)]
     if "zoh" in spec.values:

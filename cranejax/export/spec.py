@@ -17,11 +17,13 @@ is described in exactly one place: its entry in ``SPECS`` (law name ->
       u   = −k_p (s − q_d) + k_v1 (q_v − s) + (k_sw,1 θ2, k_sw,2 θ1, 0)
             + (0, 0, −y(l) − m̂_c g) [+ friction feed-forward f(q̇_v)]
             [− f_c tanh((q − q_d)/ε) − (k_i I_a, 0)]   (``friction_swing`` only)
-            [+ d·s, s = 0 if c = 0, +1 if c ≤ N, else −1]   (``friction_swing`` with a dither d ≠ 0)
+            [+ w·d·s, s = 0 if c = 0, +1 if c ≤ N, else −1,
+             w = min(1, E/g) for a gate g > 0, else 1]  (``friction_swing`` with a dither d ≠ 0)
       (q_v, ξ) ← the exact zero-order-hold step over the period (eq. 6),
       I ← I + T_s (l − l_d)
       [I_a ← clip(I_a + T_s (q − q_d)[θs, x], ∓ i_limit/k_i)]   (``friction_swing`` only)
-      [c ← (c mod 2N) + 1  (c(0) = 0)]          (``friction_swing`` with a dither d ≠ 0)
+      [c ← (c mod 2N) + 1  (c(0) = 0); E ← max(|θ1|, |θ2|, E·exp(−T_s/τ))  (E(0) = max(|θ1(0)|, |θ2(0)|))]
+                                                (``friction_swing`` with a dither d ≠ 0)
 
   For fixed gains the 2×2 transition matrix of each axis's filter is
   evaluated here, once, with the very code the simulator uses
@@ -129,6 +131,8 @@ def friction_swing_values(c, period):
     if flags["dither"]:
         values["dither"] = dither
         values["dither_periods"] = _f(float(c.dither_periods))
+        values["dither_gate"] = _f(c.dither_gate)
+        values["dither_tau"] = _f(c.dither_tau)
     return values, flags
 
 

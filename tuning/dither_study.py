@@ -241,14 +241,14 @@ def main(argv=None) -> int:
     if a.what == "gate":
         return gate_table(cfg, scen)
     print(HEADER)
-    if a.what == "periods":  # the search's point (the file) with N = 1, 2, 4, 8 and the dither × 0.5 … 1.5
+    if a.what == "periods":  # the search's point (the file, never faded) with N = 1, 2, 4, 8, dither × 0.5 … 1.5
         d = cranejax.load_controller(DITHER)
         amp = np.asarray(d.dither, float)
         for lag in (0.0, 0.005, 0.01, 0.02):
             s = moves(cfg, a.n, a.seed, **({"actuator_lag_s": lag} if lag else {}))
             for n_hold in (1, 2, 4, 8):
                 for k in (0.5, 0.75, 1.0, 1.5):
-                    c = _with(d, dither=amp * k, dither_periods=n_hold)
+                    c = _with(d, dither=amp * k, dither_periods=n_hold, dither_gate=0.0)  # chosen never faded
                     print(row(f"lag {1000 * lag:g} ms, N = {n_hold} ({1 / (2 * n_hold * 0.005):g} Hz), dither × {k:g}",
                               score(cfg, c, s)), flush=True)
         return 0

@@ -15,6 +15,7 @@ from cranejax.control.friction_law import stall_band, static_stiffness
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 ROBUST = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing.json")
+DITHER = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing_dither.json")
 TARGET = jnp.array([math.pi / 4, 0.5, 0.5])
 OPTS = dict(k_swing=(2.0, 3.0), f_c=(4.0, 40.0, 30.0), eps=(0.01, 0.005, 0.008), k_i=(3.0, 50.0),
             i_limit=(6.0, 20.0), estimator="integral", filter_init="plant", mcp0=1.5)
@@ -67,6 +68,64 @@ def test_continuous_integration_stops_at_the_clamp_only_outward():
     np.testing.assert_allclose(np.asarray(at([-lim[0], lim[1]])), e)  # inward: integrates
 
 
+@pytest.mark.parametrize("n_hold,signs", [(1, [0, 1, -1, 1, -1, 1, -1]), (3, [0, 1, 1, 1, -1, -1, -1, 1, 1])])
+def test_dither_is_a_square_wave_holding_each_sign_n_samples_and_absent_in_continuous_mode(n_hold, signs):
+    """u(dither d) − u(dither 0) = d·s_k over consecutive samples, s = (0, then +1 for N samples, −1 for N, …),
+    whatever the measurements; no state but the dither's counter differs; ``rates`` keeps the counter at 0.
+    Mutation that fails it: ``dk = jnp.mod(state.dk, 1.0 * self.dither_periods) + 1.0`` in ``advance``
+    (half the period: every sample +1 for N = 1)."""
+    d = np.array([1.5, 60.0, -20.0])
+    law, _ = _pair(dither=tuple(d), dither_periods=n_hold)
+    off, _ = _pair()
+    rng = np.random.default_rng(5)
+    q0 = jnp.array([0.0, 0.0, 0.3, 0.05, -0.05])
+    st, st0 = law.init(q0, TARGET), off.init(q0, TARGET)
+    diffs = []
+    for _ in signs:
+        meas = cj.Measurement(q0 + jnp.asarray(rng.normal(0, 0.01, 5)))
+        diffs.append(np.asarray(law.force(st, meas, TARGET)) - np.asarray(off.force(st0, meas, TARGET)))
+        st, st0 = law.advance(st, meas, TARGET, 0.005), off.advance(st0, meas, TARGET, 0.005)
+    np.testing.assert_allclose(np.array(diffs), np.array(signs)[:, None] * d[None, :], rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(np.asarray(st.Ia), np.asarray(st0.Ia))
+    np.testing.assert_array_equal(np.asarray(st.qv), np.asarray(st0.qv))
+    r = law.rates(law.init(q0, TARGET), cj.Measurement(q0), TARGET)
+    assert float(r.dk) == 0.0  # continuous mode: the counter never leaves 0, the term is absent
+
+
+def test_dither_fades_with_the_decaying_peak_of_the_measured_swing():
+    """With a gate g the dither is min(1, E_k/g)·d·s_k, E_0 = max|θ(0)|, E_{k+1} = max(|θ1_k|, |θ2_k|,
+    E_k·exp(−T/τ)) (the recurrence rebuilt here from the measurements); no gate: the full dither.
+    Mutation that fails it: ``env = jnp.maximum(jnp.max(jnp.abs(meas.q[3:])), state.env)`` (no decay)."""
+    d, g, tau, T = np.array([0.0, 60.0, 0.0]), math.radians(0.8), 0.05, 0.005
+    law, _ = _pair(dither=tuple(d), dither_periods=2, dither_gate=g, dither_tau=tau)
+    off, _ = _pair()
+    swing = [0.0, 2 * g, 0.3 * g, -0.2 * g] + [0.0] * 60  # θ1 per sample (rad); θ2 = θ1 / 2
+    q0 = jnp.array([0.0, 0.0, 0.3, 0.5 * g, 0.0])
+    st, st0 = law.init(q0, TARGET), off.init(q0, TARGET)
+    got, want, E = [], [], 0.5 * g
+    for k, th in enumerate(swing):
+        meas = cj.Measurement(jnp.array([0.1, 0.2, 0.4, th, th / 2]))
+        got.append(float(law.force(st, meas, TARGET)[1] - off.force(st0, meas, TARGET)[1]))
+        sign = 0.0 if k == 0 else (1.0 if ((k - 1) // 2) % 2 == 0 else -1.0)
+        want.append(min(1.0, E / g) * sign * d[1])
+        E = max(abs(th), abs(th / 2), E * math.exp(-T / tau))
+        st, st0 = law.advance(st, meas, TARGET, T), off.advance(st0, meas, TARGET, T)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9)
+    assert abs(got[2]) == pytest.approx(60.0) and 0 < abs(got[-1]) < 1.0  # full after the 2g sample, then fades
+    assert float(law.rates(st, cj.Measurement(q0), TARGET).env) == 0.0
+
+
+def test_bad_dither_names_the_field():
+    with pytest.raises(ValueError, match="dither"):
+        cj.build_controller("friction_swing", dither=(1.0, 2.0))
+    for bad in (0, 1.5, -2, True):
+        with pytest.raises(ValueError, match="dither_periods"):
+            cj.build_controller("friction_swing", dither_periods=bad)
+    for name, bad in (("dither_gate", -0.1), ("dither_tau", 0.0), ("dither_gate", float("nan"))):
+        with pytest.raises(ValueError, match=name):
+            cj.build_controller("friction_swing", **{name: bad})
+
+
 def test_bad_parameters_name_the_field():
     with pytest.raises(ValueError, match="f_c"):
         cj.build_controller("friction_swing", f_c=(1.0, -1.0, 1.0))
@@ -90,11 +149,35 @@ def test_stall_band_formula_and_the_measured_stall_of_the_papers_law():
     assert 0.3 < abs(ex) <= band[1]
 
 
+def test_dither_damps_the_swing_below_the_stall_floor_of_the_trolley():
+    """The dither file with the paper's friction × 1 and × 1.5, θ1(0) = 12°, 20 s sampled: with its
+    dither the swing after 10 s stays below 0.25°; the same file with the dither set to 0 is left
+    near the stall floor f1/k_swing[1] (1.25° and 1.88° here; docs/friction_laws.md), above the 0.5°
+    target.  Mutation that fails it: dropping ``+ dither·dither_sign(state)`` from ``FrictionSwingController.force``."""
+    ctrl = cj.load_controller(DITHER)
+    assert float(np.asarray(ctrl.dither)[1]) > 1.5 * cj.PAPER_FRICTION.f1[1]  # above the trolley's f1 at 1.5×
+    fr = cj.PAPER_FRICTION
+    batch = cj.stack_scenarios([
+        cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr.replace(f1=np.asarray(fr.f1) * k, f3=np.asarray(fr.f3) * k)),
+                    start=(0.0, 0.0, 0.3, math.radians(12.0), 0.0)) for k in (1.0, 1.5)])
+    res = {}
+    for name, c in (("on", ctrl), ("off", ctrl.replace(dither=np.zeros(3)))):
+        tr = cj.simulate(c, batch, duration=20.0, record_every=0.05)
+        assert not np.asarray(tr.failed).any()
+        q, t = np.asarray(tr.q), np.asarray(tr.t)
+        res[name] = np.degrees(np.abs(q[:, t >= 10.0, 3:]).max(axis=(1, 2)))
+        assert np.all(np.abs(q[:, -1, 1] - 0.5) <= 0.01), name  # both reach the trolley's target
+    assert np.all(res["on"] < 0.25), res
+    assert np.all(res["off"] > 0.5), res
+
+
 @pytest.mark.slow
-def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction():
+@pytest.mark.parametrize("path", [ROBUST, DITHER], ids=["robust", "dither"])
+def test_robust_file_reaches_every_target_of_exp1_to_3_with_the_papers_friction(path):
     """Exp. 1, 2 (m_c 1.5 kg), 3a (initial swings) with the paper's friction, 30 s, sampled:
-    the shipped robust controller ends within 10 mm (x, l) and 0.5° (θs) with the swing below 0.5°."""
-    ctrl = cj.load_controller(ROBUST)
+    the shipped robust controller (and the one with the dither) ends within 10 mm (x, l) and 0.5° (θs)
+    with the swing below 0.5°."""
+    ctrl = cj.load_controller(path)
     fr = cj.PAPER_FRICTION
     batch = cj.stack_scenarios([
         cj.scenario(plant=cj.CraneParams(m_c=1.0, friction=fr)),

@@ -142,6 +142,22 @@ def test_lag_and_rate_bounds_applied_input():
     assert (du.max(axis=0) > 0.9 * r).any()  # the limit binds somewhere
 
 
+def test_a_batch_with_lags_and_no_rate_limit_simulates():
+    """``scenarios_from_arrays`` with a (B, 3) ``actuator_lag`` and no
+    ``rate_limit``: the unlimited rate takes the batch's shape, and each row
+    runs as its own single scenario.  Before the fix the rate limit was an
+    unbatched (3,) leaf and ``simulate`` failed in vmap (mutation that fails
+    it: ``np.full(3, np.inf)`` for the missing rate limit)."""
+    ctrl = cj.build_controller("lqr")
+    lag = np.array([[0.05, 0.05, 0.02], [0.01, 0.02, 0.0]])
+    sc = cj.scenarios_from_arrays(actuator_lag=lag)
+    assert np.shape(sc.rate_limit) == (2, 3) and np.isinf(sc.rate_limit).all()
+    tr = cj.simulate(ctrl, sc, duration=0.2, dtype=F64)
+    for b in range(2):
+        one = cj.simulate(ctrl, cj.scenario(actuator_lag=lag[b]), duration=0.2, dtype=F64)
+        np.testing.assert_allclose(np.asarray(tr.q[b]), np.asarray(one.q), rtol=1e-10, atol=1e-12)
+
+
 def test_bad_values_are_one_line_errors():
     with pytest.raises(ValueError, match="delay must be a whole number"):
         cj.scenario(delay=1.5)

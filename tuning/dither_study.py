@@ -107,8 +107,6 @@ def moves(cfg, n, seed, **extra):
     spec = {**evaluate.HARD_ENVELOPE, **extra}
     dist = ScenarioDistribution(control_period=cfg["simulation"]["control_period"], **spec)
     sc = dist.scenario_set(n, seed).to_scenarios(np.arange(n))
-    if sc.rate_limit is not None and np.ndim(sc.rate_limit) == 1:  # a batch with a lag gets an unbatched
-        sc = sc.replace(rate_limit=np.broadcast_to(sc.rate_limit, (n, 3)))  # rate_limit (3,) from to_scenarios
     return jax.tree.map(jnp.asarray, sc)
 
 

@@ -234,8 +234,10 @@ def _validated(plant, start, start_velocity, target, kick_time, kick_dq, u_max, 
         delay = _as_array("delay", delay)
         check_shape("delay", delay, ())
     if actuator_lag is not None or rate_limit is not None:
-        actuator_lag = np.zeros(3) if actuator_lag is None else np.asarray(actuator_lag, dtype=float)
-        rate_limit = np.full(3, np.inf) if rate_limit is None else np.asarray(rate_limit, dtype=float)
+        # the one not given takes the other's shape: (3,), or (B, 3) in a batch
+        shape = np.shape(actuator_lag if actuator_lag is not None else rate_limit)
+        actuator_lag = np.zeros(shape) if actuator_lag is None else np.asarray(actuator_lag, dtype=float)
+        rate_limit = np.full(shape, np.inf) if rate_limit is None else np.asarray(rate_limit, dtype=float)
         check_shape("actuator_lag", actuator_lag, (3,))
         check_nonnegative("actuator_lag", actuator_lag, "s", batched=b)
         check_shape("rate_limit", rate_limit, (3,))

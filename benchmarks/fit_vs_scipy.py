@@ -59,9 +59,8 @@ def main(argv=None) -> int:
     wmask = (pb.windows.log < n_fit).astype(float)
     gmask = np.array([1.0 if s.log is None or s.log < n_fit else 0.0 for s in specs])
     keep = gmask > 0
-    W = pb.windows.count
     z0 = pb.z_start()
-    zv0 = np.zeros((W, 5))
+    zv0 = pb.zv_start()
     fit_rows = wmask > 0
     # ours (the compile timed apart: the first evaluation of the Jacobian pass)
     t0 = time.perf_counter()
@@ -91,7 +90,7 @@ def main(argv=None) -> int:
     straces = []
 
     def fun(x):
-        r = np.asarray(sp.forward(jnp.asarray(x[:n_free]), jnp.asarray(x[n_free:].reshape(-1, 5)), ones, c)).ravel()
+        r = np.asarray(sp.forward(jnp.asarray(x[:n_free]), jnp.asarray(x[n_free:].reshape(-1, pb.n_l)), ones, c)).ravel()
         straces.append((time.perf_counter() - s_start, 0.5 * float(r @ r)))
         return r
 

@@ -273,8 +273,9 @@ def _toy_shape(t, J, c):
     return jnp.sin(5.0 * t / jnp.sqrt(J)) - 0.01 * c * t ** 3
 
 
-def _toy(W=4, noise=None, seed=0):
-    """The toy problem with W windows; ``noise`` = (iid σ, per-window offset σ) in units of the residual scale."""
+def _toy(W=4, noise=None, seed=0, start_noise=0.0, free_start=True):
+    """The toy problem with W windows; ``noise`` = (iid σ, per-window offset σ) in units of the residual scale;
+    ``start_noise``: σ (same units) of the noise on each window's logged start position (the true start is exact)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -296,10 +297,11 @@ def _toy(W=4, noise=None, seed=0):
          + np.asarray(_toy_shape(jnp.asarray(t), *TOY_TRUE))[None, :, None] * np.arange(1.0, 6.0))
     if noise is not None:
         y = y + scale * (noise[0] * rng.normal(size=y.shape) + noise[1] * rng.normal(size=(W, 1, 5)))
-    wins = model.Windows(q0, dq, np.zeros((W, n, 3)), y, np.zeros(W, int), np.arange(W) * n)
+    q0_log = q0 + scale * start_noise * rng.normal(size=q0.shape)
+    wins = model.Windows(q0_log, dq, np.zeros((W, n, 3)), y, np.zeros(W, int), np.arange(W) * n)
     base = CraneParams(m_c=1.0, m_t=8.0, J=6.8, friction=Friction(np.ones(3), np.full(3, 30.0), np.ones(3)))
     specs = [model.Spec("J", TOY_START[0], 0.5, 100.0), model.Spec("slew_f3", TOY_START[1], 1e-9, 50.0)]
-    return Toy(base, specs, wins, 1, 1, h, np.full(5, scale))
+    return Toy(base, specs, wins, 1, 1, h, np.full(5, scale), free_start=free_start)
 
 
 @pytest.fixture(scope="module")
@@ -370,9 +372,73 @@ def test_robust_se_sees_offsets_shared_by_a_window():
 
     ratios = {}
     for label, noise in (("iid", (1.0, 0.0)), ("offset", (1.0, 3.0))):
-        pb = _toy(W=60, noise=noise, seed=3)
+        pb = _toy(W=60, noise=noise, seed=3, free_start=False)  # the offsets are in the samples, not the start
         zg, zv, _ = pb.solve(pb.z_of(TOY_TRUE), None, 100, 1e-10, 1e-10)
         _, cov, _, _, cov_rob = model.covariance(pb, zg, zv, robust=True)
         ratios[label] = np.sqrt(np.diag(cov_rob) / np.diag(cov))
     assert np.all((0.7 < ratios["iid"]) & (ratios["iid"] < 1.4)), ratios
     assert ratios["offset"][1] > 2.5 and np.all(ratios["offset"] > 0.9), ratios
+
+
+def test_freed_window_starts_make_the_gauss_newton_se_honest():
+    """The logged start of a window is itself a noisy sample (here σ = the samples' noise, the true start exact).
+    Held at it (``free_start=False``), its error offsets the whole window: σ² comes out above 1 and the
+    Gauss–Newton SE of c is less than half the window-clustered one (the control case, so the problem does show
+    the issue).  With the start positions freed and pinned by their own measurement (the default), σ² ≈ 1, the two
+    SEs agree, the truth is within ±3 Gauss–Newton SE, and the start-measurement residuals are unit noise, as drawn.
+    Mutations that fail it: ``free_start`` default ``False`` in ``model.Problem`` (σ² 1.2, SE ratio 2.2); the
+    start-measurement residual weighted 10× (``10 * zvw[5:]``: the start held near the logged one, σ² and the
+    ratio as without freeing) or 1/10 (its residuals' RMS about 0.1, not 1)."""
+    from cranejax.fit import model
+
+    got = {}
+    for free in (False, True):
+        pb = _toy(W=40, noise=(1.0, 0.0), seed=11, start_noise=1.0, free_start=free)
+        zg, zv, _ = pb.solve(pb.z_of(TOY_TRUE), None, 100, 1e-10, 1e-10)
+        vals, cov, sigma2, _, cov_rob = model.covariance(pb, zg, zv, robust=True)
+        se = np.sqrt(np.diag(cov))
+        got[free] = {"sigma2": sigma2, "ratio": np.sqrt(np.diag(cov_rob)) / se,
+                     "err_over_se": np.abs(vals - np.array(TOY_TRUE)) / se,
+                     "start_rms": float(np.sqrt(np.mean(pb.residual_array(zg, zv)[:, pb.n_sim:] ** 2))) if free else None}
+    fixed, freed = got[False], got[True]
+    assert fixed["sigma2"] > 1.12 and fixed["ratio"][1] > 1.6, got  # the control: the shared start error is there
+    assert 0.95 < freed["sigma2"] < 1.05, got  # 8000 residuals: the sampling spread of σ² is about 0.016
+    assert np.all((0.7 < freed["ratio"]) & (freed["ratio"] < 1.4)), got
+    assert np.all(freed["err_over_se"] < 3.0), got
+    assert 0.8 < freed["start_rms"] < 1.2, got  # 200 unit-noise measurements, less the part the fit explains
+
+
+def test_each_parameter_lands_in_its_own_slot():
+    """``model.slot`` (shared by ``Problem.plant_of`` and ``Problem.hold``): every kind of global placed at a
+    distinct value comes out in the right field of the window's plant (values chosen by hand, per log for m_c).
+    Mutation that fails it: ``(AXES.index(axis), int(k[1:]) - 1)`` (axis and coefficient swapped) in ``slot``."""
+    from cranejax.fit import model
+
+    pb = _toy(W=3)
+    pb.windows.log[:] = [0, 1, 2]
+    names = [("m_t", None), ("J", None), ("m_c", 1), ("m_c", 2), ("slew_f1", None), ("trolley_f3", None),
+             ("hoist_f2", None), ("trolley_f1", None)]
+    specs = [model.Spec(n, 1.0, 1e-9, 100.0, log) for n, log in names]
+    sub = model.Problem(pb.base, specs, pb.windows, 3, 1, pb.h, pb.scale)
+    vals = [9.1, 7.3, 1.7, 0.6, 2.2, 4.4, 55.0, 3.3]
+    p0, p1, p2 = (sub.plant_values(vals, k) for k in range(3))
+    assert (p0.m_t, p0.J) == (9.1, 7.3) and (p0.m_c, p1.m_c, p2.m_c) == (1.0, 1.7, 0.6)  # log 0: the base's m_c
+    np.testing.assert_array_equal(p0.friction.f1, [2.2, 3.3, 1.0])
+    np.testing.assert_array_equal(p0.friction.f2, [30.0, 30.0, 55.0])
+    np.testing.assert_array_equal(p0.friction.f3, [1.0, 4.4, 1.0])
+    shared = model.Problem(pb.base, [model.Spec("m_c", 1.0, 1e-9, 100.0)], pb.windows, 3, 1, pb.h, pb.scale)
+    assert [shared.plant_values([2.5], k).m_c for k in range(3)] == [2.5, 2.5, 2.5]
+
+
+def test_a_start_at_its_bound_is_flagged():
+    """``run.start_at_bound``: a start within CAP_FLOOR (1e-6) × |start| of a bound is flagged, one a little
+    farther is not (cases by hand).  Mutation that fails it: an absolute tolerance (``tol = model.CAP_FLOOR``):
+    2e-9 above a 1e-9 floor is then flagged."""
+    from cranejax.fit import model
+    from cranejax.fit.run import start_at_bound
+
+    starts = [1e-9 * (1 + 1e-9), 2e-9, 0.5, 50.0 * (1 - 1e-8), 50.0 * (1 - 1e-5)]
+    specs = [model.Spec("slew_f3", v, 1e-9, 50.0) for v in starts]
+    assert start_at_bound(specs, starts).tolist() == [True, False, False, True, False]
+    inf = model.Spec("m_t", 3.0, 1.0, float("inf"))
+    assert start_at_bound([inf], [3.0]).tolist() == [False]

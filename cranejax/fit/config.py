@@ -9,6 +9,7 @@
     [windows]
     length = 0.5               # s, multiple-shooting window
     residual_every = 1         # use every k-th sample of a window in the residual
+    free_start = true          # each window's start position estimated (pinned by its logged row), not fixed
     [params]                   # the free parameters; each a table (or a number: its start)
     m_t = {start = 8.0, lo = 1.0, hi = 100.0}
     J = {start = 6.8}
@@ -36,7 +37,7 @@ import dataclasses
 import math
 import os
 
-from ..common.config import REQUIRED, ConfigError, check_keys, either, load_toml, number, section, string, vector
+from ..common.config import REQUIRED, ConfigError, boolean, check_keys, either, load_toml, number, section, string, vector
 from ..common.units import RAD_PER_DEG
 from .model import NAMES
 
@@ -50,7 +51,8 @@ def _paths(key, v):
 
 SCHEMAS = {
     "logs": {"fit": (vector(None, string), REQUIRED), "validate": (_paths, [])},
-    "windows": {"length": (_POS, 0.5), "residual_every": (number(1, 10_000, integer=True), 1)},
+    "windows": {"length": (_POS, 0.5), "residual_every": (number(1, 10_000, integer=True), 1),
+                "free_start": (boolean, True)},
     "sensors": {"resolution": (vector(5, number(0.0)), None), "noise_std": (vector(5, number(0.0)), None)},
     "solver": {"max_steps": (number(1, 100_000, integer=True), 300), "rtol": (_POS, 1e-8), "atol": (_POS, 1e-8)},
 }
@@ -81,6 +83,7 @@ class FitConfig:
     max_steps: int
     rtol: float
     atol: float
+    free_start: bool = True
 
 
 def _param(name, raw) -> ParamConfig:
@@ -146,7 +149,8 @@ def load_fit_config(path) -> FitConfig:
                      validate_logs=[rel(p) for p in sec["logs"]["validate"]], window=sec["windows"]["length"],
                      residual_every=sec["windows"]["residual_every"], params=params,
                      resolution=sec["sensors"]["resolution"], noise_std=sec["sensors"]["noise_std"],
-                     max_steps=sec["solver"]["max_steps"], rtol=sec["solver"]["rtol"], atol=sec["solver"]["atol"])
+                     max_steps=sec["solver"]["max_steps"], rtol=sec["solver"]["rtol"], atol=sec["solver"]["atol"],
+                     free_start=sec["windows"]["free_start"])
 
 
 def si_sensors(values):

@@ -1,9 +1,10 @@
 """The fit's model: windows of a log replayed open loop, residuals, Jacobian, Levenberg–Marquardt, covariance.
 
 A *window* is a stretch of one log (``Window`` arrays, stacked over all
-windows of all logs): its start position is the logged one, its start
-velocity is a free parameter (initialised by central differences of the
-logged positions), and the plant is integrated open loop through the logged
+windows of all logs): its start velocity is a free parameter (initialised by
+central differences of the logged positions), and so is its start position
+(``free_start``, the default; initialised at the logged row, whose
+measurement enters the residual), and the plant is integrated open loop through the logged
 inputs, each held from its row to the next (zero-order hold), with
 ``plant_steps_rows`` (the simulator's own step: RK4, or the IMEX step when
 the plant has friction, whose derivative is the implicit function theorem's).
@@ -17,14 +18,22 @@ Parameters (``Problem``):
   unconstrained vector z_g mapped to bounded positive values by the tuning
   package's constraint layer (``tuning.constraints.ParamSpace``, transform
   "exp": bounded entries are log-sigmoid onto [lo, hi]);
-- the *window* ones: the start velocity of each window,
-  dq0 = dq_fd + s·z_v, s the per-coordinate velocity scale.
+- the *window* ones (``n_l`` per window): the start velocity of each window,
+  dq0 = dq_fd + s·z_v[:5], s the per-coordinate velocity scale, and with
+  ``free_start`` its start position q0 = q0_log + σ·z_v[5:] (σ the sensor
+  scale).  The logged start q0_log is a noisy sample like any other: held
+  at it, its error offsets every sample of the window alike (the Gauss–Newton
+  SEs then assume independent residuals that are not); freed, it is pinned
+  by its own measurement through 5 more residuals per window,
+  (q0 − q0_log)/σ = z_v[5:], after the window's samples.  The row a window
+  starts at is also the previous window's last sample, so that one row in
+  each window's n counts twice (1 % at 0.5 s windows of 5 ms rows).
 
-Jacobian.  A start velocity acts on its own window only, so the Jacobian is
+Jacobian.  The window parameters act on their own window only, so the Jacobian is
 block sparse: per window an (n_r × n_g) block for the globals and an
-(n_r × 5) block for its velocity.  ``residuals`` is a ``jax.custom_jvp``
+(n_r × n_l) block for its own.  ``residuals`` is a ``jax.custom_jvp``
 whose rule computes those blocks with one forward-mode pass per window
-(n_g + 5 tangents, windows mapped with ``vmap``) and applies them; the
+(n_g + n_l tangents, windows mapped with ``vmap``) and applies them; the
 solver's dense Jacobian (``jax.linearize`` then one product per column) then
 costs one such pass, not one per column.
 
@@ -173,6 +182,19 @@ class Spec:
         return self.name if self.log is None else f"{self.name}[{self.log}]"
 
 
+def slot(spec: Spec):
+    """Where a free global goes in the arrays of ``Problem.consts``: (key, index) with key "mech" (index of m_t
+    or J in [m_t, J, g, l_min, l_max]), "m_c" (the log's entry, or every log's for a shared m_c) or "f0" ((k, axis)
+    of the (3, 3) friction table [f1, f2, f3] × [slew, trolley, hoist]).  ``Problem.plant_of`` (traced values) and
+    ``Problem.hold`` (NumPy) both place values through it."""
+    if spec.name in ("m_t", "J"):
+        return "mech", MECHANICS.index(spec.name)
+    if spec.name == "m_c":
+        return "m_c", (slice(None) if spec.log is None else spec.log)
+    axis, k = spec.name.rsplit("_", 1)
+    return "f0", (int(k[1:]) - 1, AXES.index(axis))
+
+
 class Problem:
     """A fit problem: the base plant, the free globals, the windows, the
     sensor scales; builds the jitted residual and solves it.
@@ -180,15 +202,19 @@ class Problem:
     base: ``CraneParams`` (every value not freed); specs: list of ``Spec``;
     windows: ``Windows``; n_logs: number of logs; sub: plant steps per sample
     interval; h: the plant step, s; scale: (5,) σ of each coordinate;
-    every: use every k-th sample of a window in the residual.
+    every: use every k-th sample of a window in the residual; free_start:
+    estimate each window's start position too (module docstring).
     """
 
     def __init__(self, base: CraneParams, specs, windows: Windows, n_logs: int, sub: int, h: float, scale,
-                 every: int = 1, vel_scale=None):
+                 every: int = 1, vel_scale=None, free_start: bool = True):
         from tuning.constraints import ParamSpace
 
         self.base, self.specs, self.windows, self.n_logs = base, list(specs), windows, n_logs
         self.sub, self.h, self.every = int(sub), float(h), int(every)
+        self.free_start = bool(free_start)
+        #: window-local parameters per window: the start velocity (5), and with ``free_start`` the start position (5)
+        self.n_l = 10 if self.free_start else 5
         self.scale = np.asarray(scale, float)
         self.vel_scale = np.asarray(vel_scale if vel_scale is not None else [0.05, 0.05, 0.05, 0.05, 0.05], float)
         self.n_g = len(self.specs)
@@ -224,14 +250,14 @@ class Problem:
         """The sub-problem of the windows ``wmask`` > 0 with only the globals
         ``gmask`` > 0 free (the held-out solves): the other globals are held
         at the values last given to ``hold`` (default: their starts).  Its
-        Jacobian pass has (free globals + 5) tangents over its own windows
-        only, not (all globals + 5) over every window with the rest masked."""
+        Jacobian pass has (free globals + n_l) tangents over its own windows
+        only, not (all globals + n_l) over every window with the rest masked."""
         keep_w = np.asarray(wmask) > 0
         keep_g = np.asarray(gmask) > 0
         w = self.windows
         sub = Windows(w.q0[keep_w], w.dq_fd[keep_w], w.u[keep_w], w.y[keep_w], w.log[keep_w], w.start_row[keep_w])
         out = type(self)(self.base, [s for s, k in zip(self.specs, keep_g) if k], sub, self.n_logs, self.sub, self.h,
-                      self.scale, self.every, self.vel_scale)
+                      self.scale, self.every, self.vel_scale, self.free_start)
         out._parent, out._keep_g = self, keep_g
         out.hold(np.asarray(self.values(jnp.asarray(self.z_start()))))
         return out
@@ -242,18 +268,9 @@ class Problem:
         c = self._parent.consts()
         c["f0"] = np.array(c["f0"], float)  # a copy: consts() hands out the parent's own array
         for s, v, free in zip(self._parent.specs, np.asarray(parent_values, float), self._keep_g):
-            if free:
-                continue
-            if s.name in ("m_t", "J"):
-                c["mech"][MECHANICS.index(s.name)] = v
-            elif s.name == "m_c":
-                if s.log is None:
-                    c["m_c"][:] = v
-                else:
-                    c["m_c"][s.log] = v
-            else:
-                axis, k_ = AXES.index(s.name.split("_")[0]), int(s.name[-1]) - 1
-                c["f0"][k_, axis] = v
+            if not free:
+                key, index = slot(s)
+                c[key][index] = v
         w = self.windows
         c.update(q0=w.q0, dqfd=w.dq_fd, u=w.u, y=w.y, log=w.log)
         self._consts = jax.tree.map(jnp.asarray, c)
@@ -268,20 +285,12 @@ class Problem:
 
     def plant_of(self, vals, c, k):
         """The ``CraneParams`` of window ``k`` from the physical globals ``vals``."""
-        m_t, J, g, l_min, l_max = (c["mech"][i] for i in range(5))
-        m_c = c["m_c"]
-        f = c["f0"]
+        arrays = {"mech": c["mech"], "m_c": c["m_c"], "f0": c["f0"]}
         for i, s in enumerate(self.specs):
-            v = vals[i]
-            if s.name == "m_t":
-                m_t = v
-            elif s.name == "J":
-                J = v
-            elif s.name == "m_c":
-                m_c = m_c.at[s.log].set(v) if s.log is not None else jnp.full_like(m_c, 1.0) * v
-            else:
-                axis, k_ = AXES.index(s.name.split("_")[0]), int(s.name[-1]) - 1
-                f = f.at[k_, axis].set(v)
+            key, index = slot(s)
+            arrays[key] = arrays[key].at[index].set(vals[i])
+        m_t, J, g, l_min, l_max = (arrays["mech"][i] for i in range(5))
+        m_c, f = arrays["m_c"], arrays["f0"]
         fric = Friction.__new__(Friction) if self._has_friction else None
         if fric is not None:
             object.__setattr__(fric, "f1", f[0])
@@ -331,7 +340,11 @@ class Problem:
 
         def window(zg, zvw, q0, dqfd, u, y, k, c):
             p = self.plant_of(self.values(zg), c, k)
-            return one_window(p, q0, dqfd + vs * zvw, u, y)
+            if not self.free_start:
+                return one_window(p, q0, dqfd + vs * zvw, u, y)
+            # the start position q0 + σ·z_p is free; its own measurement q0 (the logged row) pins it with the
+            # sensor's weight: residual (start − logged)/σ = z_p, after the window's samples
+            return jnp.concatenate([one_window(p, q0 + scale * zvw[5:], dqfd + vs * zvw[:5], u, y), zvw[5:]])
 
         def raw(zg, zv, c):
             """Scaled residuals (W, n_r)."""
@@ -339,8 +352,8 @@ class Problem:
                 zv, c["q0"], c["dqfd"], c["u"], c["y"], jnp.arange(zv.shape[0]))
 
         def blocks(zg, zv, wmask, gmask, c):
-            """(r (W, n_r), Jg (W, n_r, n_g), Jv (W, n_r, 5)): one forward-mode
-            pass per window with n_g + 5 tangents, the windows mapped;
+            """(r (W, n_r), Jg (W, n_r, n_g), Jv (W, n_r, n_l)): one forward-mode
+            pass per window with n_g + n_l tangents, the windows mapped;
             ``wmask`` (W,) weighs each window's residuals (0: left out),
             ``gmask`` (n_g,) each global's column (0: held fixed)."""
             def jac_w(zvw, q0, dqfd, u, y, k):
@@ -354,7 +367,7 @@ class Problem:
         self.forward = jax.jit(lambda zg, zv, wmask, c: raw(zg, zv, c) * wmask[:, None])  # no Jacobian (baselines)
         W, n_r, n_g = win.count, self.n_r, self.n_g
         shapes = (jax.ShapeDtypeStruct((W, n_r), jnp.float64), jax.ShapeDtypeStruct((W, n_r, n_g), jnp.float64),
-                  jax.ShapeDtypeStruct((W, n_r, 5), jnp.float64))
+                  jax.ShapeDtypeStruct((W, n_r, self.n_l), jnp.float64))
 
         def host_blocks(zg, zv):
             r, jg, jv = (np.array(a) for a in self.blocks(zg, zv, self.wmask, self.gmask, self._consts))
@@ -384,9 +397,18 @@ class Problem:
         self._fn = lambda y, args: residuals(y[0] * args[0], y[1] * args[1])
 
     @property
-    def n_r(self) -> int:
-        """Residuals per window."""
+    def n_sim(self) -> int:
+        """Residuals per window from its simulated samples (the first ``n_sim`` of ``n_r``)."""
         return len(range(self.every - 1, self.windows.y.shape[1], self.every)) * 5
+
+    @property
+    def n_r(self) -> int:
+        """Residuals per window: the samples' and, with ``free_start``, the 5 of its start measurement."""
+        return self.n_sim + (5 if self.free_start else 0)
+
+    def zv_start(self) -> np.ndarray:
+        """(W, n_l) zeros: the window parameters' start (finite-difference velocities, logged positions)."""
+        return np.zeros((self.windows.count, self.n_l))
 
     # ------------------------------------------------------------ solving
     def solve(self, zg0=None, zv0=None, max_steps: int = 60, rtol: float = 1e-8, atol: float = 1e-8,
@@ -443,7 +465,7 @@ class Problem:
         import optimistix as optx
 
         zg0 = jnp.asarray(zg0, jnp.float64)
-        zv0 = jnp.zeros((self.windows.count, 5)) if zv0 is None else jnp.asarray(zv0, jnp.float64)
+        zv0 = jnp.asarray(self.zv_start() if zv0 is None else zv0, jnp.float64)
         # columns scaled to unit norm at the start (a diagonal preconditioner): the damped
         # least-squares steps are solved by LSMR on the block Jacobian, never a dense QR of it
         _, jg, jv = (np.asarray(x) for x in self.blocks(zg0, zv0, self.wmask, self.gmask, self._consts))
@@ -640,16 +662,17 @@ def _value_and_jacfwd(f, a, b):
 
 def covariance(problem: Problem, zg, zv, robust: bool = False):
     """Gauss–Newton covariance of the physical globals: σ² (JᵀJ)⁻¹ with
-    σ² = Σr²/(N − p), the window velocities eliminated (Schur complement).
+    σ² = Σr²/(N − p), the window parameters (velocities, starts) eliminated (Schur complement).
     Returns (values (n_g,), cov (n_g, n_g), sigma2, weak) where ``weak`` is
     the list of (eigenvalue ratio, direction) of near-singular directions.
 
     ``robust``: also return (5th item) the window-clustered sandwich
     covariance A⁻¹ (Σ_w s_w s_wᵀ) A⁻¹ · W/(W − 1), A the Schur complement
     above and s_w = Ĝ_wᵀ r_w the score of window w (Ĝ_w its globals' block
-    with its velocities projected out).  It does not assume the residuals
-    independent inside a window: each window starts at the *logged*
-    position, whose noise offsets all of its samples alike."""
+    with its own parameters projected out).  It does not assume the residuals
+    independent inside a window: a window held at its *logged* start
+    position (``free_start=False``) has that position's noise offset all of
+    its samples alike."""
     vals = np.asarray(problem.values(jnp.asarray(zg)))
     r, jg, jv = (np.asarray(a) for a in problem.blocks(jnp.asarray(zg), jnp.asarray(zv), problem.wmask,
                                                       problem.gmask, problem._consts))
@@ -657,7 +680,7 @@ def covariance(problem: Problem, zg, zv, robust: bool = False):
     keep_g = np.asarray(problem.gmask) > 0
     r, jg, jv = r[keep_w], jg[keep_w][:, :, keep_g], jv[keep_w]
     n_r = r.size
-    p = int(keep_g.sum()) + jv.shape[0] * 5
+    p = int(keep_g.sum()) + jv.shape[0] * jv.shape[2]
     sigma2 = float(np.sum(r * r) / max(n_r - p, 1))
     # dz -> physical: J_phys = J_z / (dθ/dz)
     dtheta = np.asarray(jax.jacfwd(problem.values)(jnp.asarray(zg))).diagonal()[keep_g] if problem.n_g else np.zeros(0)

@@ -55,7 +55,7 @@ def write_outputs(out, result, cfg, figure: bool = True) -> list:
 
 
 def covariance_body(result) -> dict:
-    """The Gauss–Newton covariance of the fitted parameters (physical units, window velocities eliminated),
+    """The Gauss–Newton covariance of the fitted parameters (physical units, window parameters eliminated),
     its correlation matrix and the near-singular directions of JᵀJ, for fit.json."""
     names = [r["name"] for r in result["table"]]
     cov = np.asarray(result["cov"], float)
@@ -63,7 +63,7 @@ def covariance_body(result) -> dict:
     safe = np.where(se > 0, se, 1.0)
     corr = np.where(np.outer(se, se) > 0, cov / np.outer(safe, safe), 0.0)
     return {"covariance": {"names": names, "matrix": cov.tolist(),
-                           "note": "sigma2 (J^T J)^-1 in the parameters' units, window start velocities eliminated"},
+                           "note": "sigma2 (J^T J)^-1 in the parameters' units, window parameters eliminated"},
             "correlation": corr.tolist(),
             "weak_directions": [{"eigenvalue_ratio": ratio, "direction": dict(zip(names, np.asarray(vec).tolist()))}
                                 for ratio, vec in result.get("weak", [])]}
@@ -84,7 +84,7 @@ def draw(path, result, log_index: int = 0) -> None:
     n = w.y.shape[1]
     every = pb.every
     idx = np.arange(every - 1, n, every)
-    r = r.reshape(len(sel), len(idx), 5)
+    r = r[:, :pb.n_sim].reshape(len(sel), len(idx), 5)  # the samples' residuals (not the start measurement's)
     lg = result["logs"][log_index]
     step = lg["step"]
     fig, axes = plt.subplots(2, 5, figsize=(17, 5.5), sharex=True, gridspec_kw={"height_ratios": [2, 1]})

@@ -81,8 +81,22 @@ def prepare(cfg):
     noise = si_sensors(cfg.noise_std) if cfg.noise_std is not None else desc.sensor_noise_std
     scale = residual_scale(res, noise)
     vel = np.maximum(np.abs(wins.dq_fd).max(axis=0), 1e-3) * 0.1
-    problem = model.Problem(base, specs, wins, len(every), sub, desc.dt, scale, cfg.residual_every, vel)
+    problem = model.Problem(base, specs, wins, len(every), sub, desc.dt, scale, cfg.residual_every, vel,
+                            free_start=cfg.free_start)
     return desc, logs, vlogs, specs, problem
+
+
+def start_at_bound(specs, start_values) -> np.ndarray:
+    """(len(specs),) bool: the (mapped) start lies within ``model.CAP_FLOOR`` × |start| of a bound.  Such a
+    parameter cannot be helped by the solver: the step bound counts its distance to the bound relative to the
+    start's own (so it may grow only tenfold per step from there), and the release (``model.PINNED``) compares
+    with the start's distance too, so it is never released."""
+    th = np.asarray(start_values, float)
+    lo = np.array([s.lo for s in specs], float)
+    hi = np.array([s.hi for s in specs], float)
+    tol = model.CAP_FLOOR * np.abs(th)
+    with np.errstate(invalid="ignore"):
+        return ((th - lo) <= tol) | (np.isfinite(hi) & ((hi - th) <= tol))
 
 
 def _plant_value(p, name):
@@ -108,7 +122,7 @@ def fit(cfg, log=print) -> dict:
     t0 = time.perf_counter()
     z0 = pb.z_start()
     pb.wmask, pb.gmask = jax.numpy.asarray(fit_w), jax.numpy.asarray(g_fit)
-    cost0 = pb.cost(z0, np.zeros((pb.windows.count, 5)))
+    cost0 = pb.cost(z0, pb.zv_start())
     t_compile = time.perf_counter() - t0
     log(f"fit: compiled in {t_compile:.1f} s; start cost {cost0:.6g}; solving (Levenberg–Marquardt) ...")
     t0 = time.perf_counter()
@@ -125,6 +139,7 @@ def fit(cfg, log=print) -> dict:
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     se_rob = np.sqrt(np.maximum(np.diag(cov_rob), 0.0))
     fit_specs = [s for s, g in zip(specs, g_fit) if g]
+    stuck = start_at_bound(fit_specs, np.asarray(pb.values(jax.numpy.asarray(z0)))[g_fit > 0])
     weak_names = set()
     for ratio, vec in weak:
         for i in np.flatnonzero(np.abs(vec) > 0.3):
@@ -142,6 +157,8 @@ def fit(cfg, log=print) -> dict:
         at_bound = (vals[i] <= s.lo * (1 + 1e-6) + 1e-12) or (math.isfinite(s.hi) and vals[i] >= s.hi * (1 - 1e-6))
         if at_bound:
             warn.append("at a bound")
+        if stuck[i]:
+            warn.append("started at a bound (within CAP_FLOOR): the solver cannot move it far; give a start inside")
         table.append({"name": s.label, "unit": model.UNITS[s.name], "start": s.start, "value": float(vals[i]),
                       "se": float(se[i]), "se_robust": float(se_rob[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi,
                       "warning": "; ".join(warn)})

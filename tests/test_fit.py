@@ -386,9 +386,10 @@ def test_freed_window_starts_make_the_gauss_newton_se_honest():
     Gauss–Newton SE of c is less than half the window-clustered one (the control case, so the problem does show
     the issue).  With the start positions freed and pinned by their own measurement (the default), σ² ≈ 1, the two
     SEs agree, the truth is within ±3 Gauss–Newton SE, and the start-measurement residuals are unit noise, as drawn.
-    Mutations that fail it: ``free_start`` default ``False`` in ``model.Problem`` (σ² 1.2, SE ratio 2.2); the
-    start-measurement residual weighted 10× (``10 * zvw[5:]``: the start held near the logged one, σ² and the
-    ratio as without freeing) or 1/10 (its residuals' RMS about 0.1, not 1)."""
+    Measured: held, σ² 1.31 and SE ratios (clustered / Gauss–Newton) 1.43 (J), 2.71 (c); freed, σ² 1.02, ratios
+    1.17, 1.20, start residuals' RMS 1.03.  Mutations that fail it, in ``Problem._build``'s ``window``: the freed
+    start not applied (``q0 + 0 * zvw[5:]``: σ² 1.31); the start-measurement residual weighted 10×
+    (``10 * zvw[5:]``: the start held near the logged one, σ² 1.28) or 1/10 (its RMS 0.11, not 1)."""
     from cranejax.fit import model
 
     got = {}

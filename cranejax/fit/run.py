@@ -87,10 +87,12 @@ def prepare(cfg):
 
 
 def start_at_bound(specs, start_values) -> np.ndarray:
-    """(len(specs),) bool: the (mapped) start lies within ``model.CAP_FLOOR`` × |start| of a bound.  Such a
-    parameter cannot be helped by the solver: the step bound counts its distance to the bound relative to the
-    start's own (so it may grow only tenfold per step from there), and the release (``model.PINNED``) compares
-    with the start's distance too, so it is never released."""
+    """(len(specs),) bool: the (mapped) start lies within ``model.CAP_FLOOR`` × |start| of a bound.  The step
+    bound counts that parameter's distance to the bound relative to the start's own, so any step that moves it
+    by a fraction of its value is cut to almost nothing, and with it the whole step: on the toy problem of
+    ``tests/test_fit.py`` (c started at 1e-9·(1 + 1e-6) above its 1e-9 floor) the solve stopped after 2 steps with
+    every parameter at its start, reported as converged.  The release (``model.PINNED``) compares with the
+    start's distance too, so it never releases it."""
     th = np.asarray(start_values, float)
     lo = np.array([s.lo for s in specs], float)
     hi = np.array([s.hi for s in specs], float)
@@ -158,7 +160,8 @@ def fit(cfg, log=print) -> dict:
         if at_bound:
             warn.append("at a bound")
         if stuck[i]:
-            warn.append("started at a bound (within CAP_FLOOR): the solver cannot move it far; give a start inside")
+            warn.append("started at a bound (within CAP_FLOOR): the step bound then holds every step near zero; "
+                        "give a start inside")
         table.append({"name": s.label, "unit": model.UNITS[s.name], "start": s.start, "value": float(vals[i]),
                       "se": float(se[i]), "se_robust": float(se_rob[i]), "rel_se": float(rel), "lo": s.lo, "hi": s.hi,
                       "warning": "; ".join(warn)})

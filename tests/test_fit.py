@@ -221,6 +221,7 @@ BAD_CONFIGS = {
     "start outside bounds": ("trolley_f1 = {lo = 0.0, hi = 50.0}", "trolley_f1 = {start = 200.0, lo = 0.0, hi = 50.0}",
                              ["params.trolley_f1.start", "outside the bounds"]),
     "unknown section": ("[windows]", "[window]", ["window", "unknown"]),
+    "free_start not a bool": ("length = 0.5", "length = 0.5\nfree_start = 1", ["windows.free_start", "true or false"]),
 }
 
 
@@ -443,3 +444,22 @@ def test_a_start_at_its_bound_is_flagged():
     assert start_at_bound(specs, starts).tolist() == [True, False, False, True, False]
     inf = model.Spec("m_t", 3.0, 1.0, float("inf"))
     assert start_at_bound([inf], [3.0]).tolist() == [False]
+
+
+def test_free_start_key_reaches_the_problem(logs, tmp_path):
+    """``windows.free_start``: default true (10 window parameters: velocity and position, 5 start-measurement
+    residuals more per window); false gives the fixed starts (5, and the samples' residuals only).  Nothing is
+    compiled.  Mutation that fails it: ``"free_start": (boolean, False)`` in ``fit.config.SCHEMAS``."""
+    from cranejax.fit.config import load_fit_config
+    from cranejax.fit.run import prepare
+
+    text = FIT_TOML.format(base=os.path.join(EXAMPLE, "base_plant.toml"), logs=logs)
+    got = {}
+    for label, t in (("default", text), ("false", text.replace("length = 0.5", "length = 0.5\nfree_start = false"))):
+        folder = tmp_path / label
+        folder.mkdir()
+        pb = prepare(load_fit_config(_config(str(folder), logs, t)))[-1]
+        got[label] = (pb.free_start, pb.n_l, pb.n_r, pb.zv_start().shape)
+    n = 100  # 0.5 s windows of 5 ms rows
+    assert got["default"] == (True, 10, 5 * n + 5, (got["default"][3][0], 10)), got
+    assert got["false"] == (False, 5, 5 * n, (got["false"][3][0], 5)), got

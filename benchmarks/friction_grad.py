@@ -249,41 +249,35 @@ def alternate_worker(batch: int, duration: float, rounds: int, all_cores: bool =
             "best_wall_ratio": t["friction"]["min_s"] / t["frictionless"]["min_s"]}
 
 
-def run_alternate(tree: str, args, setup: str) -> dict:
-    """``alternate_worker`` in a fresh process under ``setup``."""
-    extra, all_cores = SETUPS[setup]
-    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"), **extra)
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", "alternate", "--tree", tree,
+def _run_worker(worker: str, tree: str, args, setup: str, extra_args: list, label: dict) -> dict:
+    """``--worker worker`` in a fresh process importing cranejax from
+    ``tree``, under the XLA:CPU set-up ``setup`` (``SETUPS``): its JSON line,
+    or ``label`` with ``timed_out`` or ``error`` (and the wall time)."""
+    env_extra, all_cores = SETUPS[setup]
+    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"), **env_extra)
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", worker, "--tree", tree,
            "--tuning-batch", str(args.tuning_batch), "--tuning-duration", str(args.tuning_duration),
-           "--alternate", str(args.alternate)] + (["--all-cores"] if all_cores else [])
-    try:
-        res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout, check=False)
-    except subprocess.TimeoutExpired:
-        return {"setup": setup, "timed_out": True, "timeout_s": args.timeout}
-    lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
-    if res.returncode != 0 or not lines:
-        return {"setup": setup, "error": (res.stderr.strip().splitlines() or ["no output"])[-1]}
-    return {"setup": setup, **json.loads(lines[-1])}
-
-
-def run_variant(name: str, tree: str, args, setup: str = "default") -> dict:
-    """``name`` in a fresh process importing cranejax from ``tree``, under
-    the XLA:CPU set-up ``setup`` (``SETUPS``)."""
-    extra, all_cores = SETUPS[setup]
-    env = dict(os.environ, PYTHONPATH=tree, JAX_PLATFORMS=os.environ.get("JAX_PLATFORMS", "cpu"), **extra)
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", name, "--tree", tree,
-           "--tuning-batch", str(args.tuning_batch), "--tuning-duration", str(args.tuning_duration),
-           "--repeats", str(args.repeats)] + (["--all-cores"] if all_cores else [])
+           *extra_args] + (["--all-cores"] if all_cores else [])
     t0 = time.perf_counter()
     try:
         res = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=args.timeout, check=False)
     except subprocess.TimeoutExpired:
-        return {"variant": name, "timed_out": True, "timeout_s": args.timeout}
+        return {**label, "timed_out": True, "timeout_s": args.timeout}
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
     if res.returncode != 0 or not lines:
-        return {"variant": name, "error": (res.stderr.strip().splitlines() or ["no output"])[-1],
+        return {**label, "error": (res.stderr.strip().splitlines() or ["no output"])[-1],
                 "wall_s": time.perf_counter() - t0}
-    return json.loads(lines[-1])
+    return {**label, **json.loads(lines[-1])}
+
+
+def run_alternate(tree: str, args, setup: str) -> dict:
+    """``alternate_worker`` in a fresh process under ``setup``."""
+    return _run_worker("alternate", tree, args, setup, ["--alternate", str(args.alternate)], {"setup": setup})
+
+
+def run_variant(name: str, tree: str, args, setup: str = "default") -> dict:
+    """Variant ``name`` in a fresh process under ``setup``."""
+    return _run_worker(name, tree, args, setup, ["--repeats", str(args.repeats)], {"variant": name})
 
 
 def ratios(rows: dict) -> dict:

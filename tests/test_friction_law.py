@@ -250,3 +250,16 @@ def test_robust_tune_config_is_valid_and_starts_from_the_robust_file():
         np.testing.assert_array_equal(np.asarray(getattr(c, name)), np.asarray(getattr(start, name)))
     # 18 gains less the frozen kl and km1, + k_swing (2), f_c (3), eps (3), k_i (2), i_limit (2)
     assert cfgmod.param_space(cfg).size == 16 + 2 + 3 + 3 + 2 + 2
+
+
+def test_nominal_safe_dither_file_is_the_joint_search_first_draw(tmp_path):
+    """docs/tuning/robust/friction_swing_dither_nominal.json is save_joint of the stored joint search
+    (docs/friction_laws.md, 'The dither on both envelopes'), with its soft trolley terms."""
+    from tuning.dither_study import NOMINAL_SAFE, save_joint
+
+    out = tmp_path / "c.json"
+    save_joint("docs/tuning/robust/joint_search.json", str(out))
+    with open(out) as fh, open(NOMINAL_SAFE) as fs:
+        assert json.load(fh) == json.load(fs)
+    c = cj.load_controller(NOMINAL_SAFE)
+    assert float(c.k_swing[1]) < 1000.0 and float(c.f_c[1] / c.eps[1]) < 1000.0

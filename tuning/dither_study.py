@@ -13,6 +13,8 @@ failures, share below 0.5° after 10 s (and per swing angle), median residual, s
     python -m tuning.dither_study check    [--seed S] [--n N]    # the dither file: amplitude, friction, lag
     python -m tuning.dither_study vibration                      # the trolley's dither motion at rest, Exp. 1
     python -m tuning.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
+    python -m tuning.dither_study nominal  [--seed 7] [--n 64] [--file F]  # F's dither × 0 … 1.5, nominal envelope
+    python -m tuning.dither_study joint    [--seed 7] [--n 32] [--draws D] [--stage 2]  # both envelopes
 
 ``sign`` uses ``SignCompensated``, a study-only law (not registered, not exported): the
 friction_swing law with u ← u + f̂·w(e)·tanh(u/δ), u the law's own commanded force on that axis
@@ -163,6 +165,79 @@ def search(cfg, base, scen, draws, rng_seed=11):
     return rows
 
 
+#: The joint search's box (log-uniform), about the dither file: trolley dither (N), k_swing[1] (N/rad),
+#: f_c[1] (N), eps[1] (m), kp[1] (N/m), φ[1], k_i[1] (N/(m·s)); k_swing[1] and f_c/eps near or below the
+#: ≈ 1000 N/rad, 1000 N/m the frictionless sampled loop tolerates.
+#: Stage 1 (``--stage 1``, stopped after 72 draws): its best draws sat at the box's largest eps and lowest
+#: f_c/eps, so stage 2 (the default) widens it towards the swing-feedback file (k_swing[1] 135, kp[1] 41).
+JOINT_BOXES = {1: {"A": (40, 150), "ks1": (200, 1600), "fc1": (20, 80), "eps1": (0.01, 0.08), "kp1": (40, 250),
+                   "phi1": (30, 120), "ki1": (3, 40)},
+               2: {"A": (40, 250), "ks1": (80, 1000), "fc1": (8, 60), "eps1": (0.03, 0.2), "kp1": (30, 200),
+                   "phi1": (30, 120), "ki1": (2, 40)}}
+NOMINAL_CONFIG = "configs/tune_exp1_swing.toml"
+
+
+def joint_draw(base, p):
+    """``search_draw`` on ``base`` with k_i[1] from ``p`` (if given)."""
+    c = search_draw(base, p)
+    if "ki1" in p:
+        c = _with(c, k_i=[float(np.asarray(base.k_i)[0]), p["ki1"]])
+    return c
+
+
+def joint(cfg, cfg_nom, base, hard, nom, draws, stage=2, rng_seed=13, duration=20.0):
+    """Draw ``draws`` points of ``JOINT_BOXES[stage]`` (the first: the dither file itself) and score each on the harder
+    envelope's moves ``hard`` (config ``cfg``) and the nominal envelope's ``nom`` (``cfg_nom``), ``duration`` s;
+    rows sorted best first by the worse of the two envelopes (no failure, then min over both of share below
+    0.5° and share within all three)."""
+    import time
+
+    rng = np.random.default_rng(rng_seed)
+    g = base.gains
+    rows = []
+    for i in range(draws):
+        p = {k: float(np.exp(rng.uniform(np.log(lo), np.log(hi)))) for k, (lo, hi) in JOINT_BOXES[stage].items()}
+        if i == 0:
+            p = {"A": float(base.dither[1]), "ks1": float(base.k_swing[1]), "fc1": float(base.f_c[1]),
+                 "eps1": float(base.eps[1]), "kp1": float(g.kp[1]), "phi1": float(g.phi[1]), "ki1": float(base.k_i[1])}
+        c = joint_draw(base, p)
+        t0 = time.time()
+        sh, sn = score(cfg, c, hard, duration), score(cfg_nom, c, nom, duration)
+        worst = min(sh["below"], sh["all_within"], sn["below"], sn["all_within"])
+        rows.append({"draw": i, "params": p, "hard": sh, "nominal": sn, "worst": worst})
+        print(i, f"{time.time() - t0:.0f} s", json.dumps({k: round(v, 4) for k, v in p.items()}),
+              f"worst {worst:.3f}", "hard", row("", sh), "nominal", row("", sn), flush=True)
+    rows.sort(key=joint_key, reverse=True)
+    return rows
+
+
+def joint_key(r):
+    """The joint search's rank (larger is better): no failure, the worse envelope's min(share below 0.5°, share
+    within all three), the worse share below 0.5°, then the smaller worse median residual swing."""
+    med = max(r["hard"]["median_residual_deg"] or 1e9, r["nominal"]["median_residual_deg"] or 1e9)
+    return (r["hard"]["failed"] + r["nominal"]["failed"] == 0, r["worst"],
+            min(r["hard"]["below"], r["nominal"]["below"]), -med)
+
+
+NOMINAL_SAFE = "docs/tuning/robust/friction_swing_dither_nominal.json"
+
+
+def save_joint(rows_json, path=NOMINAL_SAFE, rank=0):
+    """Write the ``rank``-th row of a ``joint --out`` file as a controller file: the dither file with that draw's
+    trolley parameters, its ``tuned_for`` record kept but for the source."""
+    with open(rows_json) as fh:
+        r = sorted(json.load(fh), key=joint_key, reverse=True)[rank]
+    data = json.load(open(DITHER))
+    tuned = data["tuned_for"]
+    tuned["source"] = ("docs/friction_laws.md, 'The dither on both envelopes': friction_swing_dither.json with the trolley's "
+                       "kp, phi, k_swing[1], f_c[1], eps[1], k_i[1] and dither drawn by a forward-only random search "
+                       f"(draw {r['draw']} of python -m tuning.dither_study joint --draws 420, log-uniform, 32 moves of the "
+                       "harder envelope and 32 of the nominal one (configs/tune_exp1_swing.toml), seed 7, 20 s runs, "
+                       "ranked by the worse envelope); the envelope above is the harder one's")
+    cranejax.save_controller(joint_draw(cranejax.load_controller(DITHER), r["params"]), path, tuned_for=tuned)
+    return r
+
+
 def variants_check(dither):
     d = np.asarray(dither.dither, float)
     yield "dither file", dither
@@ -190,11 +265,11 @@ def gate_table(cfg, scen) -> int:
     return 0
 
 
-def vibration() -> int:
+def vibration(path=DITHER) -> int:
     """Exp. 1 with the paper's friction × 0.5, 1, 1.5, 30 s sampled, recorded every 5 ms: the trolley's
     peak-to-peak motion x and speed ẋ over the last 5 s, for the dither file (N = 4, faded below 0.8°) and
     with N = 1, each also never faded (dither_gate 0)."""
-    d = cranejax.load_controller(DITHER)
+    d = cranejax.load_controller(path)
     fr = cranejax.PAPER_FRICTION
     batch = cranejax.stack_scenarios([cranejax.scenario(plant=cranejax.CraneParams(
         m_c=1.0, friction=fr.replace(f1=np.asarray(fr.f1) * k, f3=np.asarray(fr.f3) * k))) for k in (0.5, 1.0, 1.5)])
@@ -214,16 +289,42 @@ def vibration() -> int:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tuning.dither_study", description=__doc__.split("\n\n")[0])
-    p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration", "gate"))
+    p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration", "gate",
+                                        "joint", "nominal"))
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--n", type=int, default=64)
     p.add_argument("--draws", type=int, default=120)
+    p.add_argument("--stage", type=int, default=2, choices=(1, 2), help="joint: the search box (JOINT_BOXES)")
+    p.add_argument("--file", default=DITHER, help="check, vibration: the controller file (default the dither file)")
     p.add_argument("--config", default=CONFIG)
     p.add_argument("--out", help="search: write the 15 best draws here (JSON)")
     a = p.parse_args(argv)
     if a.what == "vibration":
-        return vibration()
+        return vibration(a.file)
     cfg, _ = cfgmod.load(a.config)
+    if a.what == "nominal":  # the file's dither scaled, on the nominal (frictionless) envelope's moves
+        cfg_nom, _ = cfgmod.load(NOMINAL_CONFIG)
+        nom = evaluate.heldout_batch(cfg_nom, a.n, a.seed)
+        print(f"{a.n} moves of the nominal envelope ({NOMINAL_CONFIG}), seed {a.seed}, 30 s, {a.file}\n\n{HEADER}")
+        for label, c in variants_check(cranejax.load_controller(a.file)):
+            print(row(label, score(cfg_nom, c, nom)), flush=True)
+        return 0
+    if a.what == "joint":
+        cfg_nom, _ = cfgmod.load(NOMINAL_CONFIG)
+        hard = moves(cfg, a.n, a.seed)
+        nom = evaluate.heldout_batch(cfg_nom, a.n, a.seed)
+        print(f"{a.n} moves of the harder envelope ({a.config}) and of the nominal one ({NOMINAL_CONFIG}), "
+              f"seed {a.seed}, 20 s\n")
+        rows = joint(cfg, cfg_nom, cranejax.load_controller(DITHER), hard, nom, a.draws, a.stage)
+        if a.out:
+            with open(a.out, "w") as fh:
+                json.dump(rows[:15], fh, indent=1)
+        print(HEADER.replace("| variant |", "| draw, envelope |", 1))
+        for r in rows[:10]:
+            lab = f"draw {r['draw']}: " + ", ".join(f"{k} {v:.4g}" for k, v in r["params"].items())
+            print(row(lab + ", hard", r["hard"]))
+            print(row(lab + ", nominal", r["nominal"]))
+        return 0
     base = cranejax.load_controller(SHIPPED)
     scen = moves(cfg, a.n, a.seed)
     print(f"{a.n} moves of the harder envelope, seed {a.seed}, {a.config}, 30 s\n")
@@ -251,7 +352,7 @@ def main(argv=None) -> int:
                               score(cfg, c, s)), flush=True)
         return 0
     if a.what == "check":
-        dither = cranejax.load_controller(DITHER)
+        dither = cranejax.load_controller(a.file)
         for label, c in variants_check(dither):
             print(row(label, score(cfg, c, scen)), flush=True)
         for k in (1.75, 2.0, 2.5):  # friction above the envelope: the scale drawn from [k, k]

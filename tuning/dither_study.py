@@ -14,6 +14,7 @@ failures, share below 0.5° after 10 s (and per swing angle), median residual, s
     python -m tuning.dither_study vibration                      # the trolley's dither motion at rest, Exp. 1
     python -m tuning.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
     python -m tuning.dither_study nominal  [--seed 7] [--n 64] [--file F]  # F's dither × 0 … 1.5, nominal envelope
+    python -m tuning.dither_study margins  [--seed 7] [--n 64]   # joint_search.json's 6 best: dither × 0.5 … 1.5
     python -m tuning.dither_study joint    [--seed 7] [--n 32] [--draws D] [--stage 2]  # both envelopes
 
 ``sign`` uses ``SignCompensated``, a study-only law (not registered, not exported): the
@@ -222,18 +223,25 @@ def joint_key(r):
 NOMINAL_SAFE = "docs/tuning/robust/friction_swing_dither_nominal.json"
 
 
-def save_joint(rows_json, path=NOMINAL_SAFE, rank=0):
-    """Write the ``rank``-th row of a ``joint --out`` file as a controller file: the dither file with that draw's
+#: The draw of the stored joint search written to NOMINAL_SAFE: of the 6 that meet both envelopes on seed 7,
+#: the one whose shares hold best with its dither × 0.5 … 1.5 (``margins``); the first-ranked, 18, does not.
+NOMINAL_SAFE_DRAW = 117
+
+
+def save_joint(rows_json, path=NOMINAL_SAFE, draw=NOMINAL_SAFE_DRAW):
+    """Write draw ``draw`` of a ``joint --out`` file as a controller file: the dither file with that draw's
     trolley parameters, its ``tuned_for`` record kept but for the source."""
     with open(rows_json) as fh:
-        r = sorted(json.load(fh), key=joint_key, reverse=True)[rank]
+        r = next(x for x in json.load(fh) if x["draw"] == draw)
     data = json.load(open(DITHER))
     tuned = data["tuned_for"]
     tuned["source"] = ("docs/friction_laws.md, 'The dither on both envelopes': friction_swing_dither.json with the trolley's "
                        "kp, phi, k_swing[1], f_c[1], eps[1], k_i[1] and dither drawn by a forward-only random search "
                        f"(draw {r['draw']} of python -m tuning.dither_study joint --draws 420, log-uniform, 32 moves of the "
                        "harder envelope and 32 of the nominal one (configs/tune_exp1_swing.toml), seed 7, 20 s runs, "
-                       "ranked by the worse envelope); the envelope above is the harder one's")
+                       "ranked by the worse envelope; of the 6 draws that met both, the one that held best with its "
+                       "dither x 0.5 to 1.5: python -m tuning.dither_study margins); the envelope above is the "
+                       "harder one's")
     cranejax.save_controller(joint_draw(cranejax.load_controller(DITHER), r["params"]), path, tuned_for=tuned)
     return r
 
@@ -290,7 +298,7 @@ def vibration(path=DITHER) -> int:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m tuning.dither_study", description=__doc__.split("\n\n")[0])
     p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration", "gate",
-                                        "joint", "nominal"))
+                                        "joint", "nominal", "margins"))
     p.add_argument("--seed", type=int, default=7)
     p.add_argument("--n", type=int, default=64)
     p.add_argument("--draws", type=int, default=120)
@@ -308,6 +316,17 @@ def main(argv=None) -> int:
         print(f"{a.n} moves of the nominal envelope ({NOMINAL_CONFIG}), seed {a.seed}, 30 s, {a.file}\n\n{HEADER}")
         for label, c in variants_check(cranejax.load_controller(a.file)):
             print(row(label, score(cfg_nom, c, nom)), flush=True)
+        return 0
+    if a.what == "margins":  # the joint search's 6 best draws with their dither scaled, harder envelope
+        with open("docs/tuning/robust/joint_search.json") as fh:
+            best = sorted(json.load(fh), key=joint_key, reverse=True)[:6]
+        print(f"{a.n} moves of the harder envelope, seed {a.seed}, {a.config}, 30 s\n\n{HEADER}")
+        d, scen = cranejax.load_controller(DITHER), moves(cfg, a.n, a.seed)
+        for r in best:
+            c = joint_draw(d, r["params"])
+            for k in (0.5, 0.75, 1.0, 1.25, 1.5):
+                print(row(f"draw {r['draw']} (A {r['params']['A']:.0f} N), dither × {k:g}",
+                          score(cfg, _with(c, dither=np.asarray(c.dither, float) * k), scen)), flush=True)
         return 0
     if a.what == "joint":
         cfg_nom, _ = cfgmod.load(NOMINAL_CONFIG)

@@ -15,7 +15,7 @@ failures, share below 0.5° after 10 s (and per swing angle), median residual, s
     python -m tuning.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
     python -m tuning.dither_study nominal  [--seed 7] [--n 64] [--file F]  # F's dither × 0 … 1.5, nominal envelope
     python -m tuning.dither_study margins  [--seed 7] [--n 64]   # joint_search.json's 6 best: dither × 0.5 … 1.5
-    python -m tuning.dither_study joint    [--seed 7] [--n 32] [--draws D] [--stage 2]  # both envelopes
+    python -m tuning.dither_study joint --n 32 [--seed 7] [--draws D] [--stage 2]  # both envelopes
 
 ``sign`` uses ``SignCompensated``, a study-only law (not registered, not exported): the
 friction_swing law with u ← u + f̂·w(e)·tanh(u/δ), u the law's own commanded force on that axis
@@ -233,15 +233,18 @@ def save_joint(rows_json, path=NOMINAL_SAFE, draw=NOMINAL_SAFE_DRAW):
     trolley parameters, its ``tuned_for`` record kept but for the source."""
     with open(rows_json) as fh:
         r = next(x for x in json.load(fh) if x["draw"] == draw)
-    data = json.load(open(DITHER))
+    with open(DITHER) as fh:
+        data = json.load(fh)
     tuned = data["tuned_for"]
     tuned["source"] = ("docs/friction_laws.md, 'The dither on both envelopes': friction_swing_dither.json with the trolley's "
                        "kp, phi, k_swing[1], f_c[1], eps[1], k_i[1] and dither drawn by a forward-only random search "
-                       f"(draw {r['draw']} of python -m tuning.dither_study joint --draws 420, log-uniform, 32 moves of the "
-                       "harder envelope and 32 of the nominal one (configs/tune_exp1_swing.toml), seed 7, 20 s runs, "
-                       "ranked by the worse envelope; of the 6 draws that met both, the one that held best with its "
-                       "dither x 0.5 to 1.5: python -m tuning.dither_study margins); the envelope above is the "
-                       "harder one's")
+                       f"(draw {r['draw']} of python -m tuning.dither_study joint --n 32 --draws 420, log-uniform, "
+                       "32 moves of the harder envelope and 32 of the nominal one (configs/tune_exp1_swing.toml), "
+                       "seed 7, 20 s runs, ranked by the worse envelope; "
+                       + ("of the 6 draws that met both, the one that held best with its dither x 0.5 to 1.5: "
+                          "python -m tuning.dither_study margins" if draw == NOMINAL_SAFE_DRAW else
+                          "the first-ranked draw, superseded by friction_swing_dither_nominal.json")
+                       + "); the envelope above is the harder one's")
     cranejax.save_controller(joint_draw(cranejax.load_controller(DITHER), r["params"]), path, tuned_for=tuned)
     return r
 

@@ -8,7 +8,8 @@ on the nominal plant) for Exp. 1, 2, 3a, 3b × {5 ms sampled, continuous} ×
 paper's friction feed-forward, Exp. 1–3 with the paper's friction under the
 robust friction law (``docs/tuning/robust/friction_swing.json``, runs
 ``*_sampled_fric_robust``) and with its dither (``friction_swing_dither.json``,
-runs ``*_sampled_fric_dither``), and writes each run's folder (CSV, JSON, PNG)
+runs ``*_sampled_fric_dither``; ``friction_swing_dither_nominal.json``, runs
+``*_sampled_fric_dither_nominal``), and writes each run's folder (CSV, JSON, PNG)
 and ``table.md`` summarising metrics.json.  ``--only RUN ...`` re-runs only
 those runs and takes the other rows from their metrics.json.
 """
@@ -49,6 +50,10 @@ def variants():
     dither = os.path.join(here, "tuning", "robust", "friction_swing_dither.json")
     for exp in ("1", "2", "3a", "3b"):
         yield f"exp{exp}_sampled_fric_dither", ["--experiment", exp, "--friction", "--gains", dither]
+    # the dither file's search on both envelopes (friction_swing_dither_nominal.json: also ≥ 98 % frictionless)
+    both = os.path.join(here, "tuning", "robust", "friction_swing_dither_nominal.json")
+    for exp in ("1", "2", "3a", "3b"):
+        yield f"exp{exp}_sampled_fric_dither_nominal", ["--experiment", exp, "--friction", "--gains", both]
     yield "exp2_sampled_nofric_damped_integral", ["--experiment", "2", "--duration", "60", "--estimator", "integral",
                                                   "--gains", os.path.join(here, "damped_gains_integral.json")]
 
@@ -80,11 +85,13 @@ def _controllers(m):
 
 
 #: Suffixes of the runs of one controller file (its law fixed by the file).
-FILE_RUNS = ("_robust", "_dither")
+FILE_RUNS = ("_robust", "_dither", "_dither_nominal")
 
 
 def _label(name, ctrl):
     """The table's law column: the controller file's law for the robust runs."""
+    if ctrl == "proposed" and name.endswith("_dither_nominal"):
+        return "friction_swing + dither (both envelopes)"
     if ctrl == "proposed" and name.endswith("_dither"):
         return "friction_swing + dither"
     return "friction_swing" if ctrl == "proposed" and name.endswith("_robust") else ctrl

@@ -463,3 +463,16 @@ def test_free_start_key_reaches_the_problem(logs, tmp_path):
     n = 100  # 0.5 s windows of 5 ms rows
     assert got["default"] == (True, 10, 5 * n + 5, (got["default"][3][0], 10)), got
     assert got["false"] == (False, 5, 5 * n, (got["false"][3][0], 5)), got
+
+
+def test_the_solve_compiles_the_block_pass_once():
+    """The solver's host callback reuses the executable of the block pass that the start's column scaling
+    compiled.  Through ``jax.jit``'s cache it compiled the same program a second time (13 s idle, about 50 s
+    loaded, on the mid-size example).  Counted with JAX's own compile events, so that the check does not
+    rest on the code under test.  Mutation that fails it: ``self.blocks = jax.jit(blocks)`` (checked: 2)."""
+    import compile_events
+
+    before = compile_events.snapshot()["names"].get("jit(blocks)", 0)
+    pb = _toy()
+    pb.solve(pb.z_of(TOY_START), None, 5, 1e-8, 1e-8, release=False)
+    assert compile_events.snapshot()["names"].get("jit(blocks)", 0) - before == 1

@@ -363,7 +363,20 @@ class Problem:
             m = wmask[:, None]
             return r * m, jg * m[..., None] * gmask, jv * m[..., None]
 
-        self.blocks = jax.jit(blocks)
+        # compiled ahead of time, once per argument shapes, and called as an executable: through
+        # ``jax.jit``'s cache the solver's host callback (another thread, another trace context) missed the
+        # start's entry and compiled the same program a second time (13 s idle, about 50 s loaded, on the
+        # mid-size example)
+        jitted, executables = jax.jit(blocks), {}
+
+        def run_blocks(*a):
+            key = tuple((np.shape(x), x.dtype if hasattr(x, "dtype") else np.result_type(x)) for x in jax.tree.leaves(a))
+            if key not in executables:
+                executables[key] = jitted.lower(*a).compile()
+            return executables[key](*a)
+
+        self.blocks = run_blocks
+        self.blocks_compiled = executables
         self.forward = jax.jit(lambda zg, zv, wmask, c: raw(zg, zv, c) * wmask[:, None])  # no Jacobian (baselines)
         W, n_r, n_g = win.count, self.n_r, self.n_g
         shapes = (jax.ShapeDtypeStruct((W, n_r), jnp.float64), jax.ShapeDtypeStruct((W, n_r, n_g), jnp.float64),

@@ -182,6 +182,11 @@ class Spec:
         return self.name if self.log is None else f"{self.name}[{self.log}]"
 
 
+def bounds(specs) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi), float (len(specs),): the specs' bounds in their own units (hi may be inf)."""
+    return np.array([s.lo for s in specs], float), np.array([s.hi for s in specs], float)
+
+
 def slot(spec: Spec):
     """Where a free global goes in the arrays of ``Problem.consts``: (key, index) with key "mech" (index of m_t
     or J in [m_t, J, g, l_min, l_max]), "m_c" (the log's entry, or every log's for a shared m_c) or "f0" ((k, axis)
@@ -466,8 +471,7 @@ class Problem:
         """(n_g,) bool: free globals whose distance to a bound at ``zg`` is
         below ``PINNED`` times their distance to it at ``zg0``."""
         th, th0 = (np.asarray(self.values(jnp.asarray(z, jnp.float64))) for z in (zg, zg0))
-        lo = np.array([s.lo for s in self.specs])
-        hi = np.array([s.hi for s in self.specs])
+        lo, hi = bounds(self.specs)
         near_lo = (th - lo) < PINNED * (th0 - lo)
         with np.errstate(invalid="ignore"):
             near_hi = np.isfinite(hi) & ((hi - th) < PINNED * (hi - th0))
@@ -488,8 +492,7 @@ class Problem:
         dv = np.where(dv > 0, 1.0 / np.where(dv > 0, dv, 1.0), 1.0)
         cap = None
         if self.n_g:
-            lo = np.array([s.lo for s in self.specs])
-            hi = np.array([s.hi for s in self.specs])
+            lo, hi = bounds(self.specs)
             th0 = np.asarray(self.values(zg0))
             with np.errstate(invalid="ignore"):
                 floor = CAP_FLOOR * np.stack([th0 - lo, np.where(np.isfinite(hi), hi - th0, 1.0)])

@@ -94,8 +94,7 @@ def start_at_bound(specs, start_values) -> np.ndarray:
     every parameter at its start, reported as converged.  The release (``model.PINNED``) compares with the
     start's distance too, so it never releases it."""
     th = np.asarray(start_values, float)
-    lo = np.array([s.lo for s in specs], float)
-    hi = np.array([s.hi for s in specs], float)
+    lo, hi = model.bounds(specs)
     tol = model.CAP_FLOOR * np.abs(th)
     with np.errstate(invalid="ignore"):
         return ((th - lo) <= tol) | (np.isfinite(hi) & ((hi - th) <= tol))

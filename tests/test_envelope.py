@@ -4,6 +4,7 @@ tuning) and the one-line warning of ``cranejax simulate`` outside it."""
 import json
 import math
 
+import numpy as np
 import pytest
 
 import cranejax
@@ -117,3 +118,20 @@ def test_friction_levels_are_judged_against_the_tuned_plants():
     assert envelope.outside({"plant": {"friction": True}, "envelope": {"friction": True}}, run(0.1)) == []
     shipped = files.tuned_for(files.read("docs/tuning/robust/friction_swing.json"))
     assert shipped["plant"]["friction_f1"] == f1
+
+
+def test_an_axis_friction_range_widens_that_axis_only():
+    """A record tuned with ``trolley_f1_scale`` in [0.5, 2] (e.g. drawn from a
+    fit) judges the trolley's f1 against friction_scale × that range and the
+    other axes against friction_scale alone.  Mutation that fails: ignoring
+    ``AXIS_f1_scale`` in ``_friction_levels``."""
+    paper = cranejax.PAPER_FRICTION
+    f1 = dict(zip(("slew", "trolley", "hoist"), map(float, paper.f1)))
+    rec = {"plant": {"friction": True, "friction_f1": f1},
+           "envelope": {"friction": True, "friction_scale": 1.0, "trolley_f1_scale": [0.5, 2.0], "slew_f1_scale": 1.0}}
+    run = lambda scale: _run(plant=cranejax.CraneParams(friction=paper.replace(f1=paper.f1 * scale)))
+    assert envelope.outside(rec, run(np.array([1.0, 1.8, 1.0]))) == []
+    assert envelope.outside(rec, run(np.array([1.0, 2.5, 1.0]))) == [
+        "trolley friction 2.5× the tuned plant's (tuned for 0.5–2×)"]
+    assert envelope.outside(rec, run(np.array([1.8, 1.0, 1.0]))) == [
+        "slew friction 1.8× the tuned plant's (tuned for 1×)"]

@@ -252,6 +252,24 @@ def test_robust_tune_config_is_valid_and_starts_from_the_robust_file():
     assert cfgmod.param_space(cfg).size == 16 + 2 + 3 + 3 + 2 + 2
 
 
+def test_a_tune_config_starting_from_a_dither_file_keeps_its_dither_options(tmp_path):
+    """init_gains = a friction_swing file: its dither_periods (static), dither_gate and dither_tau (options, not
+    tuned parameters) are the start controller's, not the law's defaults (N = 1: a 100 Hz wave instead of 25 Hz).
+    Mutation that fails: dropping the carry of the start file's options in ``tuning.config.controller``."""
+    from tuning import config as cfgmod
+
+    path = os.path.join(ROOT, "docs", "tuning", "robust", "friction_swing_dither_nominal.json")
+    toml = tmp_path / "t.toml"
+    toml.write_text(f'[controller]\nlaw = "friction_swing"\nestimator = "integral"\ninit_gains = "{path}"\n'
+                    '[gains]\nfrozen = ["kl", "km1"]\n')
+    c = cfgmod.controller(cfgmod.load(str(toml))[0])
+    start = cj.load_controller(path)
+    assert start.dither_periods == 4 and start.dither_gate > 0
+    assert (c.dither_periods, c.dither_gate, c.dither_tau) == (start.dither_periods, start.dither_gate, start.dither_tau)
+    np.testing.assert_array_equal(np.asarray(c.dither), np.asarray(start.dither))
+    assert c.estimator == "integral"  # [controller]'s own keys still win
+
+
 def test_nominal_safe_dither_file_is_the_joint_search_first_draw(tmp_path):
     """docs/tuning/robust/friction_swing_dither_nominal.json is save_joint of the stored joint search
     (docs/friction_laws.md, 'The dither on both envelopes'), with its soft trolley terms."""

@@ -163,7 +163,7 @@ def evaluate_main(argv=None) -> int:
     p.add_argument("--plant", metavar="FILE",
                    help="judge on this plant file's crane instead of the config's [plant] (masses, friction, sensors; "
                         "the times stay the config's); the baselines are designed on the config's plant, as a user "
-                        "would have them (e.g. the true crane of configs/fit_example)")
+                        "would have them (e.g. the true crane of configs/fit_example); [scenarios] plant_from_fit is not drawn")
     p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
     a = p.parse_args(argv)
     try:
@@ -186,6 +186,7 @@ def evaluate_main(argv=None) -> int:
             from cranejax.plant.description import load_plant
 
             cfg["plant"] = load_plant(a.plant, "--plant").to_dict()
+            cfg["scenarios"]["plant_from_fit"] = None  # the crane judged is that file's, not drawn from a fit
         dist, seed, scen = evaluate.heldout_moves(cfg, a.n, a.seed, a.envelope)
     except (ValueError, OSError) as exc:  # ConfigError is a ValueError
         p.error(str(exc))

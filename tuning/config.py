@@ -14,6 +14,9 @@ Sections::
                 target_*, kick_*, friction, m_t, J, u_max_*, quantization,
                 noise); see ``tuning.scenarios``.  Old keys (mass, swing_deg,
                 kick_rate, ...) are refused with the name of their replacement.
+                plant_from_fit = "FIT/fit.json" draws m_t, J and the friction
+                coefficients from a fit's mean and covariance
+                (``cranejax.sim.fit_draws``).
   [plant]       file = "PLANT.toml" (relative to the config) or the plant tables
                 inline (docs/plant.md): the nominal crane.  Its masses, friction,
                 saturation, delay, lag and sensors are the defaults of
@@ -48,6 +51,7 @@ Sections::
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import os
 
@@ -71,6 +75,7 @@ from cranejax.common.config import (
 from cranejax.control.options import config_schema
 from cranejax.sim.distributions import MAX_SCENARIOS
 from cranejax.sim.factors import OLD_NAMES, TABLE_II_RESOLUTION
+from cranejax.sim.fit_draws import resolve as resolve_fit
 
 from .constraints import DEFAULT_SCALE_FLOOR, TRANSFORMS, entry_names, expand, flat, free_entries, leaves, unflat
 from .costs import AGGREGATES, FAILED_MODES, TERMS
@@ -201,6 +206,9 @@ SCHEMA = {
     "scenarios": {
         "batch_size": (number(1, MAX_SCENARIOS, integer=True), 32),
         "resample": (boolean, False),
+        # plants drawn from a cranejax fit's mean and covariance: its fit.json (relative to the config), resolved by
+        # validate into the numbers themselves (cranejax.sim.fit_draws)
+        "plant_from_fit": (lambda key, v: v, None),
         # factor specs in the scenario vocabulary, checked by scenario_distribution (None: the default)
         **{name: (lambda key, v: v, copy.deepcopy(TUNING_DEFAULTS.get(name))) for name in SCENARIO_FACTORS},
     },
@@ -293,6 +301,9 @@ def validate(raw: dict, base_dir: str = ".") -> dict:
             cfg["simulation"]["record_every"] = ts * max(1, round(SCHEMA["simulation"]["record_every"][1] / ts))
         if "sensors" not in raw:
             cfg["sensors"] = None  # quantization and noise multiply the plant file's resolutions
+    if cfg["scenarios"]["plant_from_fit"] is not None:
+        cfg["scenarios"]["plant_from_fit"] = resolve_fit("scenarios.plant_from_fit", cfg["scenarios"]["plant_from_fit"],
+                                                         base_dir)
     _cross_checks(cfg, base_dir)
     return cfg
 
@@ -397,7 +408,8 @@ def scenario_distribution(cfg):
     check_keys("scenarios.", s, SCHEMA["scenarios"], renamed=OLD_NAMES)  # also a stored config.json on --resume
     specs = {n: v for n, v in s.items() if n in SCENARIO_FACTORS and v is not None}
     return ScenarioDistribution(control_period=0.0 if sim["continuous"] else sim["control_period"],
-                                sensor_base=cfg.get("sensors"), plant=plant(cfg), **specs)
+                                sensor_base=cfg.get("sensors"), plant=plant(cfg),
+                                plant_from_fit=s.get("plant_from_fit"), **specs)
 
 
 def _start_file(cfg):
@@ -412,8 +424,9 @@ def controller(cfg, gains=None):
     """The start controller: ``[controller]`` law and options
     (``cranejax.build_controller``), its gains from ``init_gains`` and
     ``[controller.gains]``, its other parameters from an ``init_gains``
-    controller file (those the law has) and ``[controller.params]`` (the
-    rest: the law's defaults, 0).  ``gains``: use these gains instead."""
+    controller file (those the law has; of the same law, also the options
+    that ``[controller]`` has no key for, e.g. ``dither_periods``) and
+    ``[controller.params]`` (the rest: the law's defaults, 0).  ``gains``: use these gains instead."""
     import cranejax
 
     c = cfg["controller"]
@@ -433,6 +446,10 @@ def controller(cfg, gains=None):
     params.update(controller_bounds(cfg))
     ctrl = cranejax.build_controller(c["law"], estimator=c["estimator"], filter_init=c["filter_init"],
                                      mcp0=c["mcp0"], friction_feedforward=c["friction_feedforward"], **params)
+    if type(start) is type(ctrl):  # a start file of the same law: the options [controller] and [plant] do not set
+        fixed = set(type(ctrl).PARAMS) | set(c) | set(controller_bounds(cfg)) | {"g", "l_min", "l_max"}
+        carried = {f.name: getattr(start, f.name) for f in dataclasses.fields(ctrl) if f.name not in fixed}
+        ctrl = ctrl.replace(**carried) if carried else ctrl
     gain_names = set(entry_names(cranejax.build_controller("proposed")))
     for name in c["params"]:
         if set(named(f"controller.params.{name}: ", expand, name, ctrl)) & gain_names:

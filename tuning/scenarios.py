@@ -28,6 +28,7 @@ from cranejax.common.units import RAD_PER_DEG
 from cranejax.robustness import ScenarioSet
 from cranejax.sim.distributions import MAX_SCENARIOS, generate_columns, parse_factors
 from cranejax.sim.factors import FACTORS, OLD_NAMES, TABLE_II_RESOLUTION, factors_within, plant_defaults
+from cranejax.sim.fit_draws import fit_draws, resolve
 
 #: Factors a tuning distribution may name; the kinds of distribution it may use.
 SCENARIO_FACTORS = tuple(n for n in FACTORS if n != "control_period")
@@ -43,14 +44,19 @@ class ScenarioDistribution:
     specs: factor name → spec (a value, or a table {uniform | loguniform |
     normal (+ clip) | choice (+ weights) = ...}); ``key``: the dotted config
     key that errors name (default "scenarios").  ``factors``: the parsed
-    ``Distribution`` of every named or defaulted factor.  Raises
+    ``Distribution`` of every named or defaulted factor.
+    ``plant_from_fit``: a fit.json path (relative to the working folder) or
+    the resolved dict of ``cranejax.sim.fit_draws.resolve``; its draws fill
+    m_t, J and the per-axis friction factors (``fit``).  Raises
     ``ConfigError`` (a ValueError) naming the key of a bad spec, and for an
     old tuning key the name of its replacement.
     """
 
-    def __init__(self, key: str = "scenarios", sensor_base: dict | None = None, plant=None, **specs):
+    def __init__(self, key: str = "scenarios", sensor_base: dict | None = None, plant=None, plant_from_fit=None,
+                 **specs):
         #: the nominal crane (``cranejax.plant.PlantDescription``; None: the paper's rig)
         self.plant = plant
+        named = set(specs)
         #: the resolutions ``quantization`` and ``noise`` multiply (a study's [sensors]; default Table II)
         self.sensor_base = dict(TABLE_II_RESOLUTION if sensor_base is None else sensor_base)
         defaults = dict(TUNING_DEFAULTS)
@@ -67,6 +73,16 @@ class ScenarioDistribution:
         if "friction" in self.factors and self.factors["friction"].kind != "value":
             raise ConfigError(f"{key}.friction: must be a fixed true or false (one batch is one compiled rollout)")
         self.factors["control_period"] = parse_factors(key, {"control_period": period}, kinds=("value",))["control_period"]
+        #: plants drawn from a fit's mean and covariance (``cranejax.sim.fit_draws``), or None
+        self.fit = None
+        if plant_from_fit is not None:
+            k = f"{key}.plant_from_fit"
+            self.fit = fit_draws(k, resolve(k, plant_from_fit), None if self.plant is None else self.plant.params.friction)
+            both = [f for f in self.fit.factors if f in named]
+            if both:
+                raise ConfigError(f"{key}.{both[0]}: also drawn by {k} ({self.fit.file}); name one of the two")
+            if self.fit.has_friction and not self.friction:
+                raise ConfigError(f"{k}: the fit has friction coefficients, but {key}.friction is false")
 
     @property
     def friction(self) -> bool:
@@ -81,7 +97,10 @@ class ScenarioDistribution:
         return 0 if d is None else int(max(d.args))
 
     def to_dict(self) -> dict:
-        return {n: d.to_dict() for n, d in self.factors.items()}
+        out = {n: d.to_dict() for n, d in self.factors.items()}
+        if self.fit is not None:
+            out["plant_from_fit"] = self.fit.to_dict()
+        return out
 
     def nominal_target(self):
         """(θsd rad, x_d m, l_d m) at the middle of the target distributions."""
@@ -93,7 +112,8 @@ class ScenarioDistribution:
         """The factor table of ``n`` scenarios drawn from ``seed`` (an int or a
         sequence of ints, e.g. [run seed, iteration])."""
         n = number(1, MAX_SCENARIOS, integer=True)("batch size", n)
-        return ScenarioSet(*generate_columns(self.factors, seed, n), sensor_base=self.sensor_base, plant=self.plant)
+        return ScenarioSet(*generate_columns(self.factors, seed, n, joint=self.fit), sensor_base=self.sensor_base,
+                           plant=self.plant)
 
     def sample(self, n: int, seed) -> "cranejax.Scenario":  # noqa: F821
         """A batch of ``n`` scenarios (jax arrays, leading axis n) drawn from ``seed``."""

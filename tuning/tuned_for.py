@@ -4,8 +4,8 @@ the plant and the scenario envelope of its training distribution
 
 Every factor of the scenario vocabulary is recorded: a named one as its
 distribution's range (value: the number or boolean; uniform, loguniform,
-choice: [min, max]; normal: its clip, or mean ± 4σ), every other one as the
-vocabulary's default.  Non-finite values (no kick, no saturation) are null.
+choice: [min, max]; normal: its clip, or mean ± 4σ; drawn from a fit: mean ±
+4 SE), every other one as the vocabulary's default.  Non-finite values (no kick, no saturation) are null.
 """
 
 from __future__ import annotations
@@ -51,6 +51,8 @@ def tuned_for_record(cfg: dict, source: str | None = None) -> dict:
     for name, factor in FACTORS.items():
         d = dist.factors.get(name)
         envelope[name] = _range(d) if d is not None else _clean(factor.default)
+    if dist.fit is not None:  # plants drawn from a fit: mean ± RANGE_SIGMAS SE within its bounds
+        envelope.update(dist.fit.ranges())
     sim = cfg["simulation"]
     envelope["control_period"] = None if sim["continuous"] else float(sim["control_period"])
     desc = cfgmod.plant(cfg)
@@ -61,6 +63,8 @@ def tuned_for_record(cfg: dict, source: str | None = None) -> dict:
     if dist.friction:  # the nominal Coulomb levels that friction_scale multiplies (the paper's without a plant file)
         fr = scaled_friction(1.0, plant.friction)
         record["plant"]["friction_f1"] = {a: float(v) for a, v in zip(AXES, fr.f1)}
+    if dist.fit is not None:
+        record["plant"]["from_fit"] = dist.fit.file
     if source:
         record["source"] = source
     return record

@@ -13,7 +13,7 @@ Compared: every numeric factor the record holds and the run has (a fixed
 value counts as the range [v, v], with a relative slack of 1e-6 for unit
 round trips), the friction flag both ways, each axis's Coulomb level f₁
 against the tuned plant's (``plant.friction_f1``, per axis) × the
-``friction_scale`` range (a law that compensates friction can run away on a
+``friction_scale`` range × that axis's ``AXIS_f1_scale`` range (a law that compensates friction can run away on a
 crane with much less of it), and the sensors one way (quantisation or noise
 on where the tuning had none; ideal sensors are never outside).
 """
@@ -97,12 +97,15 @@ def _friction_levels(record: dict, env: dict, run: dict) -> list:
     nominal, levels = (record.get("plant") or {}).get("friction_f1"), run.get("friction_f1")
     if not isinstance(nominal, dict) or not isinstance(levels, dict) or env.get("friction") is False:
         return []
-    lo, hi = _range(env.get("friction_scale") if env.get("friction_scale") is not None else 1.0)
+    scale = _range(env.get("friction_scale") if env.get("friction_scale") is not None else 1.0)
     out = []
     for axis in AXES:
         n, v = nominal.get(axis), levels.get(axis)
         if not isinstance(n, (int, float)) or n <= 0 or v is None:
             continue
+        own = env.get(f"{axis}_f1_scale")  # the axis's own factor (records before it: 1)
+        own = _range(own) if own is not None else (1.0, 1.0)
+        lo, hi = scale[0] * own[0], scale[1] * own[1]
         ratio = v / n
         if not (lo * (1 - SLACK) <= ratio <= hi * (1 + SLACK)):
             where = f"{_fmt(lo)}–{_fmt(hi)}×" if lo != hi else f"{_fmt(lo)}×"

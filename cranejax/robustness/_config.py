@@ -32,6 +32,8 @@ from ..common.config import REQUIRED, ConfigError, choice, either, load_toml, nu
 from ..common.units import RAD_PER_DEG
 from ..sim.distributions import parse_factors, table_size
 from ..sim.factors import FACTORS, TABLE_II_RESOLUTION, factors_within, plant_defaults
+from ..sim.fit_draws import fit_draws
+from ..sim.fit_draws import resolve as resolve_fit
 from ..sim.timing import TimeSettings
 
 #: Per-scenario metric columns (CSV) and their meaning.
@@ -190,6 +192,8 @@ class StudyConfig:
     raw: dict = field(default_factory=dict)
     #: the nominal crane of ``[plant]`` (a ``cranejax.plant.PlantDescription``), None: the paper's rig
     plant: object = None
+    #: ``[factors] plant_from_fit``: a ``cranejax.sim.fit_draws.FitDraws``, or None
+    fit: object = None
 
     # ------------------------------------------------------------------ derived
     def time_settings(self, control_period: float) -> TimeSettings:
@@ -358,6 +362,8 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
     facs = data.get("factors", {})
     if not isinstance(facs, dict):
         raise ConfigError("factors: must be a table [factors]")
+    facs = dict(facs)
+    fit_spec = facs.pop("plant_from_fit", None)
     if plant is None:
         cfg.factors = parse_factors("factors", facs)
     else:  # the plant file's values where [factors] names nothing; lengths within its cable bounds
@@ -372,8 +378,15 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
             if spec.type == "lqr" and t is not None and not plant.params.l_min < t[2] < plant.params.l_max:
                 raise ConfigError(f"controllers.{spec.name}.design_target: l_d must lie in ({plant.params.l_min:g}, "
                                   f"{plant.params.l_max:g}) m (the plant's cable bounds), got {t[2]!r}")
+    if fit_spec is not None:  # plants drawn from a fit's mean and covariance (cranejax.sim.fit_draws)
+        cfg.fit = fit_draws("factors.plant_from_fit", resolve_fit("factors.plant_from_fit", fit_spec, base_dir),
+                            None if plant is None else plant.params.friction)
+        both = [f for f in cfg.fit.factors if f in facs]
+        if both:
+            raise ConfigError(f"factors.{both[0]}: also drawn by factors.plant_from_fit ({cfg.fit.file}); name one of "
+                              f"the two")
     table_size(cfg.factors, cfg.samples_per_cell)
-    if cfg.scenario_file and facs:
+    if cfg.scenario_file and (facs or fit_spec is not None):
         raise ConfigError("study.scenario_file: give either a scenario file or [factors], not both")
 
     cfg.residual_after = sec["metrics"]["residual_after"]

@@ -85,9 +85,11 @@ def make_scenario_set(cfg: StudyConfig) -> ScenarioSet:
         except (OSError, ValueError, KeyError) as exc:
             raise ConfigError(f"study.scenario_file: {exc}") from None
     else:
-        cols, cell, seeds = generate_columns(cfg.factors, cfg.seed, cfg.samples_per_cell)
+        cols, cell, seeds = generate_columns(cfg.factors, cfg.seed, cfg.samples_per_cell, joint=cfg.fit)
         meta = {"study": cfg.name, "seed": cfg.seed, "samples_per_cell": cfg.samples_per_cell,
                 "factors": {n: d.to_dict() for n, d in cfg.factors.items()}}
+        if cfg.fit is not None:
+            meta["plant_from_fit"] = cfg.fit.to_dict()
         sset = ScenarioSet(cols, cell, seeds, dict(cfg.sensor_base), meta)
     sset.plant = cfg.plant  # the nominal crane of [plant] (None: the paper's rig)
     sset.validate(cfg.dt)

@@ -25,7 +25,7 @@ from ..common import jsonio
 from ..common.config import ConfigError
 from ..common.io import atomic_write_bytes
 from ..common.units import RAD_PER_DEG
-from ..sim.factors import ADDED_LATER, FACTORS, TABLE_II_RESOLUTION, factors_within, scaled_friction
+from ..sim.factors import ADDED_LATER, FACTORS, FRICTION_COEFFICIENTS, TABLE_II_RESOLUTION, factors_within, scaled_friction
 from ..sim.timing import whole_multiple
 
 FORMAT = "cranejax.robustness.ScenarioSet/1"
@@ -181,7 +181,7 @@ class ScenarioSet:
         fr = np.unique(c["friction"])
         if len(fr) != 1:
             raise ValueError("to_scenarios needs rows that share friction on/off (use groups())")
-        plant = self._params(c["m_c"], c["m_t"], c["J"], bool(fr[0]), c["friction_scale"])
+        plant = self._params(c, bool(fr[0]))
         start = np.stack([c["start_theta_s_deg"] * RAD_PER_DEG, c["start_x"], c["start_l"],
                           c["start_theta1_deg"] * RAD_PER_DEG, c["start_theta2_deg"] * RAD_PER_DEG], axis=-1)
         target = np.stack([c["target_theta_s_deg"] * RAD_PER_DEG, c["target_x"], c["target_l"]], axis=-1)
@@ -199,17 +199,21 @@ class ScenarioSet:
             seed=self.noise_seed[idx], batch=len(idx), **self._loop_dynamics(c["delay_periods"], c["actuator_lag_s"]),
         )
 
-    def _params(self, m_c, m_t, J, friction: bool, scale):
-        """The true ``CraneParams`` of rows: masses and inertia from the columns,
-        g and the cable bounds from the nominal crane, its friction (the
-        paper's without a plant) × ``friction_scale`` where friction is on."""
+    def _params(self, c, friction: bool):
+        """The true ``CraneParams`` of rows ``c`` (factor name → column, or one
+        row's values): masses and inertia from the columns, g and the cable
+        bounds from the nominal crane, its friction (the paper's without a
+        plant) × ``friction_scale`` and the per-axis ``AXIS_fK_scale`` where
+        friction is on."""
         import cranejax as cj
 
         base = cj.CraneParams() if self.plant is None else self.plant.params
         if friction and base.friction is None and self.plant is not None:
             raise ConfigError("factors.friction: true, but the plant file has no [friction] table to scale")
-        fr = scaled_friction(scale, None if self.plant is None else base.friction) if friction else None
-        return cj.CraneParams(m_c=m_c, m_t=m_t, J=J, g=base.g, l_min=base.l_min, l_max=base.l_max, friction=fr)
+        fr = (scaled_friction(c["friction_scale"], None if self.plant is None else base.friction,
+                              {n: c[n] for n in FRICTION_COEFFICIENTS}) if friction else None)
+        return cj.CraneParams(m_c=c["m_c"], m_t=c["m_t"], J=c["J"], g=base.g, l_min=base.l_min, l_max=base.l_max,
+                              friction=fr)
 
     def _noise_base(self) -> np.ndarray:
         """What ``noise`` multiplies, (5,): the nominal crane's noise σ when it
@@ -242,7 +246,7 @@ class ScenarioSet:
         res = resolution_vector(self.sensor_base)
         sp, dr = r["kick_speed_deg_s"] * RAD_PER_DEG, r["kick_direction_deg"] * RAD_PER_DEG
         sc = cj.scenario(
-            plant=self._params(r["m_c"], r["m_t"], r["J"], r["friction"], r["friction_scale"]),
+            plant=self._params(r, r["friction"]),
             start=(r["start_theta_s_deg"] * RAD_PER_DEG, r["start_x"], r["start_l"], r["start_theta1_deg"] * RAD_PER_DEG,
                    r["start_theta2_deg"] * RAD_PER_DEG),
             target=(r["target_theta_s_deg"] * RAD_PER_DEG, r["target_x"], r["target_l"]),

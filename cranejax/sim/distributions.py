@@ -203,11 +203,13 @@ def _draw(dist: Distribution, rng: np.random.Generator, n: int, kind: str) -> np
     raise AssertionError(dist.kind)
 
 
-def generate_columns(dists: dict, seed: int, samples_per_cell: int):
+def generate_columns(dists: dict, seed: int, samples_per_cell: int, joint=None):
     """Sample the factor table.
 
     Args: dists, factor name → ``Distribution`` (factors not named take their
-    default); seed, the study seed; samples_per_cell, rows per grid cell.
+    default); seed, the study seed; samples_per_cell, rows per grid cell;
+    joint, None or a ``cranejax.sim.fit_draws.FitDraws`` whose joint draw
+    fills the columns of its factors (plants drawn from a fit).
     Returns (columns, cell, noise_seed): columns maps every factor of
     ``FACTORS`` to an array of shape (N,), cell (N,) the grid-cell index of
     each row, noise_seed (N,) int32 per-scenario seeds of the sensor noise.
@@ -232,5 +234,7 @@ def generate_columns(dists: dict, seed: int, samples_per_cell: int):
             columns[name] = np.full(n, d.args[0], dtype=dtype)
         else:
             columns[name] = _draw(d, _rng(seed, name), n, f.kind).astype(dtype)
+    if joint is not None:
+        columns.update(joint.draw(n, seed))
     noise_seed = _rng(seed, "__noise_seed__").integers(0, 2**31 - 1, n).astype(np.int32)
     return {name: columns[name] for name in FACTORS}, cell, noise_seed

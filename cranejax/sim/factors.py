@@ -141,6 +141,15 @@ _F = [
         low=0.0,
         low_closed=True,
     ),
+    *(Factor(
+        f"{axis}_f{k}_scale",
+        "× plant",
+        1.0,
+        f"{axis} friction f{k} ({what}) × the nominal crane's{'' if k == 2 else ', times friction_scale'}, where "
+        "friction is on (plant_from_fit draws them)",
+        low=0.0,
+        low_closed=True,
+    ) for axis in ("slew", "trolley", "hoist") for k, what in ((1, "Coulomb level"), (2, "tanh slope"), (3, "viscous"))),
     Factor(
         "delay_periods",
         "periods",
@@ -166,7 +175,12 @@ _F = [
 ]
 
 #: Factors added after scenario sets were first saved, with the value an older set stands for.
-ADDED_LATER = {"friction_scale": 1.0, "delay_periods": 0.0, "actuator_lag_s": 0.0}
+ADDED_LATER = {"friction_scale": 1.0, "delay_periods": 0.0, "actuator_lag_s": 0.0,
+               **{f"{a}_f{k}_scale": 1.0 for a in ("slew", "trolley", "hoist") for k in (1, 2, 3)}}
+
+#: The per-axis friction factors: (axis index, coefficient name) of each.
+FRICTION_COEFFICIENTS = {f"{a}_f{k}_scale": (i, f"f{k}") for i, a in enumerate(("slew", "trolley", "hoist"))
+                         for k in (1, 2, 3)}
 
 #: All factors by name, in the order of the per-scenario CSV columns.
 FACTORS = {f.name: f for f in _F}
@@ -220,15 +234,24 @@ def plant_defaults(plant, named=()) -> tuple:
     return plant, specs, base
 
 
-def scaled_friction(scale, base=None):
-    """The friction that the factor ``friction_scale`` gives: ``base`` (a
-    ``cranejax.Friction``; None: the paper's, ``cranejax.PAPER_FRICTION``)
-    with f1 and f3 × ``scale`` (scalar, or (N,): then (N, 3) leaves), f2
-    kept.  The one home of "the paper's friction where the plant has none"
-    for robustness studies and for tuning's ``tuned_for`` records."""
+def scaled_friction(scale, base=None, coefficients=None):
+    """The friction that the factors ``friction_scale`` and ``AXIS_fK_scale``
+    give: ``base`` (a ``cranejax.Friction``; None: the paper's,
+    ``cranejax.PAPER_FRICTION``) with f1 and f3 × ``scale`` (scalar, or (N,):
+    then (N, 3) leaves), f2 kept, and each coefficient of each axis ×
+    ``coefficients[name]`` (``FRICTION_COEFFICIENTS`` names → scalar or (N,);
+    None or a missing name: 1).  The one home of "the paper's friction where
+    the plant has none" for robustness studies and for tuning's ``tuned_for``
+    records."""
     from ..plant.params import PAPER_FRICTION, Friction
 
     s = np.asarray(scale, dtype=float)[..., None]
     f = PAPER_FRICTION if base is None else base
-    return Friction(f1=np.asarray(f.f1) * s, f2=np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
-                    f3=np.asarray(f.f3) * s)
+    out = {"f1": np.asarray(f.f1) * s, "f2": np.broadcast_to(np.asarray(f.f2), s.shape[:-1] + (3,)).copy(),
+           "f3": np.asarray(f.f3) * s}
+    for name, (axis, k) in FRICTION_COEFFICIENTS.items():
+        if coefficients is not None and name in coefficients:
+            c = np.asarray(coefficients[name], dtype=float)
+            out[k] = np.broadcast_to(out[k], np.broadcast_shapes(out[k].shape, c.shape + (3,))).copy()
+            out[k][..., axis] *= c
+    return Friction(**out)

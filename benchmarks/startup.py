@@ -3,7 +3,7 @@
     python -m benchmarks.startup --out FILE.json [--cases help,simulate,...] [--baseline-rev REV] [--repeats N]
 
 Each case is one command, run as a fresh process (``python -m cranejax ...``
-or ``python -m tuning.main_job``) from this tree ("new") and from a
+or ``python -m studies.main_job``) from this tree ("new") and from a
 ``git worktree`` of ``--baseline-rev`` (default ``ef98168``, the code before
 the compilation cache and the lazy imports; ``--baseline-rev none`` skips
 it).  Per repeat and case the runs alternate::
@@ -24,7 +24,7 @@ which take minutes each):
   broad             cranejax robustness --config configs/robustness_broad.toml
   tune              cranejax tune --config configs/tune_exp1.toml until its first iteration is
                     written to history.jsonl (then the process is killed; time to that point)
-  main_job          python -m tuning.main_job
+  main_job          python -m studies.main_job
 
 The JSON holds every run, the medians per (case, tree, cold/warm), the
 ratios new/baseline, and the machine's load average before and after.
@@ -55,7 +55,7 @@ CASES = {
     "quick": ["-m", "cranejax", "robustness", "--config", "configs/robustness_quick.toml", "--quiet", "--out", "{out}"],
     "broad": ["-m", "cranejax", "robustness", "--config", "configs/robustness_broad.toml", "--quiet", "--out", "{out}"],
     "tune": ["-m", "cranejax", "tune", "--config", "configs/tune_exp1.toml", "--no-progress", "--out", "{out}"],
-    "main_job": ["-m", "tuning.main_job", "--out", "{out}"],
+    "main_job": ["-m", "studies.main_job", "--out", "{out}"],
 }
 DEFAULT_CASES = ("help", "simulate", "simulate_noplots", "quick", "tune")
 #: cases whose time ends at a file's first line (the process is then killed)
@@ -98,7 +98,10 @@ def run_case(case: str, tree: str, cache: str | None, scratch: str) -> dict:
     {wall_s, cpu_s, returncode}."""
     out = tempfile.mkdtemp(prefix=f"{case}_", dir=scratch)
     shutil.rmtree(out)  # the commands make it
-    argv = [sys.executable, *(a.format(out=out) for a in CASES[case])]
+    args = CASES[case]
+    if not os.path.isdir(os.path.join(tree, "studies")):  # a tree from before the studies left tuning/
+        args = [a.replace("studies.", "tuning.") for a in args]
+    argv = [sys.executable, *(a.format(out=out) for a in args)]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, cwd=tree, env=_env(tree, cache), stdout=subprocess.DEVNULL,

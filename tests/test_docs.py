@@ -106,7 +106,7 @@ def test_readme_fits_and_has_the_two_commands():
     assert len(README.splitlines()) <= 200
     commands = re.findall(r"```bash\n(python3 -m venv .venv && .*?)\n```", README)
     assert len(commands) == 2, commands
-    assert "tuning.main_job" in commands[0] and "pytest" in commands[1]
+    assert "studies.main_job" in commands[0] and "pytest" in commands[1]
     ci = (ROOT / ".ci" / "run").read_text()
     assert commands[1] in ci.splitlines(), "`.ci/run` runs exactly the README's test command"
     assert "mkdocs build --strict" in ci

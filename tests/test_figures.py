@@ -224,7 +224,7 @@ def test_committed_docs_figure_generators(tmp_path, saved):
     data, readable labels, best-so-far curves never rise."""
     from benchmarks.tuning_vs_cma import plot as cma_plot
     from cranejax.common import jsonio
-    from tuning.horizon_study import plot as horizon_plot
+    from studies.horizon_study import plot as horizon_plot
 
     for name in ("tuning_vs_cma_scheduled", "tuning_vs_cma"):  # the scheduled law's 155 parameters, the paper's 17
         cma_plot(jsonio.load(os.path.join(ROOT, "docs", "tuning", f"{name}.json")), tmp_path / f"{name}.png")

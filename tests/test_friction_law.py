@@ -273,7 +273,7 @@ def test_a_tune_config_starting_from_a_dither_file_keeps_its_dither_options(tmp_
 def test_nominal_safe_dither_file_is_the_joint_search_first_draw(tmp_path):
     """docs/tuning/robust/friction_swing_dither_nominal.json is save_joint of the stored joint search
     (docs/friction_laws.md, 'The dither on both envelopes'), with its soft trolley terms."""
-    from tuning.dither_study import NOMINAL_SAFE, save_joint
+    from studies.dither_study import NOMINAL_SAFE, save_joint
 
     out = tmp_path / "c.json"
     save_joint("docs/tuning/robust/joint_search.json", str(out))

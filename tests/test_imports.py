@@ -16,7 +16,7 @@ import ast
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("cranejax", "tuning")
+PACKAGES = ("cranejax", "tuning", "studies")
 
 
 def _modules():

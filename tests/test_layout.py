@@ -18,7 +18,7 @@ import json
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-OUTSIDE = ("benchmarks", "tests", "tuning", "notebooks", "docs", "configs")
+OUTSIDE = ("benchmarks", "tests", "tuning", "studies", "notebooks", "docs", "configs")
 
 
 def _private(name: str) -> bool:

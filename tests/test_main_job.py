@@ -6,8 +6,8 @@ from __future__ import annotations
 
 import os
 
+from studies import main_job
 from tuning import config as cfgmod
-from tuning import main_job
 
 
 def _r(share, failed, n=32):

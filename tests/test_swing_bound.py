@@ -1,4 +1,4 @@
-"""The linear evidence for the swing-aware laws (tuning.linear_bound, tuning.swing_bound).
+"""The linear evidence for the swing-aware laws (studies.linear_bound, studies.swing_bound).
 
 The per-axis loops (``closed_loop``: the slew–θ2 or trolley–θ1 pair of the
 plant linearisation closed by the axis law with its swing term) must be the
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import cranejax
-from tuning import linear_bound, swing_bound
+from studies import linear_bound, swing_bound
 from tuning.config import SANE_GAINS
 
 SLEW = (120.0, 60.0, 20.0, 15.0, 2.0)  # kp, kv1, kv2, phi, mv of the slew axis

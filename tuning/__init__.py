@@ -11,14 +11,12 @@ Uses the simulator only through its public API (``cranejax.simulate``,
     run_cma                   CMA-ES baseline (population evaluated as one batch)
     evaluate_controllers      held-out comparison (paper gains vs LQR vs tuned;
                               python -m tuning.evaluate: results table + figures)
-    horizon_study             gradient norm vs horizon and the remedies   (python -m tuning.horizon_study)
-    linear_bound              best robust swing decay of this control law (python -m tuning.linear_bound)
-    swing_bound               the same with the swing-aware laws' term, vs the real controllers' Jacobian
-                              (python -m tuning.swing_bound)
     report                    held-out table and figures of finished runs (python -m tuning.report)
 
 The command line is ``cranejax tune --config FILE.toml --out DIR [--resume]``
-(``tuning.cli``); see configs/tune_exp1.toml and docs/tuning.md.
+(``tuning.cli``); see configs/tune_exp1.toml and docs/tuning.md.  The studies
+built on these pieces (the main job, the horizon study, the linear bounds, the
+dither search) are scripts in the ``studies`` package beside this one.
 """
 
 from typing import TYPE_CHECKING

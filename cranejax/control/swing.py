@@ -2,7 +2,7 @@
 
 The paper's law (``AdaptiveController``, eqs. 10–12) never reads θ1 or θ2; it
 damps the swing only through the cargo's reaction on the jib and the trolley,
-which bounds the robust swing decay rate (``tuning.linear_bound``).  The
+which bounds the robust swing decay rate (``studies.linear_bound``).  The
 hardware measures both angles (encoders), so these laws add them, still
 velocity-free (positions only, quantised and noisy like every measurement).
 Pairing as in the linearisation: the slew couples to the tangential swing θ2,

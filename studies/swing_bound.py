@@ -1,6 +1,6 @@
 """How fast can the swing-aware laws damp the swing?  The linear evidence.
 
-``tuning.linear_bound`` shows that the paper's structure (eqs. 10–12, no swing
+``studies.linear_bound`` shows that the paper's structure (eqs. 10–12, no swing
 measurement) cannot damp the tangential swing faster than σ ≈ 0.2 s⁻¹ robustly
 over m_c 0.5–3 kg.  This module asks the same question of the two laws of
 ``cranejax.control.swing``, on the same per-axis loops (``closed_loop``: the
@@ -30,7 +30,7 @@ The hoist and the estimator state do not enter the swing modes at the rest
 point (the hoist is decoupled from θ1, θ2 there), so the estimator choice does
 not change σ; ``full_check`` confirms it.
 
-    python -m tuning.swing_bound --out docs/tuning/swing_bound.json
+    python -m studies.swing_bound --out docs/tuning/swing_bound.json
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ def full_loop_matrix(controller, m_c, target):
     its own ``force`` and ``rates`` (positions only).  l(0) (constant) is set so
     that the estimate is m_c at rest for the paper's estimator; ∫e_l so for
     the integral one."""
-    from tuning.integral_bound import loop_matrix
+    from studies.integral_bound import loop_matrix
 
     return loop_matrix(controller, m_c, target)  # the state (q_v, ξ, ∫e_l) in the controller's own order
 
@@ -135,7 +135,7 @@ def full_check(law, slew, trolley, masses, lengths, estimators=("paper", "integr
     slew/trolley: rows of ``sweep`` (the hoist keeps ``SANE_GAINS``).  The
     paper's estimator has one neutral mode (λ = 0: its rest points form a
     family, ``cranejax.rest_point``), left out and counted."""
-    from .config import SANE_GAINS
+    from tuning.config import SANE_GAINS
 
     gains = {n: [slew["gains"][n], trolley["gains"][n], SANE_GAINS[n][2]] for n in GAIN_NAMES}
     out = []

@@ -6,16 +6,16 @@ delay included) with the time settings of a tune config; every table prints one 
 failures, share below 0.5° after 10 s (and per swing angle), median residual, share within
 10 mm on x and within all three tolerances, worst final |e_x|, peak |Fx|.
 
-    python -m tuning.dither_study sign     [--seed 7] [--n 64]   # Coulomb compensation on the sign of u
-    python -m tuning.dither_study amplitude [--seed 7] [--n 64]  # the shipped file + a trolley dither
-    python -m tuning.dither_study search   [--seed 7] [--n 64] [--draws 120]   # the random search
-    python -m tuning.dither_study periods  [--seed 7] [--n 64]   # dither_periods N and amplitude against a drive lag
-    python -m tuning.dither_study check    [--seed S] [--n N]    # the dither file: amplitude, friction, lag
-    python -m tuning.dither_study vibration                      # the trolley's dither motion at rest, Exp. 1
-    python -m tuning.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
-    python -m tuning.dither_study nominal  [--seed 7] [--n 64] [--file F]  # F's dither × 0 … 1.5, nominal envelope
-    python -m tuning.dither_study margins  [--seed 7] [--n 64]   # joint_search.json's 6 best: dither × 0.5 … 1.5
-    python -m tuning.dither_study joint --n 32 [--seed 7] [--draws D] [--stage 2]  # both envelopes
+    python -m studies.dither_study sign     [--seed 7] [--n 64]   # Coulomb compensation on the sign of u
+    python -m studies.dither_study amplitude [--seed 7] [--n 64]  # the shipped file + a trolley dither
+    python -m studies.dither_study search   [--seed 7] [--n 64] [--draws 120]   # the random search
+    python -m studies.dither_study periods  [--seed 7] [--n 64]   # dither_periods N and amplitude against a drive lag
+    python -m studies.dither_study check    [--seed S] [--n N]    # the dither file: amplitude, friction, lag
+    python -m studies.dither_study vibration                      # the trolley's dither motion at rest, Exp. 1
+    python -m studies.dither_study gate     [--seed S] [--n N]    # the dither faded below a swing peak (dither_gate)
+    python -m studies.dither_study nominal  [--seed 7] [--n 64] [--file F]  # F's dither × 0 … 1.5, nominal envelope
+    python -m studies.dither_study margins  [--seed 7] [--n 64]   # joint_search.json's 6 best: dither × 0.5 … 1.5
+    python -m studies.dither_study joint --n 32 [--seed 7] [--draws D] [--stage 2]  # both envelopes
 
 ``sign`` uses ``SignCompensated``, a study-only law (not registered, not exported): the
 friction_swing law with u ← u + f̂·w(e)·tanh(u/δ), u the law's own commanded force on that axis
@@ -34,9 +34,8 @@ import numpy as np
 import cranejax
 from cranejax.common.pytree import pytree_dataclass
 from cranejax.control.friction_law import FrictionSwingController
-
-from . import config as cfgmod
-from . import evaluate
+from tuning import config as cfgmod
+from tuning import evaluate
 
 SHIPPED = "docs/tuning/robust/friction_swing.json"
 DITHER = "docs/tuning/robust/friction_swing_dither.json"
@@ -105,7 +104,7 @@ def moves(cfg, n, seed, **extra):
     """``n`` moves of the harder envelope (plus ``extra`` factors, e.g. actuator_lag_s) from ``seed``."""
     import jax
 
-    from .scenarios import ScenarioDistribution
+    from tuning.scenarios import ScenarioDistribution
 
     spec = {**evaluate.HARD_ENVELOPE, **extra}
     dist = ScenarioDistribution(control_period=cfg["simulation"]["control_period"], **spec)
@@ -238,11 +237,11 @@ def save_joint(rows_json, path=NOMINAL_SAFE, draw=NOMINAL_SAFE_DRAW):
     tuned = data["tuned_for"]
     tuned["source"] = ("docs/friction_laws.md, 'The dither on both envelopes': friction_swing_dither.json with the trolley's "
                        "kp, phi, k_swing[1], f_c[1], eps[1], k_i[1] and dither drawn by a forward-only random search "
-                       f"(draw {r['draw']} of python -m tuning.dither_study joint --n 32 --draws 420, log-uniform, "
+                       f"(draw {r['draw']} of python -m studies.dither_study joint --n 32 --draws 420, log-uniform, "
                        "32 moves of the harder envelope and 32 of the nominal one (configs/tune_exp1_swing.toml), "
                        "seed 7, 20 s runs, ranked by the worse envelope; "
                        + ("of the 6 draws that met both, the one that held best with its dither x 0.5 to 1.5: "
-                          "python -m tuning.dither_study margins" if draw == NOMINAL_SAFE_DRAW else
+                          "python -m studies.dither_study margins" if draw == NOMINAL_SAFE_DRAW else
                           "the first-ranked draw, superseded by friction_swing_dither_nominal.json")
                        + "); the envelope above is the harder one's")
     cranejax.save_controller(joint_draw(cranejax.load_controller(DITHER), r["params"]), path, tuned_for=tuned)
@@ -299,7 +298,7 @@ def vibration(path=DITHER) -> int:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m tuning.dither_study", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m studies.dither_study", description=__doc__.split("\n\n")[0])
     p.add_argument("what", choices=("sign", "amplitude", "search", "periods", "check", "vibration", "gate",
                                         "joint", "nominal", "margins"))
     p.add_argument("--seed", type=int, default=7)

@@ -19,11 +19,11 @@ tangential swing cannot decay faster than σ ≈ 0.2 s⁻¹, i.e. a 15° initial
 θ2 is still ≈ 2° after 10 s: the "< 0.5° residual after 10 s in 95 % of the
 scenarios" target is out of reach for this law whatever the mass estimator.
 
-    python -m tuning.linear_bound --gains out/tune_exp1/best_gains.json --out docs/tuning/linear_bound.json
+    python -m studies.linear_bound --gains out/tune_exp1/best_gains.json --out docs/tuning/linear_bound.json
 
 ``closed_loop`` and ``robust_rate`` also take the swing term of the laws of
 ``cranejax.control.swing`` (``k_swing`` or ``lam``, ``TERMS``) and an optional
-gain box (``GAIN_BOX``); ``tuning.swing_bound`` sweeps them.
+gain box (``GAIN_BOX``); ``studies.swing_bound`` sweeps them.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Integral action adds two slow poles (one per integrator) to the slew and
 trolley loops; too much of it makes the positioning ring (a PI loop whose
 integrator zero k_i/k_s lies above the axis's natural frequency).  As
-``tuning.swing_bound.full_check`` does for the other laws, this module builds
+``studies.swing_bound.full_check`` does for the other laws, this module builds
 the closed loop of the *actual controller class* about its rest point at the
 target, frictionless (friction is not smooth at v = 0: this is the linear part
 of the evidence; the friction runs are in ``docs/friction_laws.md``):
@@ -20,7 +20,7 @@ of the evidence; the friction runs are in ``docs/friction_laws.md``):
 cargo mass and cable length; the law's integrators are inside their clamp at
 the rest point (I_a = 0), so the clamp does not enter the linear loop.
 
-    python -m tuning.integral_bound --controller docs/tuning/robust/swing_integral.json \
+    python -m studies.integral_bound --controller docs/tuning/robust/swing_integral.json \
         --out docs/tuning/robust/integral_bound.json
 """
 

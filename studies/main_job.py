@@ -1,7 +1,7 @@
 """The main job: the paper's law and a swing-aware law tuned side by side
 on one task, then compared with the paper's gains and the LQR on held-out moves.
 
-    python -m tuning.main_job --out out/main
+    python -m studies.main_job --out out/main
 
 1. two short ``cranejax tune`` runs on the same task and training batch
    (moves near Exp. 1, true mass 0.5–3 kg, initial swings up to 15°, Table II
@@ -43,7 +43,7 @@ from cranejax.common import jsonio
 #: configs/tune_exp1_swing.toml (same distribution and start gains, 8 moves,
 #: 6 s horizon, 20 iterations), so that the two laws differ only in the law.
 QUICK_TUNE = """\
-# Written by python -m tuning.main_job: a short version of configs/tune_exp1_swing.toml.
+# Written by python -m studies.main_job: a short version of configs/tune_exp1_swing.toml.
 [run]
 seed = 0
 iterations = {iterations}
@@ -213,7 +213,7 @@ def _evaluate(args: list) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tuning.main_job", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m studies.main_job", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="out/main", help="output folder (default out/main)")
     ap.add_argument("--iterations", type=int, default=20, help="Adam iterations per law (default 20)")

@@ -18,7 +18,7 @@ same learning rate and iteration count, differing only in the remedy:
 
 Each run's best gains are then scored on the held-out set over 30 s.
 
-    python -m tuning.horizon_study --config configs/tune_exp1.toml \
+    python -m studies.horizon_study --config configs/tune_exp1.toml \
         --gains out/tune_exp1/best_gains.json --out docs/tuning/horizon_study.json
 
 Writes the JSON and a PNG next to it.
@@ -40,10 +40,9 @@ import numpy as np
 
 import cranejax
 from cranejax.common import jsonio
-
-from . import config as cfgmod
-from .evaluate import evaluate_controllers, heldout_batch
-from .optimize import Tuner, read_history
+from tuning import config as cfgmod
+from tuning.evaluate import evaluate_controllers, heldout_batch
+from tuning.optimize import Tuner, read_history
 
 
 def gradient_norms(cfg, gain_sets: dict, horizons, batch_size=16, seed=None, settle_time=10.0):

@@ -151,3 +151,15 @@ def test_a_fit_without_crane_parameters_is_refused(tmp_path):
     path = write_fit(tmp_path, cov=np.eye(1) * 1e-4, names=["m_c[0]"])
     with pytest.raises(ConfigError, match="fitted none of"):
         ScenarioDistribution(plant_from_fit=path, friction=True)
+
+
+def test_a_study_fingerprint_covers_the_fits_numbers(tmp_path):
+    """--resume refuses a study whose fit.json changed under the same path (the draws would change).
+    Mutation that fails: leaving ``fit`` out of ``StudyConfig.fingerprint``."""
+    path = write_fit(tmp_path)
+    spec = {"study": {"samples_per_cell": 4}, "simulation": {"duration": 1.0},
+            "factors": {"friction": True, "plant_from_fit": path}}
+    before = rb.load_config(spec).fingerprint()
+    assert rb.load_config(spec).fingerprint() == before
+    write_fit(tmp_path, cov=COV * 4.0)
+    assert rb.load_config(spec).fingerprint() != before

@@ -252,6 +252,27 @@ def test_robust_tune_config_is_valid_and_starts_from_the_robust_file():
     assert cfgmod.param_space(cfg).size == 16 + 2 + 3 + 3 + 2 + 2
 
 
+def test_smoothed_surrogate_config_smooths_only_the_tanh_slopes_and_frees_the_trolley():
+    """configs/tune_exp1_robust_smooth.toml: the moves of tune_exp1_robust.toml with the trolley's and the
+    hoist's tanh slope f2 × 0.01 (f1, f3 and the slew as the paper's × friction_scale), the nominal-safe
+    dither file as its start, the trolley's 11 parameters free."""
+    from tuning import config as cfgmod
+
+    cfg, _ = cfgmod.load(os.path.join(ROOT, "configs", "tune_exp1_robust_smooth.toml"))
+    robust, _ = cfgmod.load(os.path.join(ROOT, "configs", "tune_exp1_robust.toml"))
+    a = cfgmod.scenario_distribution(cfg).scenario_set(8, 0)
+    b = cfgmod.scenario_distribution(robust).scenario_set(8, 0)
+    fa = a.to_scenarios(np.arange(8)).plant.friction
+    fb = b.to_scenarios(np.arange(8)).plant.friction
+    np.testing.assert_allclose(np.asarray(fa.f2), np.asarray(fb.f2) * np.array([1.0, 0.01, 0.01]))
+    np.testing.assert_array_equal(np.asarray(fa.f1), np.asarray(fb.f1))
+    np.testing.assert_array_equal(np.asarray(fa.f3), np.asarray(fb.f3))
+    np.testing.assert_array_equal(a.columns["m_t"], b.columns["m_t"])  # the same moves otherwise
+    c = cfgmod.controller(cfg)
+    assert c.dither_periods == 4 and float(c.dither[1]) > 100.0
+    assert cfgmod.param_space(cfg).size == 11
+
+
 def test_a_tune_config_starting_from_a_dither_file_keeps_its_dither_options(tmp_path):
     """init_gains = a friction_swing file: its dither_periods (static), dither_gate and dither_tau (options, not
     tuned parameters) are the start controller's, not the law's defaults (N = 1: a 100 Hz wave instead of 25 Hz).

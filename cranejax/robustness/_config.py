@@ -217,7 +217,7 @@ class StudyConfig:
         """SHA-256 of everything that determines the simulated batches: the
         config minus [figures], [run] and [criteria] (those only change how
         finished batches are summarised), plus the contents of the gains and
-        scenario files it names."""
+        scenario files it names, of its plant and of a ``plant_from_fit``."""
         raw = copy.deepcopy(self.raw)
         raw.pop("figures", None)  # figures are redrawn from the batches
         raw.pop("run", None)  # the batch size of a study is kept (and checked) in its plan.json
@@ -227,6 +227,8 @@ class StudyConfig:
                  if isinstance(c.options.get("gains"), str) and c.options["gains"] != "paper"]
         if self.plant is not None:  # the plant itself, inline or from its file
             h.update(json.dumps(self.plant.to_dict(), sort_keys=True, default=str).encode())
+        if self.fit is not None:  # the numbers drawn from, not only the fit file's path
+            h.update(json.dumps(self.fit.to_dict(), sort_keys=True, default=str).encode())
         if self.scenario_file:
             files.append(self.scenario_file)
         for f in files:

@@ -11,7 +11,8 @@ import pytest
 import cranejax as cj
 from cranejax import metrics
 from cranejax.common import jsonio
-from tuning import cli, main_job
+from studies import main_job
+from tuning import cli
 from tuning.figures import RESIDUAL_AFTER
 
 

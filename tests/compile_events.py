@@ -3,7 +3,8 @@
 ``/jax/core/compile/backend_compile_duration`` is recorded once per XLA
 program JAX builds or loads, ``/jax/compilation_cache/cache_hits`` once per
 program loaded from the persistent cache: programs - hits = programs really
-compiled.  ``python tests/compile_events.py OUT.json ARGS...`` runs
+compiled.  A stored program (``cranejax.common.stored``) loaded without
+tracing fires neither: it counts as ``loaded``; ``stored``: those written.  ``python tests/compile_events.py OUT.json ARGS...`` runs
 ``cranejax ARGS...`` in this process and writes the counts (and the seconds
 each jitted function's programs took to build or load, and the command's
 own wall and CPU seconds), with every
@@ -21,6 +22,7 @@ COUNTS = collections.Counter()
 NAMES = collections.Counter()  # programs built or loaded, by the name of the jitted function
 SECONDS = collections.Counter()  # their build (or load) seconds, by the same name
 PROGRAM, HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
+LOADED, STORED = "/cranejax/stored_program/loaded", "/cranejax/stored_program/stored"  # cranejax.common.stored
 
 
 def _on_event(event, **kwargs):
@@ -40,9 +42,11 @@ jax.monitoring.register_event_duration_secs_listener(_on_duration)
 
 def snapshot() -> dict:
     """{"programs": built or loaded so far, "hits": loaded from the cache,
-    "names": {jitted function: programs}, "seconds": {jitted function: their
-    build or load seconds, wall}}."""
-    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT], "names": dict(NAMES), "seconds": dict(SECONDS)}
+    "loaded" and "stored": stored programs loaded and written, "names":
+    {jitted function: programs}, "seconds": {jitted function: their build or
+    load seconds, wall}}."""
+    return {"programs": COUNTS[PROGRAM], "hits": COUNTS[HIT], "loaded": COUNTS[LOADED], "stored": COUNTS[STORED],
+            "names": dict(NAMES), "seconds": dict(SECONDS)}
 
 
 if __name__ == "__main__":

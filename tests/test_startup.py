@@ -131,10 +131,11 @@ def test_prune_keeps_the_recent_entries(tmp_path):
 @pytest.mark.slow
 def test_second_process_loads_every_program_bit_identical(tmp_path):
     """Three processes of ``cranejax simulate``: without the cache, with an
-    empty cache (compiles, writes entries), with the filled cache (loads every
-    program: no compilation, no new entry, no warning or error line, e.g.
-    a rejected entry as in JAX issue #38445).  The three outputs are the same
-    bytes."""
+    empty cache (compiles, writes entries and stored programs), with the
+    filled cache (loads every program, the rollouts and the metrics as stored
+    programs without tracing: no compilation, no new entry, no warning or
+    error line, e.g. a rejected entry as in JAX issue #38445).  The three
+    outputs are the same bytes."""
     from cranejax.common import cache
 
     folder = str(tmp_path / "cache")
@@ -153,8 +154,11 @@ def test_second_process_loads_every_program_bit_identical(tmp_path):
     off, cold, warm = runs["off"], runs["cold"], runs["warm"]
     # cold: the process compiles (a later identical program may load what its first copy wrote)
     assert off["hits"] == 0 and cold["hits"] < cold["programs"] == off["programs"] > 0, (off, cold)
+    assert off["stored"] == off["loaded"] == cold["loaded"] == 0 and cold["stored"] == 3, (off, cold)  # 2 rollouts, metrics
     assert entries["cold"] == [] and len(cache.entries(folder)) > 0
-    assert warm["programs"] == cold["programs"] and warm["hits"] == warm["programs"], warm  # nothing compiled
+    assert warm["loaded"] == 3 and warm["stored"] == 0, warm
+    assert warm["programs"] + warm["loaded"] == cold["programs"] and warm["hits"] == warm["programs"], warm  # nothing compiled
+    assert not any("rollout" in name for name in warm["names"]), warm  # not traced
     assert entries["warm"] == cache.entries(folder)  # nothing new written
     for name in ("trajectory.csv", "trajectory_lqr.csv"):
         data = {k: (tmp_path / k / name).read_bytes() for k in runs}

@@ -51,6 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..common import stored
 from ..common.units import DEG_PER_RAD, RAD_PER_DEG
 
 #: Settling bands: max(SETTLE_FRACTION·|commanded move|, floor) per axis (θs rad, x m, l m).
@@ -167,10 +168,12 @@ def summary(traj, residual_after: float = 5.0, sway_tolerance: float = SWAY_TOLE
     Computed as one compiled program (``_summary_program``) rather than op by
     op: called on a concrete trajectory, its ≈ 60 small operations would each
     be traced, compiled (or loaded from the compilation cache) and
-    dispatched, most of 2 s of a ``cranejax simulate`` run's start-up.
-    Inside a traced function (tuning's cost) it is inlined as before."""
-    return _summary_program(traj.t, traj.q, traj.target, traj.m_hat, traj.failed, traj.fail_time,
-                            residual_after, sway_tolerance)
+    dispatched, most of 2 s of a ``cranejax simulate`` run's start-up;
+    with the compilation cache on, a later process loads it without tracing
+    (``cranejax.common.stored``).  Inside a traced function (tuning's cost)
+    it is inlined as before."""
+    return stored.call(_summary_program, "summary", (traj.t, traj.q, traj.target, traj.m_hat, traj.failed,
+                                                     traj.fail_time, residual_after, sway_tolerance))
 
 
 @jax.jit

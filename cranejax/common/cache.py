@@ -33,7 +33,9 @@ folder (``CRANEJAX_CACHE_DIR=$TMPDIR/cranejax``) avoids that at the price of
 one cold start per node.
 
 A loaded program is the same executable that was stored, so results are
-bit-identical with and without the cache (tested).
+bit-identical with and without the cache (tested).  The library's big
+programs (the rollout, the metrics) are also stored whole in the same folder
+(``stored.py``), so that a later process runs them without tracing.
 """
 
 from __future__ import annotations
@@ -77,10 +79,11 @@ def max_bytes() -> int:
 
 
 def entries(path: str) -> list[str]:
-    """The cached programs in ``path`` (file names; JAX names them
-    ``<key>-cache``)."""
+    """The cached programs in ``path`` (file names): JAX's compiled programs,
+    ``<key>-cache``, and cranejax's stored programs, ``<key>-program``
+    (``cranejax.common.stored``)."""
     try:
-        return sorted(n for n in os.listdir(path) if n.endswith("-cache"))
+        return sorted(n for n in os.listdir(path) if n.endswith(("-cache", "-program")))
     except FileNotFoundError:
         return []
 

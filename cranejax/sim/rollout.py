@@ -74,6 +74,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
+from ..common import stored as _stored
 from ..common.pytree import pytree_dataclass, static_field
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
@@ -616,9 +617,18 @@ def record(loop: Loop, s: SimState):
 
 
 def _cast(tree, dtype):
+    """Every floating leaf of ``tree`` as ``dtype``.  JAX arrays and tracers
+    are cast by JAX; other leaves (NumPy arrays, Python numbers) on the host by
+    NumPy, with the same rounding, or left as they are when not floating (the
+    jitted rollout takes them as ``jnp.asarray`` would): ``jnp.asarray`` of a
+    NumPy array dispatches a small compiled program per shape, six of them
+    traced, looked up and run in a ``cranejax simulate``."""
+
     def cast(x):
-        x = jnp.asarray(x)
-        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+        if isinstance(x, (jax.Array, jax.core.Tracer)):
+            return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+        a = np.asarray(x)
+        return a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else x
 
     return jax.tree.map(cast, tree)
 
@@ -781,7 +791,8 @@ def simulate(
                                   or max_delay < 0):
         raise ValueError(f"max_delay must be a whole number of control periods >= 0, got {max_delay!r}")
     feats = features_of(scenarios, -(-batch // n_shards), max_delay)
-    traj = _rollout_jit(_cast(controller, dtype), _cast(scenarios, dtype), cfg, ndim == 2, feats, n_shards)
+    traj = _stored.call(_rollout_jit, "rollout", (_cast(controller, dtype), _cast(scenarios, dtype)),
+                        (cfg, ndim == 2, feats, n_shards))
     # exact sample times (float64 on the host), e.g. whole seconds are exact
     interval = cfg.n_per_record * cfg.period
     return traj.replace(t=np.round(np.arange(cfg.n_records + 1) * interval, 12))

@@ -51,6 +51,8 @@ def rest_point(controller, params, l0: float, target) -> dict:
         raise ValueError("no rest point inside (l_min, l_max): the hoist force cannot balance gravity")
     for _ in range(200):
         mid = 0.5 * (lo + hi)
+        if mid == lo or mid == hi:  # adjacent floats: every further step would leave (lo, hi) as they are
+            break
         r_mid = _hoist_residual(controller, m_c, g, mid, l_d, l0)[0]
         if np.sign(r_mid) == np.sign(r_lo):
             lo, r_lo = mid, r_mid

@@ -712,6 +712,13 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
 
 
 _rollout_jit = jax.jit(_rollout, static_argnums=(2, 3, 4, 5))
+#: XLA:CPU options of a single scenario's rollout (what ``cranejax simulate``
+#: runs): the elemental IR emitters instead of the MLIR fusion emitters
+#: compile it in a third of the time (0.6 s of CPU against 1.8 s, Exp. 1) and
+#: run it as fast; a few recorded values differ by 1-3 float32 units in the
+#: last place (docs/startup.md).  Batches keep XLA's defaults.
+SINGLE_CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+_rollout_single_cpu = jax.jit(_rollout, static_argnums=(2, 3, 4, 5), compiler_options=SINGLE_CPU_OPTIONS)
 
 
 def simulate(
@@ -791,8 +798,9 @@ def simulate(
                                   or max_delay < 0):
         raise ValueError(f"max_delay must be a whole number of control periods >= 0, got {max_delay!r}")
     feats = features_of(scenarios, -(-batch // n_shards), max_delay)
-    traj = _stored.call(_rollout_jit, "rollout", (_cast(controller, dtype), _cast(scenarios, dtype)),
-                        (cfg, ndim == 2, feats, n_shards))
+    single = ndim == 1 and jax.default_backend() == "cpu"
+    traj = _stored.call(_rollout_single_cpu if single else _rollout_jit, "rollout_single" if single else "rollout",
+                        (_cast(controller, dtype), _cast(scenarios, dtype)), (cfg, ndim == 2, feats, n_shards))
     # exact sample times (float64 on the host), e.g. whole seconds are exact
     interval = cfg.n_per_record * cfg.period
     return traj.replace(t=np.round(np.arange(cfg.n_records + 1) * interval, 12))

@@ -29,11 +29,19 @@ def _affine(x, a):
 _scaled = jax.jit(lambda x, k: x * k, static_argnums=1)
 
 
+def _fresh_process(monkeypatch):
+    """As in a new process: an empty memo, and JAX's in-memory caches cleared
+    (a program compiled in this process again comes from there, and is not
+    stored: ``stored._compile_fresh``)."""
+    monkeypatch.setattr(stored, "_MEMO", {})
+    jax.clear_caches()
+
+
 @pytest.fixture
 def folder(tmp_path, monkeypatch):
-    """A folder of its own, and an empty in-process memo (a fresh process)."""
+    """A folder of its own, in a fresh process."""
     monkeypatch.setattr(stored, "_folder", lambda: str(tmp_path))
-    monkeypatch.setattr(stored, "_MEMO", {})
+    _fresh_process(monkeypatch)
     return tmp_path
 
 
@@ -47,13 +55,13 @@ def _counts():
 
 def test_stored_then_loaded_bit_identical(folder, monkeypatch):
     x = np.linspace(0.0, 1.0, 7, dtype=np.float32)
-    ref = _affine(x, 0.3)
     s0, l0 = _counts()
     out = stored.call(_affine, "test_affine", (x, 0.3))
     assert _counts() == (s0 + 1, l0) and len(_files(folder)) == 1
-    monkeypatch.setattr(stored, "_MEMO", {})  # a later process
+    _fresh_process(monkeypatch)  # a later process
     again = stored.call(_affine, "test_affine", (x, 0.3))
     assert _counts() == (s0 + 1, l0 + 1)
+    ref = _affine(x, 0.3)
     for got in (out, again):
         assert set(got) == {"y", "n"}
         for k in ref:
@@ -70,7 +78,7 @@ def test_other_signature_code_or_static_misses(folder, monkeypatch):
     k = stored.key("test_scaled", (x,), (2,))
     monkeypatch.setattr(stored, "_DIGEST", ["an edited cranejax"])  # any change of the package's files
     assert stored.key("test_scaled", (x,), (2,)) != k
-    monkeypatch.setattr(stored, "_MEMO", {})
+    _fresh_process(monkeypatch)
     s0, l0 = _counts()
     assert np.asarray(stored.call(_scaled, "test_scaled", (x,), (2,))).tolist() == [2.0, 2.0, 2.0]
     assert _counts() == (s0 + 1, l0) and len(_files(folder)) == 5  # compiled and stored, the old one not used
@@ -85,12 +93,12 @@ def test_a_damaged_file_is_compiled_again(folder, monkeypatch):
     stored.call(_affine, "test_affine", (x, 2.0))
     (path,) = _files(folder)
     (folder / path).write_bytes(b"not a program")
-    monkeypatch.setattr(stored, "_MEMO", {})
+    _fresh_process(monkeypatch)
     s0, l0 = _counts()
     out = stored.call(_affine, "test_affine", (x, 2.0))
     assert _counts() == (s0 + 1, l0)  # not loaded; stored again
     assert np.asarray(out["y"]).tolist() == [1.0, 3.0, 5.0]
-    monkeypatch.setattr(stored, "_MEMO", {})
+    _fresh_process(monkeypatch)
     stored.call(_affine, "test_affine", (x, 2.0))
     assert _counts() == (s0 + 1, l0 + 1)
 
@@ -121,3 +129,38 @@ def test_cranejax_types_are_described_with_their_fields():
     d = stored.describe((SimConfig(1e-3, 5, 5e-3, 2, 10, False), Features(tile=8)))
     assert "cranejax.sim.rollout.SimConfig" in d and "int:8" in d and "float:0.001" in d
     assert d != stored.describe((SimConfig(1e-3, 5, 5e-3, 2, 11, False), Features(tile=8)))
+
+
+_SCRIPT = """
+import json, sys
+import jax, jax.numpy as jnp, numpy as np
+from cranejax.common import stored
+events = {"loaded": 0, "stored": 0}
+jax.monitoring.register_event_listener(
+    lambda e, **k: events.update({n: events[n] + 1 for n, v in (("loaded", stored.LOADED), ("stored", stored.STORED)) if e == v}))
+f = jax.jit(lambda x, a: jnp.cumsum(jnp.sin(x) * a + 1.0) / (1.0 + jnp.abs(x)))
+x = np.linspace(-2.0, 2.0, 33, dtype=np.float32)
+y = f(x, 0.7) if sys.argv[1] == "plain" else stored.call(f, "test_fresh", (x, 0.7))
+print(json.dumps(dict(events, y=np.asarray(y).tolist())))
+"""
+
+
+def test_a_program_in_jaxs_cache_is_compiled_again_to_be_stored(tmp_path):
+    """Process 1 fills JAX's cache with a program (a plain jit call); process
+    2 stores it: compiled again, not the executable JAX's cache holds (XLA:CPU
+    cannot serialize a loaded executable again: process 3 would fail to run
+    the copy, ``NOT_FOUND: Function ... not found``); process 3 loads it."""
+    import json
+    import subprocess
+    import sys
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = dict(os.environ, PYTHONPATH=root, JAX_COMPILATION_CACHE_DIR=str(tmp_path),
+               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
+    out = []
+    for mode in ("plain", "stored", "stored"):
+        r = subprocess.run([sys.executable, "-c", _SCRIPT, mode], env=env, capture_output=True, text=True, cwd=root)
+        assert r.returncode == 0, r.stderr
+        out.append(json.loads(r.stdout.strip().splitlines()[-1]))
+    assert [(o["stored"], o["loaded"]) for o in out] == [(0, 0), (1, 0), (0, 1)], out
+    assert out[0]["y"] == out[1]["y"] == out[2]["y"]

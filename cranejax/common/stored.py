@@ -27,12 +27,17 @@ a pytree node or static value whose type is not Python's or cranejax's (a
 user's controller class is code outside the digest), a traced argument
 (``simulate`` under the user's ``jit`` or ``grad``) or one placed on a
 device, no cache folder (the cache is off), several processes, a default
-device set (a robustness study's batches side by side); a program split over
-several devices is not stored.  So does a stored file that
-cannot be loaded (a half-written or foreign entry): it is compiled and stored
-again.  Files are written atomically (a temporary name, then renamed), named
+device set (a robustness study's batches side by side).  A program split over
+several devices is run but not stored.  A stored file that cannot be loaded
+(a half-written or foreign file) is compiled and stored again.  Files are
+written atomically (a temporary name, then renamed), named
 ``stored_<name>-<key>-program``, and pruned with JAX's entries
 (``cache.entries``).
+
+A program to store is compiled with JAX's persistent cache off
+(``_compile_fresh``: XLA:CPU cannot serialize again an executable it loaded),
+so after any edit of the package the first run compiles these programs again
+even where JAX's cache still holds them.
 
 Every load from a file records the ``jax.monitoring`` event ``LOADED``,
 every store ``STORED`` (``tests/compile_events.py`` counts them): a loaded
@@ -218,11 +223,47 @@ def _store(path: str, compiled, device) -> None:
     jax.monitoring.record_event(STORED)
 
 
+_BUILT, _HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
+_EVENTS = {_BUILT: 0, _HIT: 0}
+
+
+def _count(event, *args, **kwargs):
+    if event in _EVENTS:
+        _EVENTS[event] += 1
+
+
+jax.monitoring.register_event_listener(_count)
+jax.monitoring.register_event_duration_secs_listener(_count)
+
+
+def _compile_fresh(jitted, dynamic: tuple, static: tuple):
+    """(``jitted`` compiled for the call, whether XLA compiled it here).
+
+    JAX's persistent cache is off for this compilation: XLA:CPU cannot
+    serialize again an executable it deserialized (a process that loads the
+    copy fails when it runs it: ``NOT_FOUND: Function ..._fusion not
+    found``), so a stored program must come from a compilation, never from
+    JAX's cache.  "Compiled here" also rules out JAX's in-memory caches (the
+    same program already built in this process): JAX's compile event fired,
+    its cache-hit event did not."""
+    from jax.experimental.compilation_cache import compilation_cache
+
+    built, hits = _EVENTS[_BUILT], _EVENTS[_HIT]
+    was = jax.config.jax_enable_compilation_cache
+    jax.config.update("jax_enable_compilation_cache", False)
+    compilation_cache.reset_cache()  # JAX decides once per process whether its cache is used
+    try:
+        compiled = jitted.lower(*dynamic, *static).compile()
+    finally:
+        jax.config.update("jax_enable_compilation_cache", was)
+        compilation_cache.reset_cache()
+    return compiled, _EVENTS[_BUILT] > built and _EVENTS[_HIT] == hits
+
+
 def call(jitted, name: str, dynamic: tuple, static: tuple = ()):
     """``jitted(*dynamic, *static)`` (``jitted`` a ``jax.jit`` whose static
     arguments are the last ones), through a stored program where the module
-    doc allows: loaded from the cache folder, or compiled (through JAX's
-    cache) and stored."""
+    doc allows: loaded from the cache folder, or compiled and stored."""
     folder = _folder()
     if folder is None:
         return jitted(*dynamic, *static)
@@ -235,9 +276,9 @@ def call(jitted, name: str, dynamic: tuple, static: tuple = ()):
         path = path_of(folder, name, k)
         compiled = _load(path)
         if compiled is None:
-            compiled = jitted.lower(*dynamic, *static).compile()
+            compiled, fresh = _compile_fresh(jitted, dynamic, static)
             devices = {d for s in jax.tree.leaves(compiled.input_shardings) for d in s.device_set}
-            if len(devices) == 1:  # not a program split over devices
+            if fresh and len(devices) == 1:  # not a program split over devices
                 _store(path, compiled, devices.pop())
         _MEMO[k] = compiled
     return compiled(*dynamic)

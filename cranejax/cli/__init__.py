@@ -33,6 +33,7 @@ traceback: code reading a user's file must say which file and flag.
 from __future__ import annotations
 
 import argparse
+import gc
 import importlib
 import re
 import sys
@@ -141,7 +142,10 @@ def main(argv=None) -> int:
     if list(sys.argv[1:] if argv is None else argv) == ["--version"]:  # before the commands are imported
         print(f"cranejax {version()}")
         return 0
+    collecting = gc.isenabled() and "jax" not in sys.modules  # a fresh process: JAX is about to be imported
     try:
+        if collecting:
+            gc.disable()  # while the start-up imports (JAX's) make objects that all live to the end
         args = build_parser().parse_args(argv)
         args.argv = list(sys.argv[1:] if argv is None else argv)  # the command line, for the run's records
         _start_cache()
@@ -149,6 +153,7 @@ def main(argv=None) -> int:
             from . import scale
 
             scale.setup(args)
+        _collect_again(collecting)
         return int(args.func(args) or 0)
     except KeyboardInterrupt:  # also while starting up (args still None)
         hint = getattr(args, "resume_hint", None)
@@ -162,6 +167,8 @@ def main(argv=None) -> int:
             raise
         print(f"{_prog(args)}: error: {msg}", file=sys.stderr)
         return 2
+    finally:
+        _collect_again(collecting)  # also after --help, an argparse error or a failure before the command
 
 
 def _leave_if_a_process_was_lost(args, exc) -> None:
@@ -179,6 +186,18 @@ def _leave_if_a_process_was_lost(args, exc) -> None:
     print(f"{_prog(args)}: error: {lost} stopped during the run (its connection closed); what was finished is "
           "saved" + (f"; start every process again with: {hint}" if hint else ""), file=sys.stderr)
     devices.leave_now(devices.LOST_PROCESS)
+
+
+def _collect_again(collecting: bool) -> None:
+    """The cyclic garbage collector back on after the start-up of a fresh
+    process (``collecting``: it was on, and ``main`` turned it off): the
+    objects made so far (most of them JAX's import) are frozen out of its
+    collections (``gc.freeze``).  Collecting while JAX imports (a pass over
+    every object made so far, again and again) was 0.1-0.15 s of CPU of a
+    warm ``cranejax simulate`` of about 1.2 s."""
+    if collecting and not gc.isenabled():
+        gc.freeze()
+        gc.enable()
 
 
 def _start_cache() -> None:

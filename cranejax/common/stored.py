@@ -169,8 +169,8 @@ def _folder() -> str | None:
     a program is not stored: several processes, a default device set, JIT
     disabled)."""
     folder = jax.config.jax_compilation_cache_dir
-    if (not folder or jax.config.jax_disable_jit or jax.config.jax_default_device is not None
-            or jax.process_count() != 1):
+    if (not folder or not jax.config.jax_enable_compilation_cache or jax.config.jax_disable_jit
+            or jax.config.jax_default_device is not None or jax.process_count() != 1):
         return None
     return folder
 

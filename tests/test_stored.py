@@ -164,3 +164,26 @@ def test_a_program_in_jaxs_cache_is_compiled_again_to_be_stored(tmp_path):
         out.append(json.loads(r.stdout.strip().splitlines()[-1]))
     assert [(o["stored"], o["loaded"]) for o in out] == [(0, 0), (1, 0), (0, 1)], out
     assert out[0]["y"] == out[1]["y"] == out[2]["y"]
+
+
+def test_a_program_that_cannot_be_serialized_is_marked_and_then_run_as_usual(folder, monkeypatch):
+    from jax.experimental import serialize_executable
+
+    x = np.ones(3, np.float32)
+
+    def refuse(compiled):
+        raise NotImplementedError("serialize_executables with const_args")
+
+    monkeypatch.setattr(serialize_executable, "serialize", refuse)
+    s0, l0 = _counts()
+    assert np.asarray(stored.call(_affine, "test_marked", (x, 2.0))["y"]).tolist() == [3.0, 3.0, 3.0]
+    (path,) = _files(folder)
+    assert (folder / path).read_bytes() == stored.NOT_STORABLE and _counts() == (s0, l0)
+    _fresh_process(monkeypatch)
+
+    def no_compile(*args):
+        raise AssertionError("compiled again for storing")
+
+    monkeypatch.setattr(stored, "_compile_fresh", no_compile)
+    assert np.asarray(stored.call(_affine, "test_marked", (x, 2.0))["y"]).tolist() == [3.0, 3.0, 3.0]
+    assert _counts() == (s0, l0)

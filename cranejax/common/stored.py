@@ -29,7 +29,9 @@ user's controller class is code outside the digest), a traced argument
 device, no cache folder (the cache is off), several processes, a default
 device set (a robustness study's batches side by side).  A program split over
 several devices is run but not stored.  A stored file that cannot be loaded
-(a half-written or foreign file) is compiled and stored again.  Files are
+(a half-written or foreign file) is compiled and stored again; a program
+that cannot be serialized leaves a marker file (``NOT_STORABLE``), and later
+processes call it the usual way.  Files are
 written atomically (a temporary name, then renamed), named
 ``stored_<name>-<key>-program``, and pruned with JAX's entries
 (``cache.entries``).
@@ -179,6 +181,12 @@ def path_of(folder: str, name: str, k: str) -> str:
     return os.path.join(folder, f"stored_{name}-{k}-program")
 
 
+#: the content of a stored file for a program that cannot be serialized: later
+#: processes call it the usual way (traced, then JAX's cache), not compile it again
+NOT_STORABLE = b"cranejax: not storable\n"
+_PLAIN = object()  # _load's answer for such a file
+
+
 def _load(path: str):
     from jax.experimental import serialize_executable
 
@@ -187,6 +195,8 @@ def _load(path: str):
             blob = fh.read()
     except OSError:
         return None
+    if blob == NOT_STORABLE:
+        return _PLAIN
     try:
         exe, in_tree, out_tree, ids = pickle.loads(zlib.decompress(blob))
         by_id = {d.id: d for d in jax.devices()}
@@ -207,8 +217,8 @@ def _store(path: str, compiled, device) -> None:
 
     try:
         blob = zlib.compress(pickle.dumps((*serialize_executable.serialize(compiled), [device.id])), 1)
-    except (ValueError, NotImplementedError, TypeError, pickle.PicklingError):
-        return  # not serialisable (e.g. a program with constants): JAX's cache still has it
+    except (ValueError, NotImplementedError, TypeError, AttributeError, pickle.PicklingError):
+        blob = NOT_STORABLE  # e.g. a program with constants (JAX cannot serialize those yet)
     tmp = f"{path}.{os.getpid()}.tmp"
     try:
         with open(tmp, "wb") as fh:
@@ -220,7 +230,8 @@ def _store(path: str, compiled, device) -> None:
         except OSError:
             pass
         return
-    jax.monitoring.record_event(STORED)
+    if blob != NOT_STORABLE:
+        jax.monitoring.record_event(STORED)
 
 
 _BUILT, _HIT = "/jax/core/compile/backend_compile_duration", "/jax/compilation_cache/cache_hits"
@@ -281,4 +292,6 @@ def call(jitted, name: str, dynamic: tuple, static: tuple = ()):
             if fresh and len(devices) == 1:  # not a program split over devices
                 _store(path, compiled, devices.pop())
         _MEMO[k] = compiled
+    if compiled is _PLAIN:
+        return jitted(*dynamic, *static)
     return compiled(*dynamic)

@@ -74,6 +74,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.ad_checkpoint import checkpoint_name
 
+from ..common import stored as _stored
 from ..common.pytree import pytree_dataclass, static_field
 from ..control.base import Measurement
 from ..plant.dynamics import _rows, forward_dynamics
@@ -616,9 +617,18 @@ def record(loop: Loop, s: SimState):
 
 
 def _cast(tree, dtype):
+    """Every floating leaf of ``tree`` as ``dtype``.  JAX arrays and tracers
+    are cast by JAX; other leaves (NumPy arrays, Python numbers) on the host by
+    NumPy, with the same rounding, or left as they are when not floating (the
+    jitted rollout takes them as ``jnp.asarray`` would): ``jnp.asarray`` of a
+    NumPy array dispatches a small compiled program per shape, six of them
+    traced, looked up and run in a ``cranejax simulate``."""
+
     def cast(x):
-        x = jnp.asarray(x)
-        return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+        if isinstance(x, (jax.Array, jax.core.Tracer)):
+            return x.astype(dtype) if jnp.issubdtype(x.dtype, jnp.floating) else x
+        a = np.asarray(x)
+        return a.astype(dtype) if np.issubdtype(a.dtype, np.floating) else x
 
     return jax.tree.map(cast, tree)
 
@@ -702,6 +712,13 @@ def _rollout_tile(controller, sc: Scenario, cfg: SimConfig, feats: Features):
 
 
 _rollout_jit = jax.jit(_rollout, static_argnums=(2, 3, 4, 5))
+#: XLA:CPU options of a single scenario's rollout (what ``cranejax simulate``
+#: runs): the elemental IR emitters instead of the MLIR fusion emitters
+#: compile it in a third of the time (0.6 s of CPU against 1.8 s, Exp. 1) and
+#: run it as fast; a few recorded values differ by 1-3 float32 units in the
+#: last place (docs/startup.md).  Batches keep XLA's defaults.
+SINGLE_CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+_rollout_single_cpu = jax.jit(_rollout, static_argnums=(2, 3, 4, 5), compiler_options=SINGLE_CPU_OPTIONS)
 
 
 def simulate(
@@ -781,7 +798,9 @@ def simulate(
                                   or max_delay < 0):
         raise ValueError(f"max_delay must be a whole number of control periods >= 0, got {max_delay!r}")
     feats = features_of(scenarios, -(-batch // n_shards), max_delay)
-    traj = _rollout_jit(_cast(controller, dtype), _cast(scenarios, dtype), cfg, ndim == 2, feats, n_shards)
+    single = ndim == 1 and jax.default_backend() == "cpu"
+    traj = _stored.call(_rollout_single_cpu if single else _rollout_jit, "rollout_single" if single else "rollout",
+                        (_cast(controller, dtype), _cast(scenarios, dtype)), (cfg, ndim == 2, feats, n_shards))
     # exact sample times (float64 on the host), e.g. whole seconds are exact
     interval = cfg.n_per_record * cfg.period
     return traj.replace(t=np.round(np.arange(cfg.n_records + 1) * interval, 12))

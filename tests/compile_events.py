@@ -4,7 +4,8 @@
 program JAX builds or loads, ``/jax/compilation_cache/cache_hits`` once per
 program loaded from the persistent cache: programs - hits = programs really
 compiled.  A stored program (``cranejax.common.stored``) loaded without
-tracing fires neither: it counts as ``loaded``; ``stored``: those written.  ``python tests/compile_events.py OUT.json ARGS...`` runs
+tracing fires neither: it counts as ``loaded``; ``stored``: those written.
+``python tests/compile_events.py OUT.json ARGS...`` runs
 ``cranejax ARGS...`` in this process and writes the counts (and the seconds
 each jitted function's programs took to build or load, and the command's
 own wall and CPU seconds), with every

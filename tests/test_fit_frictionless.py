@@ -16,6 +16,7 @@ import json
 import os
 
 import numpy as np
+import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 EXAMPLE = os.path.join(ROOT, "configs", "fit_example")
@@ -44,6 +45,7 @@ def test_forward_mode_through_the_frictionless_step_matches_its_adjoint():
         np.testing.assert_allclose(np.asarray(fwd), np.asarray(rev), rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.slow  # a whole fit: 77 s under -n 2 at load 3-8 (2026-12-24), out of the quick subset like test_fit.py's
 def test_fit_of_a_frictionless_plant_recovers_the_trolley_mass(tmp_path):
     from cranejax.cli import main
     from cranejax.fit import synth

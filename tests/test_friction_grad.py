@@ -266,6 +266,7 @@ def test_window_jacfwd_of_the_simulator_differs_by_the_newton_residual_only():
 
 
 
+@pytest.mark.slow  # four compilations of friction steps: 112 s under -n 2 at load 3-8 (2026-12-24), out of the quick subset
 def test_rematerialised_step_keeps_values_bit_identical(monkeypatch):
     """The friction step runs under ``jax.checkpoint`` (nothing saved,
     ``prevent_cse`` off: ``friction._rematerialised``), which only changes

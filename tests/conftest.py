@@ -57,13 +57,37 @@ import pytest  # noqa: E402
 @pytest.hookimpl(tryfirst=True)
 def pytest_cmdline_main(config):
     """``-n 2 --dist loadfile`` unless the command line names ``-n`` (or
-    pytest-xdist is absent or disabled with ``-p no:xdist``)."""
+    pytest-xdist is absent or disabled with ``-p no:xdist``); files handed out in
+    collection order (``--no-loadscope-reorder``) unless it names ``--loadscope-reorder``."""
     if not config.pluginmanager.hasplugin("xdist") or os.environ.get("PYTEST_XDIST_WORKER"):
         return
+    if "--loadscope-reorder" not in config.invocation_params.args:
+        # files in collection order (pytest_collection_modifyitems: the longest first), not xdist's default
+        # of the files with the most tests first, which left a one-test 3-minute notebook file for the end
+        config.option.loadscopereorder = False
     if getattr(config.option, "numprocesses", None) is None and not config.option.usepdb:
         config.option.numprocesses = int(os.environ.get("CRANEJAX_TEST_WORKERS", "2"))
         if config.option.dist == "no":
             config.option.dist = "loadfile"
+
+
+#: test files by their measured share of the suite, longest first (seconds of one worker under ``-n 2``,
+#: load 3-8, 2026-12-24: docs/performance/suite_2026-12-24.json).  ``--dist loadfile`` hands out files in
+#: collection order, so collecting these first and the many short files after keeps both workers busy to the
+#: end (longest-first scheduling) instead of leaving one alone on a long file that happened to sort late.
+LONG_FILES = ("test_friction.py", "test_friction_grad.py", "test_delay_lag.py", "test_fit.py", "test_scale_out.py",
+              "test_docs_examples.py", "test_controller.py", "test_performance_smoke.py", "test_tuning_cli.py",
+              "test_notebook_fit.py", "test_simulate.py", "test_tuning_cma.py", "test_notebooks.py",
+              "test_robustness.py", "test_export.py", "test_benchmarks_smoke.py", "test_fit_frictionless.py",
+              "test_startup.py", "test_analysis.py", "test_figures.py", "test_delay_factors.py",
+              "test_controller_gradients.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The files of ``LONG_FILES`` first, longest first; every other file after them in its usual order; the
+    tests of a file stay together and in their order (a stable sort by file)."""
+    rank = {name: i for i, name in enumerate(LONG_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(LONG_FILES)))
 
 
 def pytest_unconfigure(config):

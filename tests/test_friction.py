@@ -53,7 +53,11 @@ def convergence():
     def run(case):
         if case not in cache:
             gains, mass, kick = CONVERGENCE_CASES[case]
-            knock = {} if kick is None else {"kick_time": kick[0], "kick_dq": kick[1]}
+            # the unkicked cases knocked after the end: the kick stage is compiled into every case's program and
+            # inert in the unkicked ones (dq + 0), so the three cases share one program per dt (3 compilations,
+            # not 6).  Mutation that fails: passage_substeps returning 1 (no knee redo: order 1.75 < 1.8).
+            knock = {"kick_time": 1e9, "kick_dq": (0.0,) * 5} if kick is None else {"kick_time": kick[0],
+                                                                                    "kick_dq": kick[1]}
             ctrl = cj.AdaptiveController(gains=gains)
             plant = cj.CraneParams(m_c=mass, friction=cj.PAPER_FRICTION)
             start, seconds = radau_refs.START, radau_refs.SECONDS

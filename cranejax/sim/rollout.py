@@ -798,7 +798,11 @@ def simulate(
                                   or max_delay < 0):
         raise ValueError(f"max_delay must be a whole number of control periods >= 0, got {max_delay!r}")
     feats = features_of(scenarios, -(-batch // n_shards), max_delay)
-    single = ndim == 1 and jax.default_backend() == "cpu"
+    # one concrete scenario on the CPU: its own compile options (SINGLE_CPU_OPTIONS); under a transform
+    # (jax.grad, jax.jit, jax.vmap of simulate) the inputs are tracers, and compile options are only
+    # allowed on a top-level jit, so such a call takes the batch path's jit
+    single = (ndim == 1 and jax.default_backend() == "cpu"
+              and not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves((controller, scenarios))))
     traj = _stored.call(_rollout_single_cpu if single else _rollout_jit, "rollout_single" if single else "rollout",
                         (_cast(controller, dtype), _cast(scenarios, dtype)), (cfg, ndim == 2, feats, n_shards))
     # exact sample times (float64 on the host), e.g. whole seconds are exact

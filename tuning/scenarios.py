@@ -28,7 +28,7 @@ from cranejax.common.units import RAD_PER_DEG
 from cranejax.robustness import ScenarioSet
 from cranejax.sim.distributions import MAX_SCENARIOS, generate_columns, parse_factors
 from cranejax.sim.factors import FACTORS, OLD_NAMES, TABLE_II_RESOLUTION, factors_within, plant_defaults
-from cranejax.sim.fit_draws import fit_draws, resolve
+from cranejax.sim.fit_draws import from_config
 
 #: Factors a tuning distribution may name; the kinds of distribution it may use.
 SCENARIO_FACTORS = tuple(n for n in FACTORS if n != "control_period")
@@ -77,10 +77,7 @@ class ScenarioDistribution:
         self.fit = None
         if plant_from_fit is not None:
             k = f"{key}.plant_from_fit"
-            self.fit = fit_draws(k, resolve(k, plant_from_fit), None if self.plant is None else self.plant.params.friction)
-            both = [f for f in self.fit.factors if f in named]
-            if both:
-                raise ConfigError(f"{key}.{both[0]}: also drawn by {k} ({self.fit.file}); name one of the two")
+            self.fit = from_config(k, plant_from_fit, None if self.plant is None else self.plant.params.friction, named)
             if self.fit.has_friction and not self.friction:
                 raise ConfigError(f"{k}: the fit has friction coefficients, but {key}.friction is false")
 

@@ -32,8 +32,7 @@ from ..common.config import REQUIRED, ConfigError, choice, either, load_toml, nu
 from ..common.units import RAD_PER_DEG
 from ..sim.distributions import parse_factors, table_size
 from ..sim.factors import FACTORS, TABLE_II_RESOLUTION, factors_within, plant_defaults
-from ..sim.fit_draws import fit_draws
-from ..sim.fit_draws import resolve as resolve_fit
+from ..sim.fit_draws import from_config as fit_from_config
 from ..sim.timing import TimeSettings
 
 #: Per-scenario metric columns (CSV) and their meaning.
@@ -381,12 +380,8 @@ def parse_config(data: dict, base_dir: str = ".") -> StudyConfig:
                 raise ConfigError(f"controllers.{spec.name}.design_target: l_d must lie in ({plant.params.l_min:g}, "
                                   f"{plant.params.l_max:g}) m (the plant's cable bounds), got {t[2]!r}")
     if fit_spec is not None:  # plants drawn from a fit's mean and covariance (cranejax.sim.fit_draws)
-        cfg.fit = fit_draws("factors.plant_from_fit", resolve_fit("factors.plant_from_fit", fit_spec, base_dir),
-                            None if plant is None else plant.params.friction)
-        both = [f for f in cfg.fit.factors if f in facs]
-        if both:
-            raise ConfigError(f"factors.{both[0]}: also drawn by factors.plant_from_fit ({cfg.fit.file}); name one of "
-                              f"the two")
+        cfg.fit = fit_from_config("factors.plant_from_fit", fit_spec, None if plant is None else plant.params.friction,
+                                  facs, base_dir)
     table_size(cfg.factors, cfg.samples_per_cell)
     if cfg.scenario_file and (facs or fit_spec is not None):
         raise ConfigError("study.scenario_file: give either a scenario file or [factors], not both")

@@ -65,6 +65,12 @@ MAX_DELAY_PERIODS = 100
 #: Paper, Table II: encoder resolutions (θs 0.036°, x 0.013 mm, l 0.006 mm, θ1 = θ2 0.045°).
 TABLE_II_RESOLUTION = {"theta_s_deg": 0.036, "x_mm": 0.013, "l_mm": 0.006, "swing_deg": 0.045}
 
+#: The actuated axes, in the order of ``cranejax.Friction``'s fields (plain Python, no JAX import here).
+FRICTION_AXES = ("slew", "trolley", "hoist")
+#: The per-axis friction factors ``AXIS_fK_scale``: (axis index, coefficient name) of each.
+FRICTION_COEFFICIENTS = {f"{a}_f{k}_scale": (i, f"f{k}") for i, a in enumerate(FRICTION_AXES) for k in (1, 2, 3)}
+_COEFFICIENT_MEANING = {"f1": "Coulomb level", "f2": "tanh slope", "f3": "viscous"}
+
 _F = [
     Factor("m_c", "kg", 1.0, "true cargo mass (the LQR still compensates its nominal mass)", low=0.0),
     Factor("m_t", "kg", 8.0, "true trolley mass (controllers keep the nominal 8 kg: parameter mismatch)", low=0.0),
@@ -142,14 +148,14 @@ _F = [
         low_closed=True,
     ),
     *(Factor(
-        f"{axis}_f{k}_scale",
+        name,
         "× plant",
         1.0,
-        f"{axis} friction f{k} ({what}) × the nominal crane's{'' if k == 2 else ', times friction_scale'}, where "
-        "friction is on (plant_from_fit draws them)",
+        f"{FRICTION_AXES[axis]} friction {k} ({_COEFFICIENT_MEANING[k]}) × the nominal crane's"
+        f"{'' if k == 'f2' else ', times friction_scale'}, where friction is on (plant_from_fit draws them)",
         low=0.0,
         low_closed=True,
-    ) for axis in ("slew", "trolley", "hoist") for k, what in ((1, "Coulomb level"), (2, "tanh slope"), (3, "viscous"))),
+    ) for name, (axis, k) in FRICTION_COEFFICIENTS.items()),
     Factor(
         "delay_periods",
         "periods",
@@ -176,11 +182,7 @@ _F = [
 
 #: Factors added after scenario sets were first saved, with the value an older set stands for.
 ADDED_LATER = {"friction_scale": 1.0, "delay_periods": 0.0, "actuator_lag_s": 0.0,
-               **{f"{a}_f{k}_scale": 1.0 for a in ("slew", "trolley", "hoist") for k in (1, 2, 3)}}
-
-#: The per-axis friction factors: (axis index, coefficient name) of each.
-FRICTION_COEFFICIENTS = {f"{a}_f{k}_scale": (i, f"f{k}") for i, a in enumerate(("slew", "trolley", "hoist"))
-                         for k in (1, 2, 3)}
+               **{name: 1.0 for name in FRICTION_COEFFICIENTS}}
 
 #: All factors by name, in the order of the per-scenario CSV columns.
 FACTORS = {f.name: f for f in _F}

@@ -34,16 +34,16 @@ from __future__ import annotations
 
 import math
 import os
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..common.config import ConfigError, check_keys, number, read_json
+from .distributions import _rng
+from .factors import FRICTION_COEFFICIENTS
 
-#: The fit's parameter names that are drawn, and the factor each fills.
-DRAWN = {"m_t": "m_t", "J": "J", **{f"{a}_f{k}": f"{a}_f{k}_scale" for a in ("slew", "trolley", "hoist")
-                                   for k in (1, 2, 3)}}
+#: The fit's parameter names that are drawn (``cranejax.fit``'s: m_t, J, ``AXIS_fK``), and the factor each fills.
+DRAWN = {"m_t": "m_t", "J": "J", **{name.removesuffix("_scale"): name for name in FRICTION_COEFFICIENTS}}
 #: σ multiple taken as the range a draw spans (tuning's ``tuned_for`` records).
 RANGE_SIGMAS = 4.0
 
@@ -72,12 +72,12 @@ class FitDraws:
 
     @property
     def has_friction(self) -> bool:
-        return any(n not in ("m_t", "J") for n in self.names)
+        return any(f in FRICTION_COEFFICIENTS for f in self.factors)
 
     def draw(self, n: int, seed) -> dict:
         """Factor name → (n,) column of ``n`` plants drawn from ``seed`` (an
         int or a sequence of ints)."""
-        rng = np.random.default_rng([*(int(s) for s in np.atleast_1d(seed)), zlib.crc32(b"plant_from_fit")])
+        rng = _rng(seed, "plant_from_fit")
         w, v = np.linalg.eigh(self.cov)
         L = v * np.sqrt(np.clip(w, 0.0, None))
         x = self.mean + self.se_scale * rng.standard_normal((n, len(self.names))) @ L.T
@@ -154,14 +154,14 @@ def fit_draws(key: str, resolved: dict, friction) -> FitDraws:
         raise ConfigError(f"{key}.names: {unknown} are not crane parameters a fit estimates ({sorted(DRAWN)})")
     nominal = []
     for n in names:
-        if n in ("m_t", "J"):
+        if DRAWN[n] not in FRICTION_COEFFICIENTS:  # m_t, J: drawn as they are
             nominal.append(1.0)
             continue
-        axis, k = n.split("_")
-        v = float(np.asarray(getattr(f, k))[("slew", "trolley", "hoist").index(axis)])
+        axis, k = FRICTION_COEFFICIENTS[DRAWN[n]]
+        v = float(np.asarray(getattr(f, k))[axis])
         if not v > 0:
-            raise ConfigError(f"{key}: the fit draws {n}, but the nominal crane's {axis} {k} is {v:g}: give a [plant] "
-                              f"whose [friction] has it (the fit's plant.toml)")
+            raise ConfigError(f"{key}: the fit draws {n}, but the nominal crane's {n.replace('_', ' ')} is {v:g}: give a "
+                              f"[plant] whose [friction] has it (the fit's plant.toml)")
         nominal.append(v)
     mean, lo, hi = (np.asarray(resolved[k], float) for k in ("mean", "lo", "hi"))
     cov = np.asarray(resolved["covariance"], float)
@@ -172,3 +172,16 @@ def fit_draws(key: str, resolved: dict, friction) -> FitDraws:
             raise ConfigError(f"{key}: the fit's {n} is {m}")
     return FitDraws(file=str(resolved["file"]), names=names, mean=mean, cov=cov, lo=lo, hi=hi,
                     nominal=np.asarray(nominal), se_scale=float(resolved.get("se_scale", 1.0)))
+
+
+def from_config(key: str, spec, friction, named=(), base_dir: str = ".") -> FitDraws:
+    """``plant_from_fit`` at dotted ``key`` (e.g. ``scenarios.plant_from_fit``) as tuning and studies
+    read it: ``resolve``, then ``fit_draws`` for the nominal crane's ``friction``; a factor in ``named``
+    (the factors the config names) that the fit also draws is a ConfigError naming that factor."""
+    fit = fit_draws(key, resolve(key, spec, base_dir), friction)
+    both = [f for f in fit.factors if f in named]
+    if both:
+        parent = key.rpartition(".")[0]
+        raise ConfigError(f"{parent}.{both[0]}: also drawn by {key} ({fit.file}); name one of the two")
+    return fit
+

@@ -59,6 +59,8 @@ import zlib
 import jax
 import numpy as np
 
+from .io import atomic_write_bytes
+
 LOADED = "/cranejax/stored_program/loaded"
 STORED = "/cranejax/stored_program/stored"
 
@@ -219,16 +221,9 @@ def _store(path: str, compiled, device) -> None:
         blob = zlib.compress(pickle.dumps((*serialize_executable.serialize(compiled), [device.id])), 1)
     except (ValueError, NotImplementedError, TypeError, AttributeError, pickle.PicklingError):
         blob = NOT_STORABLE  # e.g. a program with constants (JAX cannot serialize those yet)
-    tmp = f"{path}.{os.getpid()}.tmp"
     try:
-        with open(tmp, "wb") as fh:
-            fh.write(blob)
-        os.replace(tmp, path)
-    except OSError:
-        try:
-            os.remove(tmp)
-        except OSError:
-            pass
+        atomic_write_bytes(path, blob)
+    except OSError:  # a read-only or full cache folder: the program just is not stored
         return
     if blob != NOT_STORABLE:
         jax.monitoring.record_event(STORED)

@@ -447,7 +447,7 @@ def controller(cfg, gains=None):
     ctrl = cranejax.build_controller(c["law"], estimator=c["estimator"], filter_init=c["filter_init"],
                                      mcp0=c["mcp0"], friction_feedforward=c["friction_feedforward"], **params)
     if type(start) is type(ctrl):  # a start file of the same law: the options [controller] and [plant] do not set
-        fixed = set(type(ctrl).PARAMS) | set(c) | set(controller_bounds(cfg)) | {"g", "l_min", "l_max"}
+        fixed = set(type(ctrl).PARAMS) | set(c) | {"g", "l_min", "l_max"}  # the bounds: the plant's or the law's
         carried = {f.name: getattr(start, f.name) for f in dataclasses.fields(ctrl) if f.name not in fixed}
         ctrl = ctrl.replace(**carried) if carried else ctrl
     gain_names = set(entry_names(cranejax.build_controller("proposed")))

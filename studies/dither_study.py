@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cranejax
+from cranejax.common import cache
 from cranejax.common.pytree import pytree_dataclass
 from cranejax.control.friction_law import FrictionSwingController
 from tuning import config as cfgmod
@@ -309,6 +310,7 @@ def main(argv=None) -> int:
     p.add_argument("--config", default=CONFIG)
     p.add_argument("--out", help="search: write the 15 best draws here (JSON)")
     a = p.parse_args(argv)
+    cache.start(p.prog)  # the persistent compilation cache, as every command line
     if a.what == "vibration":
         return vibration(a.file)
     cfg, _ = cfgmod.load(a.config)

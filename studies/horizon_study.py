@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import cranejax
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 from tuning import config as cfgmod
 from tuning.evaluate import evaluate_controllers, heldout_batch
 from tuning.optimize import Tuner, read_history
@@ -202,7 +202,8 @@ def plot(study, path):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m studies.horizon_study", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", required=True)
     p.add_argument("--gains", nargs="*", default=[], metavar="LABEL=FILE.json",
                    help="extra gain sets to measure (the config's start gains are always included)")
@@ -217,6 +218,7 @@ def main(argv=None) -> int:
     p.add_argument("--reuse-remedies", metavar="JSON", help="take part 2 from an earlier study's JSON")
     p.add_argument("--out", required=True, help="JSON path (PNG written beside it)")
     a = p.parse_args(argv)
+    cache.start(p.prog)  # the persistent compilation cache, as every command line
     cfg, _ = cfgmod.load(a.config)
     sets = {"start": cfgmod.initial_gains(cfg)}
     if a.light:

@@ -33,7 +33,7 @@ import sys
 import numpy as np
 
 import cranejax
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 
 
 def _movable(st):
@@ -139,13 +139,15 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m studies.integral_bound", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--controller", action="append", required=True, metavar="[LABEL=]FILE")
     p.add_argument("--masses", nargs="+", type=float, default=[0.3, 0.5, 1.0, 2.0, 3.0, 4.0])
     p.add_argument("--lengths", nargs="+", type=float, default=[0.35, 0.5, 0.7])
     p.add_argument("--period", type=float, default=0.005)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    cache.start(p.prog)  # the persistent compilation cache, as every command line
     out = {"masses": a.masses, "lengths": a.lengths, "period_s": a.period, "controllers": {}}
     for item in a.controller:
         label, sep, path = item.partition("=")

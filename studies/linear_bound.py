@@ -36,7 +36,7 @@ import sys
 import numpy as np
 
 import cranejax
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 
 AXES = {"slew/theta2": (0, 4), "trolley/theta1": (1, 3)}
 
@@ -147,13 +147,15 @@ def axis_gains(gains, i):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m studies.linear_bound", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--gains", nargs="*", default=[], metavar="LABEL=FILE.json", help="gain sets to rate")
     p.add_argument("--masses", nargs="+", type=float, default=[0.5, 0.8, 1.2, 2.0, 3.0])
     p.add_argument("--lengths", nargs="+", type=float, default=[0.47, 0.5, 0.53])
     p.add_argument("--starts", type=int, default=40)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    cache.start(p.prog)  # the persistent compilation cache, as every command line
     out = {"masses": a.masses, "lengths": a.lengths, "axes": {}}
     sets = {"paper": cranejax.PAPER_GAINS}
     for item in a.gains:

@@ -37,7 +37,7 @@ import os
 import subprocess
 import sys
 
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 
 #: The task and settings shared by both tuning runs: a short version of
 #: configs/tune_exp1_swing.toml (same distribution and start gains, 8 moves,
@@ -220,6 +220,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=32, help="held-out moves (default 32)")
     ap.add_argument("--duration", type=float, default=20.0, help="held-out horizon, s (default 20)")
     args = ap.parse_args(argv)
+    cache.start(ap.prog)  # the persistent compilation cache, as every command line
     out = args.out
     os.makedirs(out, exist_ok=True)
 

@@ -42,7 +42,7 @@ import sys
 import numpy as np
 
 import cranejax
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 
 from .linear_bound import AXES, GAIN_BOX, TERMS, cases_for, closed_loop, decay_rate, robust_rate
 
@@ -164,12 +164,14 @@ def main(argv=None) -> int:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(prog="python -m studies.swing_bound", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--masses", nargs="+", type=float, default=[0.5, 0.8, 1.2, 2.0, 3.0])
     p.add_argument("--lengths", nargs="+", type=float, default=[0.45, 0.5, 0.55])
     p.add_argument("--starts", type=int, default=3, help="random Nelder–Mead starts per grid point (plus a warm start)")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
+    cache.start(p.prog)  # the persistent compilation cache, as every command line
     box = {side: dict(zip(GAIN_NAMES, map(float, np.exp(b)))) for side, b in zip(("lower", "upper"), GAIN_BOX)}
     out = {"masses": a.masses, "lengths": a.lengths, "gain_box": box, "laws": {}}
     for law in ("proposed", "swing_feedback", "enhanced_coupling"):

@@ -116,6 +116,43 @@ def test_bad_cache_cap_is_a_one_line_error(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
+COMMAND_MAINS = [("tuning.cli", "evaluate_main", ["--config", "{missing}", "--out", "{out}"]),
+                 ("tuning.cli", "report_main", ["--run", "a={missing}", "--out", "{out}"]),
+                 ("studies.main_job", "main", ["--out", "{out}", "--iterations", "-1"]),
+                 ("studies.horizon_study", "main", ["--config", "{missing}", "--out", "{out}/h.json"]),
+                 ("studies.linear_bound", "main", ["--out", "{out}/l.json"]),
+                 ("studies.swing_bound", "main", ["--out", "{out}/s.json"]),
+                 ("studies.integral_bound", "main", ["--controller", "{missing}", "--out", "{out}/i.json"]),
+                 ("studies.dither_study", "main", ["check"])]
+
+
+@pytest.mark.parametrize("module, name, argv", COMMAND_MAINS, ids=[m + "." + n for m, n, _ in COMMAND_MAINS])
+def test_every_command_line_starts_the_cache(tmp_path, monkeypatch, module, name, argv):
+    """Every command line, not only ``cranejax ...``, turns the compilation cache on before its work
+    (``python -m tuning.evaluate`` did not, and the main job compiled its held-out evaluations afresh
+    every time: 24 s warm instead of 51 s).  The work itself is stopped at the cache (a recorded call,
+    then an exception), so the test costs no simulation."""
+    import importlib
+
+    from cranejax.common import cache
+
+    class Started(Exception):
+        pass
+
+    calls = []
+
+    def record(prog):
+        calls.append(prog)
+        raise Started
+
+    monkeypatch.setattr(cache, "start", record)
+    fn = getattr(importlib.import_module(module), name)
+    args = [a.format(missing=str(tmp_path / "missing"), out=str(tmp_path / "o")) for a in argv]
+    with pytest.raises(Started):
+        fn(args)
+    assert len(calls) == 1 and calls[0].startswith("python -m "), calls
+
+
 def test_prune_keeps_the_recent_entries(tmp_path):
     from cranejax.common import cache
 

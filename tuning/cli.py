@@ -13,7 +13,7 @@ import argparse
 import os
 import shlex
 
-from cranejax.common import jsonio
+from cranejax.common import cache, jsonio
 from cranejax.common.io import check_out_dir
 
 HELP = """Tune the parameters of an adaptive output-feedback law ([controller] law: the paper's "proposed"
@@ -167,6 +167,7 @@ def evaluate_main(argv=None) -> int:
     p.add_argument("--out", required=True, help="output folder (files in it are replaced)")
     a = p.parse_args(argv)
     try:
+        cache.start(p.prog)
         cfg, _ = cfgmod.load(a.config)
         if a.n < 1:
             raise ConfigError(f"--n: must be ≥ 1, got {a.n}")
@@ -209,6 +210,7 @@ def report_main(argv=None) -> int:
     a = p.parse_args(argv)
     runs = dict(item.partition("=")[::2] for item in a.run)
     try:
+        cache.start(p.prog)
         table = report.write_report(runs, a.out, a.n)
     except ValueError as exc:
         p.error(str(exc))

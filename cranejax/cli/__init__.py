@@ -201,16 +201,13 @@ def _collect_again(collecting: bool) -> None:
 
 
 def _start_cache() -> None:
-    """The persistent compilation cache (``cranejax.common.cache``), set up
-    before JAX starts; a folder that cannot be made costs a warning, not the run."""
+    """The persistent compilation cache (``cranejax.common.cache.start``), set up before JAX starts."""
     from ..common import cache
 
     try:
-        cache.enable_cache()
+        cache.start("cranejax")
     except ValueError as exc:
         raise UsageError(str(exc)) from None
-    except OSError as exc:
-        print(f"cranejax: warning: no compilation cache ({exc}); compiling everything", file=sys.stderr)
 
 
 def _prog(args) -> str:

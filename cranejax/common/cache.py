@@ -2,9 +2,10 @@
 
 JAX can store every compiled XLA program on disk and load it in a later
 process instead of compiling again (its "persistent compilation cache").
-``enable_cache`` turns it on for cranejax: the ``cranejax`` commands call it
-before they start JAX, Python code and notebooks call
-``cranejax.enable_cache()`` once, before the first simulation.
+``enable_cache`` turns it on for cranejax: every command line (``cranejax
+...``, ``python -m tuning.evaluate``, ``python -m tuning.report``, ``python -m
+studies.NAME``) calls it through ``start`` before it starts JAX; Python code and
+notebooks call ``cranejax.enable_cache()`` once, before the first simulation.
 
 Where (first that applies):
 
@@ -143,3 +144,16 @@ def enable_cache(path: str | os.PathLike | None = None) -> str | None:
             jax.config.update(key, value)
         compilation_cache.reset_cache()  # JAX decides once per process whether the cache is used
     return folder
+
+
+def start(prog: str) -> str | None:
+    """The cache as a command line ``prog`` starts it, after parsing its
+    arguments and before any JAX work: ``enable_cache()``; a folder that
+    cannot be made costs a one-line warning on stderr, not the run.  A bad
+    ``CRANEJAX_CACHE_MAX_MB`` raises ``ValueError`` naming it (the caller's
+    one-line error, exit code 2).  Returns the folder, or None."""
+    try:
+        return enable_cache()
+    except OSError as exc:
+        print(f"{prog}: warning: no compilation cache ({exc}); compiling everything", file=sys.stderr)
+        return None

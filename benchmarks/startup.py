@@ -6,7 +6,9 @@ Each case is one command, run as a fresh process (``python -m cranejax ...``
 or ``python -m studies.main_job``) from this tree ("new") and from a
 ``git worktree`` of ``--baseline-rev`` (default ``ef98168``, the code before
 the compilation cache and the lazy imports; ``--baseline-rev none`` skips
-it).  Per repeat and case the runs alternate::
+it; ``--baseline-rev HEAD`` compares with this very code run with the cache
+off, the like-for-like baseline of a case whose command changed since
+``ef98168``, such as the main job).  Per repeat and case the runs alternate::
 
     baseline, new cold (an empty cache folder), baseline, new warm (the folder the cold run filled)
 

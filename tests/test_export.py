@@ -19,6 +19,7 @@ max_k |Δu_k,i| ≤ 1e-4 · max_k |u_k,i| per axis; looser for the friction
 feed-forward option (see the tests).
 """
 
+import functools
 import importlib.util
 import math
 import shutil
@@ -56,10 +57,17 @@ int main(void)
 """
 
 
-def _controllers():
-    """(id, controller, u_max) for every law, with the options varied."""
+#: the cases of ``_controllers``, named here so that collecting the tests builds no controller
+CASES = ("proposed_paper", "proposed_tuned_ff", "swing_feedback", "enhanced_coupling", "scheduled", "lqr",
+         "friction_swing", "friction_swing_paper_opts", "friction_swing_dither")
+
+
+@functools.cache
+def _controllers() -> dict:
+    """case → (controller, u_max) for every law, with the options varied (built once per process: the
+    LQR's design compiles)."""
     paper_law = cranejax.load_controller(f"{SWING}/paper_law.json")
-    return [
+    cases = [
         ("proposed_paper", cranejax.AdaptiveController(), None),  # paper estimator and filter start
         ("proposed_tuned_ff", paper_law.replace(friction_feedforward=cranejax.PAPER_FRICTION), None),
         ("swing_feedback", cranejax.load_controller(f"{SWING}/swing_feedback.json"), (60.0, 40.0, 60.0)),
@@ -72,6 +80,8 @@ def _controllers():
         ("friction_swing_dither", _friction_swing().replace(dither=np.array([1.5, 60.0, -20.0]), dither_periods=3,
                                                             dither_gate=0.5, dither_tau=0.3), None),
     ]
+    assert tuple(c[0] for c in cases) == CASES
+    return {name: (controller, u_max) for name, controller, u_max in cases}
 
 
 def _friction_swing():
@@ -159,12 +169,12 @@ def _reference(controller, q0, target, meas, period, u_max):
     return np.asarray(jax.lax.scan(tick, cs0, jnp.asarray(meas))[1])
 
 
-@pytest.mark.parametrize("case", [c[0] for c in _controllers()])
+@pytest.mark.parametrize("case", CASES)
 @needs_cc
 def test_export_matches_controller_on_random_walks(case, tmp_path):
     """Every law (and the estimator, filter start, feed-forward and clamp
     options): C double / Python to 1e-9, C float to 1e-4 relative."""
-    _, controller, u_max = next(c for c in _controllers() if c[0] == case)
+    controller, u_max = _controllers()[case]
     rng = np.random.default_rng(7)
     n = 400
     q0 = np.array([0.0, 0.0, 0.3, 0.05, -0.05])
@@ -191,13 +201,13 @@ def test_export_matches_controller_on_random_walks(case, tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", [c[0] for c in _controllers()])
+@pytest.mark.parametrize("case", CASES)
 @needs_cc
 def test_export_matches_closed_loop_30s(case, tmp_path):
     """30 s float64 closed loops of the simulator (Table II quantisation plus
     noise; friction for the feed-forward case; saturation where u_max is set):
     the exported code fed the recorded measurements reproduces the applied u."""
-    _, controller, u_max = next(c for c in _controllers() if c[0] == case)
+    controller, u_max = _controllers()[case]
     friction = case in ("proposed_paper", "proposed_tuned_ff") or case.startswith("friction_swing")
     plant = cranejax.CraneParams(friction=cranejax.PAPER_FRICTION) if friction else cranejax.CraneParams()
     sc = cranejax.scenario(plant=plant, start=(0.0, 0.0, 0.3, 0.1, -0.12), u_max=u_max or (math.inf,) * 3,

@@ -310,7 +310,7 @@ def main(argv=None) -> int:
     p.add_argument("--config", default=CONFIG)
     p.add_argument("--out", help="search: write the 15 best draws here (JSON)")
     a = p.parse_args(argv)
-    cache.start(p.prog)  # the persistent compilation cache, as every command line
+    cache.start(p.prog, p.error)  # the persistent compilation cache, as every command line
     if a.what == "vibration":
         return vibration(a.file)
     cfg, _ = cfgmod.load(a.config)

@@ -218,7 +218,7 @@ def main(argv=None) -> int:
     p.add_argument("--reuse-remedies", metavar="JSON", help="take part 2 from an earlier study's JSON")
     p.add_argument("--out", required=True, help="JSON path (PNG written beside it)")
     a = p.parse_args(argv)
-    cache.start(p.prog)  # the persistent compilation cache, as every command line
+    cache.start(p.prog, p.error)  # the persistent compilation cache, as every command line
     cfg, _ = cfgmod.load(a.config)
     sets = {"start": cfgmod.initial_gains(cfg)}
     if a.light:

@@ -147,7 +147,7 @@ def main(argv=None) -> int:
     p.add_argument("--period", type=float, default=0.005)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
-    cache.start(p.prog)  # the persistent compilation cache, as every command line
+    cache.start(p.prog, p.error)  # the persistent compilation cache, as every command line
     out = {"masses": a.masses, "lengths": a.lengths, "period_s": a.period, "controllers": {}}
     for item in a.controller:
         label, sep, path = item.partition("=")

@@ -155,7 +155,7 @@ def main(argv=None) -> int:
     p.add_argument("--starts", type=int, default=40)
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
-    cache.start(p.prog)  # the persistent compilation cache, as every command line
+    cache.start(p.prog, p.error)  # the persistent compilation cache, as every command line
     out = {"masses": a.masses, "lengths": a.lengths, "axes": {}}
     sets = {"paper": cranejax.PAPER_GAINS}
     for item in a.gains:

@@ -220,7 +220,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=32, help="held-out moves (default 32)")
     ap.add_argument("--duration", type=float, default=20.0, help="held-out horizon, s (default 20)")
     args = ap.parse_args(argv)
-    cache.start(ap.prog)  # the persistent compilation cache, as every command line
+    cache.start(ap.prog, ap.error)  # the persistent compilation cache, as every command line
     out = args.out
     os.makedirs(out, exist_ok=True)
 

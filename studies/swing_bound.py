@@ -171,7 +171,7 @@ def main(argv=None) -> int:
     p.add_argument("--starts", type=int, default=3, help="random Nelder–Mead starts per grid point (plus a warm start)")
     p.add_argument("--out", required=True)
     a = p.parse_args(argv)
-    cache.start(p.prog)  # the persistent compilation cache, as every command line
+    cache.start(p.prog, p.error)  # the persistent compilation cache, as every command line
     box = {side: dict(zip(GAIN_NAMES, map(float, np.exp(b)))) for side, b in zip(("lower", "upper"), GAIN_BOX)}
     out = {"masses": a.masses, "lengths": a.lengths, "gain_box": box, "laws": {}}
     for law in ("proposed", "swing_feedback", "enhanced_coupling"):

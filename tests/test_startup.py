@@ -141,7 +141,7 @@ def test_every_command_line_starts_the_cache(tmp_path, monkeypatch, module, name
 
     calls = []
 
-    def record(prog):
+    def record(prog, error=None):
         calls.append(prog)
         raise Started
 
@@ -151,6 +151,20 @@ def test_every_command_line_starts_the_cache(tmp_path, monkeypatch, module, name
     with pytest.raises(Started):
         fn(args)
     assert len(calls) == 1 and calls[0].startswith("python -m "), calls
+
+
+def test_a_bad_cache_cap_in_a_script_is_a_one_line_error(tmp_path, monkeypatch, capsys):
+    """``python -m studies.main_job`` (the README's main command) refuses a bad cap as the commands do:
+    exit code 2, the variable named, nothing written."""
+    from studies import main_job
+
+    monkeypatch.setenv("CRANEJAX_CACHE_MAX_MB", "-3")
+    monkeypatch.delenv("CRANEJAX_CACHE", raising=False)
+    with pytest.raises(SystemExit) as exc:
+        main_job.main(["--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "CRANEJAX_CACHE_MAX_MB" in err.splitlines()[-1], err
+    assert not (tmp_path / "o").exists()
 
 
 def test_prune_keeps_the_recent_entries(tmp_path):

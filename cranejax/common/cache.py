@@ -146,14 +146,20 @@ def enable_cache(path: str | os.PathLike | None = None) -> str | None:
     return folder
 
 
-def start(prog: str) -> str | None:
+def start(prog: str, error=None) -> str | None:
     """The cache as a command line ``prog`` starts it, after parsing its
     arguments and before any JAX work: ``enable_cache()``; a folder that
     cannot be made costs a one-line warning on stderr, not the run.  A bad
-    ``CRANEJAX_CACHE_MAX_MB`` raises ``ValueError`` naming it (the caller's
-    one-line error, exit code 2).  Returns the folder, or None."""
+    ``CRANEJAX_CACHE_MAX_MB`` goes to ``error(message)`` (e.g. argparse's
+    ``parser.error``: exit code 2), or is raised as ``ValueError`` naming it
+    when ``error`` is None.  Returns the folder, or None."""
     try:
         return enable_cache()
+    except ValueError as exc:
+        if error is None:
+            raise
+        error(str(exc))
+        raise
     except OSError as exc:
         print(f"{prog}: warning: no compilation cache ({exc}); compiling everything", file=sys.stderr)
         return None

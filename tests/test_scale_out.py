@@ -246,10 +246,27 @@ def test_sigkilled_process_resumes_without_losing_a_batch(study, env, tmp_path):
     assert_same_study(one, out)
 
 
-def test_other_process_reports_a_refused_start(study, env, tmp_path):
+@pytest.fixture(scope="module")
+def started_study(tmp_path_factory):
+    """The study of ``study`` started and stopped before its first batch (``run_study(stop_after=0)``, in
+    this process): its folder holds the plan, config and scenarios, no batch, and nothing was compiled
+    (the whole run of ``study`` is 14 s, of the slow tests only)."""
+    from cranejax import robustness as rb
+
+    d = tmp_path_factory.mktemp("started")
+    cfg = d / "two.toml"
+    cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
+    out = d / "started"
+    assert rb.run_study(rb.load_config(str(cfg)), str(out), progress=False, figures=False,
+                        config_text=cfg.read_text(), stop_after=0) is None
+    assert os.path.exists(out / "plan.json") and not _batches(out)
+    return cfg, out
+
+
+def test_other_process_reports_a_refused_start(started_study, env, tmp_path):
     """Process 0 refuses an --out that holds a study (no --resume); process 1
     does not hang: it stops with a one-line error too."""
-    cfg, one = study
+    cfg, one = started_study
     res = run_processes(["robustness", "--config", str(cfg), "--out", str(one), "--quiet"], env, timeout=180)
     assert [rc for rc, _ in res] == [2, 2]
     assert "add --resume" in res[0][1]

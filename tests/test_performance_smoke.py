@@ -92,31 +92,41 @@ def _mixed_batch(n=40):
                        kick_time=0.3 if i % 7 == 0 else math.inf, kick_dq=(0, 0, 0, 0.5, 0.2),
                        u_max=(50, 50, 60) if i % 5 == 0 else (math.inf,) * 3,
                        sensor_resolution=(1e-4,) * 5 if i % 6 == 0 else (0,) * 5) for i in range(n)]
+    scs[3] = cj.scenario(m_c=1.7, target=(0.3, 0.4, 0.6), kick_time=0.2, kick_dq=(0, 0, 0, 25.0, 0))  # fails
     return scs, cj.stack_scenarios(scs)
 
 
-def test_barriers_do_not_change_results(monkeypatch):
+#: the two tests below share the whole batch's program and run (one compilation, several seconds): the
+#: mixed batch of 40 over this duration, whole (barriers on: 40 >= fusion.MIN_BATCH)
+MIXED_DURATION = 0.5
+
+
+@pytest.fixture(scope="module")
+def mixed_whole():
+    """(batch, controller, trajectory): the mixed batch (quantisation, saturation, kicks and one failure)
+    simulated whole, float64."""
     _, batch = _mixed_batch()
     ctrl = cj.AdaptiveController(gains=DAMPED)
-    on = cj.simulate(ctrl, batch, duration=0.5, dtype=F64)
+    assert internal.sharding.tile_size(40) == 0 and internal.features_of(batch, 40).barriers
+    return batch, ctrl, cj.simulate(ctrl, batch, duration=MIXED_DURATION, dtype=F64)
+
+
+def test_barriers_do_not_change_results(mixed_whole, monkeypatch):
+    batch, ctrl, on = mixed_whole
     monkeypatch.setattr(fusion, "MIN_BATCH", 10**9)
-    off = cj.simulate(ctrl, batch, duration=0.5, dtype=F64)
+    assert not internal.features_of(batch, 40).barriers
+    off = cj.simulate(ctrl, batch, duration=MIXED_DURATION, dtype=F64)
     for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-13)
 
 
-def test_tiled_batch_equals_whole_batch(monkeypatch):
+def test_tiled_batch_equals_whole_batch(mixed_whole, monkeypatch):
     """Cache blocking (the batch simulated tile by tile, padded) changes
     nothing: the same results as the whole batch at once, failures included."""
-    scs, _ = _mixed_batch(40)
-    scs[3] = cj.scenario(m_c=1.7, target=(0.3, 0.4, 0.6), kick_time=0.2, kick_dq=(0, 0, 0, 25.0, 0))
-    batch = cj.stack_scenarios(scs)
-    ctrl = cj.AdaptiveController(gains=DAMPED)
+    batch, ctrl, whole = mixed_whole
     monkeypatch.setattr(internal.sharding, "TILE_MAX", 16)
     assert internal.sharding.tile_size(40) == 16
-    tiled = cj.simulate(ctrl, batch, duration=1.0, dtype=F64)
-    monkeypatch.setattr(internal.sharding, "TILE_MAX", 10**6)
-    whole = cj.simulate(ctrl, batch, duration=1.0, dtype=F64)
+    tiled = cj.simulate(ctrl, batch, duration=MIXED_DURATION, dtype=F64)
     assert bool(tiled.failed[3]) and int(tiled.failed.sum()) == 1
     for a, b in zip(jax.tree.leaves(tiled), jax.tree.leaves(whole)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-13)

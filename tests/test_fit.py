@@ -113,7 +113,8 @@ def test_recovers_a_different_plant(fitted):
 
 def test_synthetic_log_inputs_are_the_applied_ones():
     """Each row of a synthetic log, its input held over one control period from the true state, gives the next
-    row's true state, at the joins of the set-point moves too (the input logged at a join is the next move's)."""
+    row's true state, at the joins of the set-point moves too (the input logged at a join is the next move's).
+    The moves last 2 s, as the ``logs`` fixture's do: the same rollout program (one compilation for both)."""
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -123,13 +124,14 @@ def test_synthetic_log_inputs_are_the_applied_ones():
 
     true = load_plant(os.path.join(EXAMPLE, "true_plant.toml"))
     plant = true.params.replace(m_c=0.9)
-    log = synth.make_log(plant, [(0.3, 0.5, 0.4), (-0.2, 0.3, 0.6), (0.1, 0.6, 0.5)], 0.1,
+    log = synth.make_log(plant, [(0.3, 0.5, 0.4), (-0.2, 0.3, 0.6), (0.1, 0.6, 0.5)], 2.0,
                          control_period=true.control_period, dt=true.dt)
     n_sub = round(true.control_period / true.dt)
     step = jax.jit(lambda q, dq, u: plant_steps_rows(plant, tuple(q), tuple(dq), tuple(u), true.dt, n_sub)[0])
     rows = len(log["t"])
-    assert rows == 3 * 20 + 1 and np.allclose(np.diff(log["t"]), true.control_period)
-    for k in (0, 19, 20, 21, 39, 40, 41, rows - 2):  # the joins are rows 20 and 40
+    n = round(2.0 / true.control_period)  # rows per move
+    assert rows == 3 * n + 1 and np.allclose(np.diff(log["t"]), true.control_period)
+    for k in (0, n - 1, n, n + 1, 2 * n - 1, 2 * n, 2 * n + 1, rows - 2):  # the joins are rows n and 2n
         q_next = np.array(step(log["q_true"][k], log["dq"][k], log["u"][k]))
         assert np.allclose(q_next, log["q_true"][k + 1], rtol=0, atol=1e-12), k
 

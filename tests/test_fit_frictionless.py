@@ -24,7 +24,15 @@ EXAMPLE = os.path.join(ROOT, "configs", "fit_example")
 
 def test_forward_mode_through_the_frictionless_step_matches_its_adjoint():
     """jacfwd of ``adjoint=False`` against jacrev through the hand-written adjoint
-    (two differentiation routes, float64, one 5-step period)."""
+    (two differentiation routes, float64) over one plant step, each one jitted
+    program; and forward mode goes through a 5-step period (the ``lax.scan``
+    of ``plant_steps_rows``, which must hand ``adjoint=False`` to every step),
+    traced only: a custom_vjp step there stops the trace with JAX's "can't
+    apply forward-mode autodiff (jvp) to a custom_vjp function".  (The
+    5-step Jacobians compared in full compiled for 18-21 s; one step and the
+    trace, 12-14 s.)  Mutations that fail: the scan's body calling
+    ``plant_step_rows`` without ``adjoint`` (the trace), any change of the
+    step's arithmetic or of its adjoint (the comparison)."""
     import jax
     import jax.numpy as jnp
 
@@ -35,13 +43,14 @@ def test_forward_mode_through_the_frictionless_step_matches_its_adjoint():
         p = cj.CraneParams()
         x0 = jnp.asarray([0.2, 0.4, 0.5, 0.08, -0.05, 0.1, 0.2, -0.1, 0.3, -0.2, 5.0, -60.0, -8.0], jnp.float64)
 
-        def period(x, adjoint):
+        def period(x, adjoint, n):
             q, dq = plant_steps_rows(p.replace(m_t=jnp.asarray(9.0)), tuple(x[:5]), tuple(x[5:10]), tuple(x[10:]),
-                                     1e-3, 5, adjoint=adjoint)
+                                     1e-3, n, adjoint=adjoint)
             return jnp.stack(q + dq)
 
-        fwd = jax.jacfwd(lambda x: period(x, False))(x0)
-        rev = jax.jacrev(lambda x: period(x, True))(x0)
+        jax.make_jaxpr(jax.jacfwd(lambda x: period(x, False, 5)))(x0)
+        fwd = jax.jit(jax.jacfwd(lambda x: period(x, False, 1)))(x0)
+        rev = jax.jit(jax.jacrev(lambda x: period(x, True, 1)))(x0)
         np.testing.assert_allclose(np.asarray(fwd), np.asarray(rev), rtol=1e-12, atol=1e-14)
 
 

@@ -93,19 +93,33 @@ def test_results_table_row(paper_run):
                      f"{fe[:, 2].max() * 1000:.2f}", *shares, f"{m_err.max():.3f}"] + [f"{p:.1f}" for p in peak]
 
 
-def test_cli_bad_input(tmp_path):
-    """The results tool's bad input: one line naming the flag, exit code 2, nothing written."""
+def test_cli_bad_input(tmp_path, capsys):
+    """The results tool's bad input: one line naming the flag, exit code 2, nothing written.  The first case
+    runs ``python -m tuning.evaluate`` (the module's entry point), the others ``tuning.cli.evaluate_main`` in
+    this process (the same function, without a 1.5 s interpreter start each)."""
     import subprocess
     import sys
+
+    from tuning.cli import evaluate_main
 
     cfg = tmp_path / "c.toml"
     cfg.write_text(EVAL)
     out = tmp_path / "out"
-    for args, flag in ((["--controller", "nolabel"], "--controller"), (["--n", "0"], "--n"),
-                       (["--controller", f"x={tmp_path / 'missing.json'}"], "missing.json")):
-        p = subprocess.run([sys.executable, "-m", "tuning.evaluate", "--config", str(cfg), "--out", str(out), *args],
-                           capture_output=True, text=True, timeout=300)
-        assert p.returncode == 2, p.stderr
-        last = p.stderr.strip().splitlines()[-1]
-        assert flag in last and "Traceback" not in p.stderr
+    cases = ((["--controller", "nolabel"], "--controller"), (["--n", "0"], "--n"),
+             (["--controller", f"x={tmp_path / 'missing.json'}"], "missing.json"))
+    for i, (args, flag) in enumerate(cases):
+        argv = ["--config", str(cfg), "--out", str(out), *args]
+        if i == 0:
+            p = subprocess.run([sys.executable, "-m", "tuning.evaluate", *argv], capture_output=True, text=True,
+                               timeout=300)
+            code, err = p.returncode, p.stderr
+        else:
+            try:
+                code = evaluate_main(argv)
+            except SystemExit as exc:  # argparse
+                code = exc.code
+            err = capsys.readouterr().err
+        assert code == 2, err
+        last = err.strip().splitlines()[-1]
+        assert flag in last and "Traceback" not in err
     assert not out.exists()

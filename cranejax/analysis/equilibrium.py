@@ -68,7 +68,14 @@ def lyapunov(controller, params, traj):
     """V(t) of eq. (17) along a recorded trajectory of the adaptive law, J,
     shape (..., T).  The term g∫₀^{e_l} m̂_cs is evaluated with I frozen at its
     current value (k_m2 I²/(1+I²) e_l²/2), which is what eq. (18) implicitly
-    assumes; the printed claim V̇ ≤ 0 ignores that I changes."""
+    assumes; the printed claim V̇ ≤ 0 ignores that I changes.  One jitted
+    program per argument structure and shapes (op by op, its ~60 operations
+    took 2.5-3.5 s to dispatch and compile on a first call)."""
+    return _lyapunov(controller, params, traj)
+
+
+@jax.jit
+def _lyapunov(controller, params, traj):
     k = controller.gains
 
     def one(params, q, dq, cs, target):

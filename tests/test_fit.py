@@ -366,6 +366,10 @@ def test_heldout_subproblem_matches_the_masked_solve(toy_problem):
     assert windowed_error(pb, z, val_w, g_val, cfg)["rms"] == got["rms"]  # the cached sub-problem, reused
 
 
+# 7-8 s (two 60-window solves, each its own solver compilation): out of the quick subset, where
+# test_freed_window_starts_make_the_gauss_newton_se_honest checks the same estimator both ways (the window-clustered
+# SE over 1.6x the Gauss-Newton one with an error shared by each window, 0.7-1.4x without)
+@pytest.mark.slow
 def test_robust_se_sees_offsets_shared_by_a_window():
     """Each window starts at the logged position, so its noise offsets the whole window.  With iid noise the
     window-clustered sandwich SE agrees with the Gauss–Newton one; with an offset per window (3× the noise), the

@@ -386,18 +386,8 @@ class ParamSpace:
         z = jnp.asarray(z)
         if z.shape != (self.size,):
             raise ValueError(f"z must have shape ({self.size},), got {z.shape}")
-        if isinstance(z, jax.core.Tracer):  # under the caller's transform: traced into its program
-            return self.base.replace(**self._leaves(z))
-        # a concrete z: one jitted program (per space and dtype), not ~40 operations dispatched one by one,
-        # each compiled on its first call (1-2 s for a new space size)
-        if getattr(self, "_leaves_jit", None) is None:
-            self._leaves_jit = jax.jit(self._leaves)
-        return self.base.replace(**self._leaves_jit(z))
-
-    def _leaves(self, z):
-        """{leaf: value} of the tuned leaves for ``z`` (``unflat`` of the base's flat entries with z's set)."""
         vec = jnp.asarray(self._base_flat, z.dtype).at[self._index].set(self._entries(z))
-        return unflat(vec, self.base)
+        return self.base.replace(**unflat(vec, self.base))
 
     # ------------------------------------------------------------- inverse
     def from_controller(self, controller) -> np.ndarray:

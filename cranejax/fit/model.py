@@ -549,7 +549,7 @@ def _nielsen_lm(rtol: float, atol: float, linear_solver, verbose=False, cap=None
     descent = optx.DampedNewtonDescent(linear_solver=linear_solver)
     if cap is not None:
         values, dg, lo, hi, floor, factor = cap
-        descent = capped(inner=descent, values=values, dg=dg, lo=lo, hi=hi, floor=floor, log_factor=jnp.asarray(math.log(factor)))
+        descent = capped(inner=descent, values=values, dg=dg, lo=lo, hi=hi, floor=floor, log_factor=math.log(factor))
     return lm(rtol=rtol, atol=atol, norm=optx.max_norm, descent=descent,
               search=trust_region(high_cutoff=0.99, low_cutoff=1e-4, high_constant=3.0, low_constant=0.25),
               verbose=verbose if callable(verbose) else _quiet)
@@ -625,7 +625,7 @@ def _lm_classes():
         lo: object
         hi: object
         floor: object
-        log_factor: object  # a traced scalar: changing STEP_FACTOR (the tests) does not compile the loop again
+        log_factor: float = eqx.field(static=True)
 
         def init(self, y, f_info_struct):
             return _CappedState(self.inner.init(y, f_info_struct), y)

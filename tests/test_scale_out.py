@@ -150,11 +150,17 @@ def test_bad_scale_flags_are_usage_errors(tmp_path, capsys, args, message):
 
 
 # -------------------------------------------------------------- robustness
+def _study_config(d):
+    """``d/two.toml``: the two-device study config ``STUDY`` with the damped gains."""
+    cfg = d / "two.toml"
+    cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
+    return cfg
+
+
 @pytest.fixture(scope="module")
 def study(tmp_path_factory, env):
     d = tmp_path_factory.mktemp("study")
-    cfg = d / "two.toml"
-    cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
+    cfg = _study_config(d)
     one = d / "one"
     run_one(["robustness", "--config", str(cfg), "--out", str(one), "--quiet", "--no-figures", "--devices", "1"], env)
     return cfg, one
@@ -254,8 +260,7 @@ def started_study(tmp_path_factory):
     from cranejax import robustness as rb
 
     d = tmp_path_factory.mktemp("started")
-    cfg = d / "two.toml"
-    cfg.write_text(STUDY.replace("{gains}", os.path.join(ROOT, "docs", "damped_gains.json")))
+    cfg = _study_config(d)
     out = d / "started"
     assert rb.run_study(rb.load_config(str(cfg)), str(out), progress=False, figures=False,
                         config_text=cfg.read_text(), stop_after=0) is None

@@ -184,4 +184,3 @@ def from_config(key: str, spec, friction, named=(), base_dir: str = ".") -> FitD
         parent = key.rpartition(".")[0]
         raise ConfigError(f"{parent}.{both[0]}: also drawn by {key} ({fit.file}); name one of the two")
     return fit
-

@@ -46,3 +46,12 @@ def run_main(argv, stop=()):
         except stop:
             rc = "started"
     return rc, err.getvalue()
+
+
+#: ``XLA_FLAGS`` for the subprocesses of tests about processes, resuming and killing (not about the
+#: numbers XLA's default code gives): XLA:CPU's elemental emitters and LLVM optimisation level 0 compile
+#: the tuning gradient in ~10 s of CPU instead of ~24 s (``cranejax tune``, 2026-12-24).  The results
+#: differ from the default flags' in the last bits, so a test compares only runs made with these flags
+#: (its reference runs too); every process of a multi-process run but process 0 compiles everything
+#: anew (JAX reads and writes the persistent cache on process 0 only), which these flags make cheaper.
+FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import FAST_COMPILE_XLA_FLAGS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMEOUT = 600  # s, for any one subprocess
@@ -46,8 +47,8 @@ optimizer = { learning_rate = 0.05, schedule = "constant", clip_norm = 1.0 }
 def env(tmp_path_factory):
     cache = tmp_path_factory.mktemp("jax_cache")  # shared by every process of the module
     e = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
-             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    e.pop("XLA_FLAGS", None)
+             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
+             XLA_FLAGS=FAST_COMPILE_XLA_FLAGS)  # every run of the module with these flags: cheaper compiles
     return e
 
 
@@ -111,6 +112,7 @@ DEVICES = textwrap.dedent("""
 
 def devices_in_subprocess(env, *args, xla_flags=None):
     e = dict(env)
+    e.pop("XLA_FLAGS")  # the user's flags only: the device count they set or leave to cranejax
     if xla_flags is not None:
         e["XLA_FLAGS"] = xla_flags
     r = subprocess.run([sys.executable, "-c", DEVICES, *map(str, args)], env=e, capture_output=True, text=True,

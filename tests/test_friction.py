@@ -183,21 +183,27 @@ def test_friction_solve_solves_the_implicit_equation():
     rng = np.random.default_rng(0)
     p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION))
     f1, f2, f3 = (np.asarray(getattr(p.friction, k)) for k in ("f1", "f2", "f3"))
+    qs, zs, cs = [], [], []
+    for case in range(40):  # the random states drawn in the order of the former loop of one case at a time
+        qs.append(rng.uniform([-1, -0.5, 0.1, -0.6, -0.6], [1, 1, 1, 0.6, 0.6]))
+        zs.append(rng.normal(size=5) * (1e-3 if case % 2 else 0.3))
+        cs.append(fr_mod.GAMMA * rng.choice([1e-3, 5e-3]))
+    qs, zs, cs = np.array(qs), np.array(zs), np.array(cs)
+    trigs = np.stack([np.sin(qs[:, 3]), np.cos(qs[:, 3]), np.sin(qs[:, 4]), np.cos(qs[:, 4])], axis=1)
+
+    def solve(q, trig, z, c):  # one case; the 40 cases in one jitted, vmapped call (not 40 × op by op)
+        qr, tr, zr = tuple(q[i] for i in range(5)), tuple(trig[i] for i in range(4)), tuple(z[i] for i in range(5))
+        v, phi, _ = fr_mod.solve_friction(p, qr, tr, zr, c, zr[:3], iterations=30)
+        n = fr_mod.actuated_inverse_mass(p, qr, tr)
+        return jnp.stack(v), jnp.stack(phi), jnp.stack([jnp.stack([jnp.asarray(x, F64) for x in row]) for row in n])
+
+    vs, phis, ns = (np.asarray(x) for x in jax.jit(jax.vmap(solve))(qs, trigs, zs, cs))
+    minvs = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(qs))))
     worst = 0.0
-    for case in range(40):
-        q = rng.uniform([-1, -0.5, 0.1, -0.6, -0.6], [1, 1, 1, 0.6, 0.6])
-        z = rng.normal(size=5) * (1e-3 if case % 2 else 0.3)
-        c = fr_mod.GAMMA * rng.choice([1e-3, 5e-3])
-        qr = tuple(jnp.asarray(x) for x in q)
-        trig = tuple(jnp.asarray(x) for x in (np.sin(q[3]), np.cos(q[3]), np.sin(q[4]), np.cos(q[4])))
-        v, phi, _ = fr_mod.solve_friction(p, qr, trig, tuple(jnp.asarray(x) for x in z), c,
-                                       tuple(jnp.asarray(x) for x in z[:3]), iterations=30)
-        v, phi = np.array([float(x) for x in v]), np.array([float(x) for x in phi])
-        minv = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(q))))
+    for v, phi, n, minv, z, c in zip(vs, phis, ns, minvs, zs, cs):
         fv = f1 * np.tanh(f2 * v[:3]) + f3 * np.abs(v[:3]) * v[:3]
         worst = max(worst, np.abs(v - (z - c * minv[:, :3] @ fv)).max() / c)
         np.testing.assert_allclose(phi, (v - z) / c, rtol=1e-12, atol=1e-9)
-        n = np.array([[float(x) for x in row] for row in fr_mod.actuated_inverse_mass(p, qr, trig)])
         np.testing.assert_allclose(n, minv[:3, :3], rtol=1e-12, atol=1e-14)
     assert worst < 1e-8  # acceleration residual, m/s²
 

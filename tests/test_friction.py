@@ -136,7 +136,10 @@ def test_gradient_through_continuous_friction_matches_finite_differences():
 
     def cost(k):
         gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
-        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.05, dt=1e-3, continuous=True, dtype=F64,
+        # 0.1 s as the single runs of test_redo_of_a_few_rows_equals_single_runs_and_differentiates (the same
+        # scenario, m_c = 0.8 kg to TARGET): one compiled forward program serves this test's central differences
+        # and that test's single run
+        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.1, dt=1e-3, continuous=True, dtype=F64,
                          record_every=0.01)
         return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
 

@@ -197,14 +197,16 @@ def _window_fns(iterations, reverse=True):
     per friction stage (the simulator's ``solve_friction`` patched for the
     trace); ``reverse=False``: no VJP (not compiled)."""
     window = lambda x: _window(x)  # a new function: no trace shared with another sweep count
-    fns = jax.jit(window), jax.jit(jax.jacfwd(window)), jax.jit(lambda x, u: jax.vjp(window, x)[1](u)[0])
+    # the replay's values and its jacfwd from one compiled program (the values as jacfwd's aux output: the primal
+    # of the JVP, bit-identical to the replay compiled alone, measured), one compilation of the window fewer
+    both = jax.jit(jax.jacfwd(lambda x: (lambda y: (y, y))(window(x)), has_aux=True))
+    vjp = jax.jit(lambda x, u: jax.vjp(window, x)[1](u)[0])
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(fr_mod, "solve_friction", partial(fr_mod.solve_friction, iterations=iterations))
-        fns[0](W0), fns[1](W0)  # trace now, under the patch
-        if not reverse:
-            return fns[0], fns[1], None
-        fns[2](W0, jnp.zeros((WINDOW, 10), F64))
-    return fns
+        both(W0)  # trace now, under the patch
+        if reverse:
+            vjp(W0, jnp.zeros((WINDOW, 10), F64))
+    return (lambda x: both(x)[1]), (lambda x: both(x)[0]), vjp if reverse else None
 
 
 def _window_errors(fns):

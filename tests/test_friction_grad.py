@@ -273,23 +273,33 @@ def test_rematerialised_step_keeps_values_bit_identical(monkeypatch):
     """The friction step runs under ``jax.checkpoint`` (nothing saved,
     ``prevent_cse`` off: ``friction._rematerialised``), which only changes
     what reverse mode keeps: reverse mode traces the checkpoint, and two
-    plant steps' values are bit-identical to the step without it.  (With
+    plant steps' values (a ``lax.scan`` of them) are bit-identical to the
+    step without it.  (With
     ``prevent_cse`` on, XLA fused the forward differently and values moved by
     ~5e-16, measured 2026-12-21, which ``array_equal`` catches.)  That the
     rematerialised VJP is right is checked by the window tests above (VJP
     against the transposed ``jacfwd``, which ``jax.checkpoint`` leaves alone)."""
 
-    def two_steps(x):
+    forces = jnp.asarray([[20.0, 10.0, -12.0], [35.0, -60.0, 0.0]], F64)  # the trolley slides, then reverses
+
+    def two_steps(x, scan):
+        """The two steps unrolled (``scan=False``: a checkpoint per step in the pullback's trace) or as a
+        ``lax.scan`` of the steps, the library's form (``plant_steps_rows``), one step body compiled once:
+        the values are compared on that (compiled in 3.3 s against 5.9 s unrolled, measured 2026-12-24)."""
         p = _plant(BASE.m_c, BASE.m_t, BASE.J, x["theta"])
-        q, dq = x["q0"], x["dq0"]
-        for force in ([20.0, 10.0, -12.0], [35.0, -60.0, 0.0]):  # the trolley slides, then reverses
-            q, dq = plant_step(p, q, dq, jnp.asarray(force, F64), 1e-3)
+        if scan:
+            step = lambda y, force: (plant_step(p, y[0], y[1], force, 1e-3), None)
+            q, dq = jax.lax.scan(step, (x["q0"], x["dq0"]), forces)[0]
+        else:
+            q, dq = x["q0"], x["dq0"]
+            for force in forces:
+                q, dq = plant_step(p, q, dq, force, 1e-3)
         return jnp.concatenate([q, dq])
 
     def run():
-        fn = lambda x: two_steps(x)  # a new function: traced again under the patch
+        fn = lambda x, scan=False: two_steps(x, scan)  # a new function: traced again under the patch
         pullback = str(jax.make_jaxpr(lambda x: jax.vjp(fn, x)[1](jnp.ones(10, F64)))(W0))
-        return np.asarray(jax.jit(fn)(W0)), pullback.count("differentiated=True")
+        return np.asarray(jax.jit(partial(fn, scan=True))(W0)), pullback.count("differentiated=True")
 
     value, marks = run()
     monkeypatch.setattr(fr_mod, "_rematerialised", lambda step: step)

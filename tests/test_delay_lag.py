@@ -196,9 +196,10 @@ def test_gradient_finite_with_a_failed_lagged_scenario():
 
     def loss(c):
         tr = cj.simulate(c, scs, duration=1.0, dtype=F64)
-        return jnp.sum(jnp.where(tr.failed[:, None], 0.0, tr.q[:, -1, 1]))
+        return jnp.sum(jnp.where(tr.failed[:, None], 0.0, tr.q[:, -1, 1])), tr.failed
 
-    assert np.asarray(cj.simulate(ctrl, scs, duration=1.0, dtype=F64).failed).tolist() == [True, False]
-    g = jax.grad(loss)(ctrl)
+    # the failure flags of the differentiated run itself (its aux output), not of a forward run compiled apart
+    g, failed = jax.grad(loss, has_aux=True)(ctrl)
+    assert np.asarray(failed).tolist() == [True, False]
     leaves = [np.asarray(x) for x in jax.tree.leaves(g)]
     assert all(np.isfinite(x).all() for x in leaves) and max(np.abs(x).max() for x in leaves) > 0

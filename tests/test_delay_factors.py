@@ -100,9 +100,10 @@ def test_the_jitted_gradient_with_a_delay_matches_the_concrete_run(delayed_batch
     J_concrete, _ = obj.evaluate(_Space().to_controller(jnp.float32(1.0)), delayed_batch)
     assert float(J) == pytest.approx(float(J_concrete), rel=1e-6)
     assert np.isfinite(float(g)) and float(g) != 0.0
-    # the delay matters: the same moves without it cost something else
-    J_free, _ = obj.replace(max_delay=0).evaluate(_Space().to_controller(jnp.float32(1.0)),
-                                                  delayed_batch.replace(delay=None))
+    # the delay matters: the same moves without it (a delay of 0 periods; the same buffered program as the
+    # concrete run above, not one more compilation) cost something else
+    J_free, _ = obj.evaluate(_Space().to_controller(jnp.float32(1.0)),
+                             delayed_batch.replace(delay=jnp.zeros_like(delayed_batch.delay)))
     assert abs(float(J_free) - float(J)) > 1e-6 * abs(float(J))
     with pytest.raises(ValueError, match="exceeds max_delay = 1"):
         obj.replace(max_delay=1).evaluate(_Space().to_controller(jnp.float32(1.0)), delayed_batch)

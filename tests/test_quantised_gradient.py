@@ -52,7 +52,8 @@ def test_closed_loop_gradient_through_quantised_sensors():
         e = tr.q[:, :, :3] - tr.target[:, None, :]
         return jnp.mean(jnp.sum(tr.q[:, :, 3:] ** 2, axis=-1)) + jnp.mean(jnp.sum(e ** 2, axis=-1))
 
-    grads = {n: jax.grad(J)(ctrl, sc) for n, sc in scen.items()}
+    dJ = jax.jit(jax.grad(J))  # one trace and one compilation for both batches (their structure and shapes agree)
+    grads = {n: dJ(ctrl, sc) for n, sc in scen.items()}
     for leaf in (lambda g: g.k_swing, lambda g: g.gains.kp[:2]):
         q, e = np.asarray(leaf(grads["quantised"])), np.asarray(leaf(grads["exact"]))
         np.testing.assert_allclose(q, e, rtol=0.02)

@@ -231,14 +231,18 @@ def test_friction_solve_does_not_cycle_from_the_saturated_branch():
     assert abs(v1 - 0.9 * unit + c * f / float(p.m_t)) / c < 1e-8  # acceleration residual, m/s²
 
 
-def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-5):
+def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-5, shared_forward=True):
     """jax.grad of ``cost`` at ``space`` (kp of trolley and hoist) is finite and
-    each entry equals the central difference with a relative step ``step``."""
-    g = jax.jit(jax.grad(cost))(space)
+    each entry equals the central difference with a relative step ``step``.
+    ``shared_forward``: the differences from ``cost`` itself, not jitted around
+    the rollout (each call runs simulate's own compiled program, the one a test's
+    forward runs of the same structure build too); False: from the values of
+    the gradient's own compiled program (``jax.value_and_grad``), where no other
+    run builds that forward program (one compilation of the rollout fewer)."""
+    value_and_grad = jax.jit(jax.value_and_grad(cost))
+    g = value_and_grad(space)[1]
     assert np.all(np.isfinite(np.asarray(g)))
-    # the cost itself not jitted around the rollout: each call runs simulate's own compiled program, the one a
-    # test's forward runs of the same structure already built (one compilation of the whole rollout fewer)
-    f = cost
+    f = cost if shared_forward else (lambda k: value_and_grad(k)[0])
     for i in range(len(space)):
         e = jnp.zeros(len(space)).at[i].set(step * space[i])
         fd = (f(space + e) - f(space - e)) / (2 * e[i])
@@ -267,7 +271,7 @@ def test_gradient_through_friction_matches_finite_differences():
         tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.6, dtype=F64, record_every=0.05)
         return jnp.mean((tr.q[:, 1] - 0.5) ** 2 + (tr.q[:, 2] - 0.5) ** 2 + tr.q[:, 3] ** 2)
 
-    assert_gradient_matches_central_differences(cost, space, rtol=1e-4)
+    assert_gradient_matches_central_differences(cost, space, rtol=1e-4, shared_forward=False)
 
 
 @pytest.fixture(scope="module")

@@ -181,9 +181,12 @@ def test_gradient_through_lag_is_finite_and_matches_differences():
         sc = sc.replace(actuator_lag=jnp.stack([jnp.asarray(0.02, F64), tau_x, jnp.asarray(0.02, F64)]))
         return cj.simulate(ctrl, sc, duration=0.5, dtype=F64).q[-1, 1]
 
-    g = float(jax.grad(final_x)(jnp.asarray(0.03, F64)))
+    # the gradient and the differences' values from one compiled program (no forward rollout compiled apart)
+    value_and_grad = jax.jit(jax.value_and_grad(final_x))
+    g = float(value_and_grad(jnp.asarray(0.03, F64))[1])
     h = 1e-5
-    fd = (float(final_x(jnp.asarray(0.03 + h, F64))) - float(final_x(jnp.asarray(0.03 - h, F64)))) / (2 * h)
+    f = lambda tau: float(value_and_grad(jnp.asarray(tau, F64))[0])
+    fd = (f(0.03 + h) - f(0.03 - h)) / (2 * h)
     assert np.isfinite(g) and abs(g - fd) <= 1e-5 * max(1.0, abs(fd)), (g, fd)
 
 

@@ -31,13 +31,15 @@ def batch():
 
 
 def _problem(batch, make):
-    """(J, dJ): the loss of the controller ``make(leaf)`` and its gradient, jitted."""
+    """(J, dJ): the loss of the controller ``make(leaf)`` and its gradient, both from one jitted
+    ``jax.value_and_grad`` program (one compilation, not a forward program beside the gradient's)."""
 
     def J(leaf):
         tr = cj.simulate(make(leaf), batch, duration=1.5, record_every=0.01, dtype=jnp.float64)
         return jnp.mean(tr.q[..., 3] ** 2 + tr.q[..., 4] ** 2) + 1e3 * jnp.sum(tr.failed)
 
-    return jax.jit(J), jax.jit(jax.grad(J))
+    value_and_grad = jax.jit(jax.value_and_grad(J))
+    return (lambda leaf: value_and_grad(leaf)[0]), (lambda leaf: value_and_grad(leaf)[1])
 
 
 @pytest.fixture(scope="module")

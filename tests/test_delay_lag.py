@@ -90,9 +90,10 @@ def test_delay_lag_rate_match_independent_sampled_loop(rate):
         err_u = np.abs(np.asarray(tr.u) - ref_u).max() / np.abs(ref_u).max()
         errs[dt] = (err, err_u, tol)
     print("max |cranejax − independent| (q, relative u_a):", errs)
-    # the features matter: the same move without them is far from the reference
-    plain = cj.simulate(ctrl, cj.scenario(m_c=mass, start=start, target=target), duration=3.0,
-                        control_period=period, dtype=F64, record_every=1.0)
+    # the features matter: the same move without them (no delay, no lag, no rate limit: inert in the program
+    # the 1 ms run above compiled, so none compiled for it) is far from the reference
+    off = cj.scenario(m_c=mass, start=start, target=target, delay=0, actuator_lag=(0.0,) * 3, rate_limit=(np.inf,) * 3)
+    plain = cj.simulate(ctrl, off, duration=3.0, control_period=period, dtype=F64, record_every=1.0)
     assert np.abs(np.asarray(plain.q) - ref_q).max() > 1e-3
     for dt, (err, err_u, tol) in errs.items():
         assert err < tol and err_u < tol, (dt, err, err_u)

@@ -90,9 +90,10 @@ def test_delay_lag_rate_match_independent_sampled_loop(rate):
         err_u = np.abs(np.asarray(tr.u) - ref_u).max() / np.abs(ref_u).max()
         errs[dt] = (err, err_u, tol)
     print("max |cranejax − independent| (q, relative u_a):", errs)
-    # the features matter: the same move without them is far from the reference
-    plain = cj.simulate(ctrl, cj.scenario(m_c=mass, start=start, target=target), duration=3.0,
-                        control_period=period, dtype=F64, record_every=1.0)
+    # the features matter: the same move without them (no delay, no lag, no rate limit: inert in the program
+    # the 1 ms run above compiled, so none compiled for it) is far from the reference
+    off = cj.scenario(m_c=mass, start=start, target=target, delay=0, actuator_lag=(0.0,) * 3, rate_limit=(np.inf,) * 3)
+    plain = cj.simulate(ctrl, off, duration=3.0, control_period=period, dtype=F64, record_every=1.0)
     assert np.abs(np.asarray(plain.q) - ref_q).max() > 1e-3
     for dt, (err, err_u, tol) in errs.items():
         assert err < tol and err_u < tol, (dt, err, err_u)
@@ -181,9 +182,12 @@ def test_gradient_through_lag_is_finite_and_matches_differences():
         sc = sc.replace(actuator_lag=jnp.stack([jnp.asarray(0.02, F64), tau_x, jnp.asarray(0.02, F64)]))
         return cj.simulate(ctrl, sc, duration=0.5, dtype=F64).q[-1, 1]
 
-    g = float(jax.grad(final_x)(jnp.asarray(0.03, F64)))
+    # the gradient and the differences' values from one compiled program (no forward rollout compiled apart)
+    value_and_grad = jax.jit(jax.value_and_grad(final_x))
+    g = float(value_and_grad(jnp.asarray(0.03, F64))[1])
     h = 1e-5
-    fd = (float(final_x(jnp.asarray(0.03 + h, F64))) - float(final_x(jnp.asarray(0.03 - h, F64)))) / (2 * h)
+    f = lambda tau: float(value_and_grad(jnp.asarray(tau, F64))[0])
+    fd = (f(0.03 + h) - f(0.03 - h)) / (2 * h)
     assert np.isfinite(g) and abs(g - fd) <= 1e-5 * max(1.0, abs(fd)), (g, fd)
 
 
@@ -196,9 +200,10 @@ def test_gradient_finite_with_a_failed_lagged_scenario():
 
     def loss(c):
         tr = cj.simulate(c, scs, duration=1.0, dtype=F64)
-        return jnp.sum(jnp.where(tr.failed[:, None], 0.0, tr.q[:, -1, 1]))
+        return jnp.sum(jnp.where(tr.failed[:, None], 0.0, tr.q[:, -1, 1])), tr.failed
 
-    assert np.asarray(cj.simulate(ctrl, scs, duration=1.0, dtype=F64).failed).tolist() == [True, False]
-    g = jax.grad(loss)(ctrl)
+    # the failure flags of the differentiated run itself (its aux output), not of a forward run compiled apart
+    g, failed = jax.grad(loss, has_aux=True)(ctrl)
+    assert np.asarray(failed).tolist() == [True, False]
     leaves = [np.asarray(x) for x in jax.tree.leaves(g)]
     assert all(np.isfinite(x).all() for x in leaves) and max(np.abs(x).max() for x in leaves) > 0

@@ -136,7 +136,10 @@ def test_gradient_through_continuous_friction_matches_finite_differences():
 
     def cost(k):
         gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
-        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.05, dt=1e-3, continuous=True, dtype=F64,
+        # 0.1 s as the single runs of test_redo_of_a_few_rows_equals_single_runs_and_differentiates (the same
+        # scenario, m_c = 0.8 kg to TARGET): one compiled forward program serves this test's central differences
+        # and that test's single run
+        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.1, dt=1e-3, continuous=True, dtype=F64,
                          record_every=0.01)
         return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
 
@@ -183,21 +186,27 @@ def test_friction_solve_solves_the_implicit_equation():
     rng = np.random.default_rng(0)
     p = jax.tree.map(lambda x: jnp.asarray(x, F64), cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION))
     f1, f2, f3 = (np.asarray(getattr(p.friction, k)) for k in ("f1", "f2", "f3"))
+    qs, zs, cs = [], [], []
+    for case in range(40):  # the random states drawn in the order of the former loop of one case at a time
+        qs.append(rng.uniform([-1, -0.5, 0.1, -0.6, -0.6], [1, 1, 1, 0.6, 0.6]))
+        zs.append(rng.normal(size=5) * (1e-3 if case % 2 else 0.3))
+        cs.append(fr_mod.GAMMA * rng.choice([1e-3, 5e-3]))
+    qs, zs, cs = np.array(qs), np.array(zs), np.array(cs)
+    trigs = np.stack([np.sin(qs[:, 3]), np.cos(qs[:, 3]), np.sin(qs[:, 4]), np.cos(qs[:, 4])], axis=1)
+
+    def solve(q, trig, z, c):  # one case; the 40 cases in one jitted, vmapped call (not 40 × op by op)
+        qr, tr, zr = tuple(q[i] for i in range(5)), tuple(trig[i] for i in range(4)), tuple(z[i] for i in range(5))
+        v, phi, _ = fr_mod.solve_friction(p, qr, tr, zr, c, zr[:3], iterations=30)
+        n = fr_mod.actuated_inverse_mass(p, qr, tr)
+        return jnp.stack(v), jnp.stack(phi), jnp.stack([jnp.stack([jnp.asarray(x, F64) for x in row]) for row in n])
+
+    vs, phis, ns = (np.asarray(x) for x in jax.jit(jax.vmap(solve))(qs, trigs, zs, cs))
+    minvs = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(qs))))
     worst = 0.0
-    for case in range(40):
-        q = rng.uniform([-1, -0.5, 0.1, -0.6, -0.6], [1, 1, 1, 0.6, 0.6])
-        z = rng.normal(size=5) * (1e-3 if case % 2 else 0.3)
-        c = fr_mod.GAMMA * rng.choice([1e-3, 5e-3])
-        qr = tuple(jnp.asarray(x) for x in q)
-        trig = tuple(jnp.asarray(x) for x in (np.sin(q[3]), np.cos(q[3]), np.sin(q[4]), np.cos(q[4])))
-        v, phi, _ = fr_mod.solve_friction(p, qr, trig, tuple(jnp.asarray(x) for x in z), c,
-                                       tuple(jnp.asarray(x) for x in z[:3]), iterations=30)
-        v, phi = np.array([float(x) for x in v]), np.array([float(x) for x in phi])
-        minv = np.linalg.inv(np.asarray(cj.mass_matrix(p, jnp.asarray(q))))
+    for v, phi, n, minv, z, c in zip(vs, phis, ns, minvs, zs, cs):
         fv = f1 * np.tanh(f2 * v[:3]) + f3 * np.abs(v[:3]) * v[:3]
         worst = max(worst, np.abs(v - (z - c * minv[:, :3] @ fv)).max() / c)
         np.testing.assert_allclose(phi, (v - z) / c, rtol=1e-12, atol=1e-9)
-        n = np.array([[float(x) for x in row] for row in fr_mod.actuated_inverse_mass(p, qr, trig)])
         np.testing.assert_allclose(n, minv[:3, :3], rtol=1e-12, atol=1e-14)
     assert worst < 1e-8  # acceleration residual, m/s²
 
@@ -222,14 +231,18 @@ def test_friction_solve_does_not_cycle_from_the_saturated_branch():
     assert abs(v1 - 0.9 * unit + c * f / float(p.m_t)) / c < 1e-8  # acceleration residual, m/s²
 
 
-def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-5):
+def assert_gradient_matches_central_differences(cost, space, step=1e-6, rtol=1e-5, shared_forward=True):
     """jax.grad of ``cost`` at ``space`` (kp of trolley and hoist) is finite and
-    each entry equals the central difference with a relative step ``step``."""
-    g = jax.jit(jax.grad(cost))(space)
+    each entry equals the central difference with a relative step ``step``.
+    ``shared_forward``: the differences from ``cost`` itself, not jitted around
+    the rollout (each call runs simulate's own compiled program, the one a test's
+    forward runs of the same structure build too); False: from the values of
+    the gradient's own compiled program (``jax.value_and_grad``), where no other
+    run builds that forward program (one compilation of the rollout fewer)."""
+    value_and_grad = jax.jit(jax.value_and_grad(cost))
+    g = value_and_grad(space)[1]
     assert np.all(np.isfinite(np.asarray(g)))
-    # the cost itself not jitted around the rollout: each call runs simulate's own compiled program, the one a
-    # test's forward runs of the same structure already built (one compilation of the whole rollout fewer)
-    f = cost
+    f = cost if shared_forward else (lambda k: value_and_grad(k)[0])
     for i in range(len(space)):
         e = jnp.zeros(len(space)).at[i].set(step * space[i])
         fd = (f(space + e) - f(space - e)) / (2 * e[i])
@@ -258,7 +271,7 @@ def test_gradient_through_friction_matches_finite_differences():
         tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.6, dtype=F64, record_every=0.05)
         return jnp.mean((tr.q[:, 1] - 0.5) ** 2 + (tr.q[:, 2] - 0.5) ** 2 + tr.q[:, 3] ** 2)
 
-    assert_gradient_matches_central_differences(cost, space, rtol=1e-4)
+    assert_gradient_matches_central_differences(cost, space, rtol=1e-4, shared_forward=False)
 
 
 @pytest.fixture(scope="module")

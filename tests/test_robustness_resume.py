@@ -13,6 +13,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import FAST_COMPILE_XLA_FLAGS
 
 CONFIG = """
 [study]
@@ -43,7 +44,7 @@ def _cli(config, out, *extra):
     cache = os.path.join(os.path.dirname(config), "jax_cache")
     env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=cache,
                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    env.pop("XLA_FLAGS", None)
+    env["XLA_FLAGS"] = FAST_COMPILE_XLA_FLAGS  # all three runs with these flags: cheaper compiles
     return [sys.executable, "-m", "cranejax", "robustness", "--config", config, "--out", out,
             "--quiet", "--no-figures", *extra], env
 

@@ -272,10 +272,13 @@ def test_hlo_op_count_of_forward_and_gradient():
     the order of the closed form (≈ 1.2·10³ elementwise ops), and the
     gradient's is a few times that (4.28× when this was last measured, at
     B = 1024; the upper bound catches a gradient that recomputes more,
-    e.g. without the barriers inside ``accelerations_vjp``: 5.33×)."""
+    e.g. without the barriers inside ``accelerations_vjp``: 5.33×, 5.34× at
+    B = 16).  B = 16 and 0.02 s, as in the grad_breakdown test below: the
+    same forward and gradient programs (counts per step and scenario, the
+    same at B = 32), which that test then loads from the session's cache."""
     from benchmarks import hlo_ops
 
-    res = hlo_ops.measure(32, 0.02)
+    res = hlo_ops.measure(16, 0.02)
     assert 500 < res["forward_ops_per_step"] < 3000
     assert 2.5 < res["ops_ratio"] < 5.0, res
     assert res["gradient_kernels_per_step"] > res["forward_kernels_per_step"] > 10

@@ -162,8 +162,9 @@ _TWO_DEVICES = textwrap.dedent("""
         t = cj.simulate(cj.AdaptiveController(gains=g), batch, duration=0.2, record_every=0.05)
         return jnp.mean(jnp.where(t.failed[:, None], 0.0, t.q[..., 3] ** 2 + t.q[..., 4] ** 2))
     g32 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), ctrl.gains)
-    g = jax.grad(loss)(g32)
-    hlo = jax.jit(jax.grad(loss)).lower(g32).compile().as_text()
+    grad = jax.jit(jax.grad(loss)).lower(g32).compile()  # one compile: the gradient and its HLO
+    g = grad(g32)
+    hlo = grad.as_text()
     in_loop = sum(" all-reduce(" in l and "/while/" in l for l in hlo.splitlines())
     np.savez(sys.argv[1], devices=n, sharded=str(tr.q.sharding), q=np.asarray(tr.q), dq=np.asarray(tr.dq),
              allreduce_in_loop=in_loop,

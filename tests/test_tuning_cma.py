@@ -29,9 +29,12 @@ def test_population_is_one_batched_call_equal_to_single_evaluations(setup):
     space, ctrl, obj, batch = setup
     f = population_objective(space, obj, batch)
     z0 = space.start()
-    zs = np.stack([z0, z0 + 0.1, z0 - 0.2, z0 + np.linspace(-0.3, 0.3, space.size)])
+    # 6 candidates, the population size of test_cma_reduces_the_cost: that test's population program is
+    # then this one, loaded from the session's cache instead of compiled again
+    zs = np.stack([z0, z0 + 0.1, z0 - 0.2, z0 + np.linspace(-0.3, 0.3, space.size), z0 + 0.05,
+                   z0 - np.linspace(-0.2, 0.2, space.size)])
     vals = np.asarray(f(jnp.asarray(zs, jnp.float32)))
-    assert vals.shape == (4,)
+    assert vals.shape == (6,)
     single = [float(obj.evaluate(space.to_controller(jnp.asarray(z, jnp.float32)), batch)[0]) for z in zs]
     np.testing.assert_allclose(vals, single, rtol=2e-4)
 

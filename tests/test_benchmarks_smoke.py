@@ -6,12 +6,14 @@ autodiff Lagrangian of the reference.
 """
 
 import importlib.util
+import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FAST_COMPILE_XLA_FLAGS
 
 from cranejax.common import jsonio
 
@@ -29,8 +31,11 @@ TIMED_KEYS = {"median_steps_per_s", "min_steps_per_s", "repeats", "compile_s", "
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory, strict_json):
     out = tmp_path_factory.mktemp("bench")
+    # the harness's smoke run (--quick: "its timings are not meaningful") with the cheaper compiles of
+    # FAST_COMPILE_XLA_FLAGS (--quick alone sets the LLVM level 0 of these flags): 21 s of CPU instead of 27 s
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, XLA_FLAGS=FAST_COMPILE_XLA_FLAGS))
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / "throughput.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     strict_json(out / "bench.json")  # no NaN / Infinity written

@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
 
 import cranejax as cj
 from cranejax import internal
@@ -182,9 +181,7 @@ def test_two_host_devices_equal_one(tmp_path):
     process with the flag."""
     out = {}
     for n in (1, 2):
-        # both runs with the cheaper compiles of FAST_COMPILE_XLA_FLAGS (codegen only: the partitioning is XLA's own)
-        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n} {FAST_COMPILE_XLA_FLAGS}",
-                   PYTHONPATH=ROOT)
+        env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n}", PYTHONPATH=ROOT)
         path = tmp_path / f"d{n}.npz"
         res = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(path)], env=env, capture_output=True, text=True)
         assert res.returncode == 0, res.stderr[-3000:]

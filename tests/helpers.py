@@ -54,4 +54,6 @@ def run_main(argv, stop=()):
 #: differ from the default flags' in the last bits, so a test compares only runs made with these flags
 #: (its reference runs too); every process of a multi-process run but process 0 compiles everything
 #: anew (JAX reads and writes the persistent cache on process 0 only), which these flags make cheaper.
+#: Not for tests that hold programs of different widths to a tight tolerance: test_two_host_devices_equal_one
+#: (67- against 34-wide float32 rollouts, 1e-6) failed with them in 2 of 5 runs (dq off by 6e-6).
 FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"

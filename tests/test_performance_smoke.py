@@ -161,8 +161,9 @@ _TWO_DEVICES = textwrap.dedent("""
         t = cj.simulate(cj.AdaptiveController(gains=g), batch, duration=0.2, record_every=0.05)
         return jnp.mean(jnp.where(t.failed[:, None], 0.0, t.q[..., 3] ** 2 + t.q[..., 4] ** 2))
     g32 = jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), ctrl.gains)
-    g = jax.grad(loss)(g32)
-    hlo = jax.jit(jax.grad(loss)).lower(g32).compile().as_text()
+    grad = jax.jit(jax.grad(loss)).lower(g32).compile()  # one compile: the gradient and its HLO
+    g = grad(g32)
+    hlo = grad.as_text()
     in_loop = sum(" all-reduce(" in l and "/while/" in l for l in hlo.splitlines())
     np.savez(sys.argv[1], devices=n, sharded=str(tr.q.sharding), q=np.asarray(tr.q), dq=np.asarray(tr.dq),
              allreduce_in_loop=in_loop,
@@ -269,10 +270,13 @@ def test_hlo_op_count_of_forward_and_gradient():
     the order of the closed form (≈ 1.2·10³ elementwise ops), and the
     gradient's is a few times that (4.28× when this was last measured, at
     B = 1024; the upper bound catches a gradient that recomputes more,
-    e.g. without the barriers inside ``accelerations_vjp``: 5.33×)."""
+    e.g. without the barriers inside ``accelerations_vjp``: 5.33×, 5.34× at
+    B = 16).  B = 16 and 0.02 s, as in the grad_breakdown test below: the
+    same forward and gradient programs (counts per step and scenario, the
+    same at B = 32), which that test then loads from the session's cache."""
     from benchmarks import hlo_ops
 
-    res = hlo_ops.measure(32, 0.02)
+    res = hlo_ops.measure(16, 0.02)
     assert 500 < res["forward_ops_per_step"] < 3000
     assert 2.5 < res["ops_ratio"] < 5.0, res
     assert res["gradient_kernels_per_step"] > res["forward_kernels_per_step"] > 10

@@ -48,8 +48,9 @@ def run_main(argv, stop=()):
     return rc, err.getvalue()
 
 
-#: ``XLA_FLAGS`` for the subprocesses of tests about processes, resuming and killing (not about the
-#: numbers XLA's default code gives): XLA:CPU's elemental emitters and LLVM optimisation level 0 compile
+#: ``XLA_FLAGS`` for the subprocesses of tests about processes, resuming and killing, of the notebooks run
+#: top to bottom and of the program counts (tests not about the numbers XLA's default code gives):
+#: XLA:CPU's elemental emitters and LLVM optimisation level 0 compile
 #: the tuning gradient in ~10 s of CPU instead of ~24 s (``cranejax tune``, 2026-12-24).  The results
 #: differ from the default flags' in the last bits, so a test compares only runs made with these flags
 #: (its reference runs too); every process of a multi-process run but process 0 compiles everything

@@ -274,9 +274,10 @@ def test_rematerialised_step_keeps_values_bit_identical(monkeypatch):
     ``prevent_cse`` off: ``friction._rematerialised``), which only changes
     what reverse mode keeps: reverse mode traces the checkpoint, and two
     plant steps' values (a ``lax.scan`` of them) are bit-identical to the
-    step without it.  (With
-    ``prevent_cse`` on, XLA fused the forward differently and values moved by
-    ~5e-16, measured 2026-12-21, which ``array_equal`` catches.)  That the
+    step without it.  (With ``prevent_cse`` on, XLA fused the forward
+    differently and values moved by ~5e-16 on 2026-12-21; on 2026-12-24 they
+    were bit-equal either way, so this test no longer tells the two settings
+    apart: a step that changes its values, e.g. scaled by 1 + 2⁻⁵², fails it.)  That the
     rematerialised VJP is right is checked by the window tests above (VJP
     against the transposed ``jacfwd``, which ``jax.checkpoint`` leaves alone)."""
 

@@ -153,7 +153,11 @@ def test_zero_noise_rows_in_a_noisy_batch_are_noise_free():
     np.testing.assert_array_equal(np.asarray(a.q), np.asarray(b.q))
     loud = cj.simulate(ctrl, s.to_scenarios(np.arange(len(s))), duration=0.3, dtype=jnp.float32)
     noisy_rows = np.flatnonzero(s.columns["noise"] > 0)
-    assert not np.array_equal(np.asarray(loud.u)[noisy_rows], np.asarray(a.u)[: len(noisy_rows)])
+    # the same rows without their noise (as many rows as ``quiet``: b's program): the noise reaches the loop ...
+    c = cj.simulate(ctrl, s.to_scenarios(noisy_rows, noisy=False), duration=0.3, dtype=jnp.float32)
+    assert not np.allclose(np.asarray(loud.u)[noisy_rows], np.asarray(c.u), rtol=0, atol=1e-3)
+    # ... and only the rows whose noise is set: the quiet rows of the whole batch run as without noise
+    np.testing.assert_allclose(np.asarray(loud.q)[quiet], np.asarray(b.q), rtol=0, atol=1e-6)
 
 
 # --------------------------------------------------------------------- config

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import jax
 import numpy as np
 
@@ -58,3 +60,12 @@ def run_main(argv, stop=()):
 #: Not for tests that hold programs of different widths to a tight tolerance: test_two_host_devices_equal_one
 #: (67- against 34-wide float32 rollouts, 1e-6) failed with them in 2 of 5 runs (dq off by 6e-6).
 FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"
+
+
+def fast_subprocess_env(cache, **extra) -> dict:
+    """The environment of a test's ``cranejax`` subprocesses that share the JAX cache folder ``cache`` (every
+    program written, however small or quick to compile) and compile with ``FAST_COMPILE_XLA_FLAGS``, on the
+    CPU; ``extra`` variables on top."""
+    return dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
+                JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
+                XLA_FLAGS=FAST_COMPILE_XLA_FLAGS, **extra)

@@ -70,7 +70,7 @@ def execute_notebook(path, tmp_path, monkeypatch):
     monkeypatch.setenv("CRANEJAX_NB_OUT", str(tmp_path))
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
     # the kernel compiles with FAST_COMPILE_XLA_FLAGS: this test checks that every cell runs, not the numbers
-    # XLA's default code gives (the other tests check those); 196 -> 128 s of CPU for the five notebooks
+    # XLA's default code gives (the other tests check those); 196 -> 128 s of CPU for notebooks a, b, c and e
     monkeypatch.setenv("XLA_FLAGS", FAST_COMPILE_XLA_FLAGS)
     before = sorted(p.name for p in path.parent.iterdir())
     nb = nbformat.read(path, as_version=4)

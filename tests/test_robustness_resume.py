@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
+from helpers import fast_subprocess_env
 
 CONFIG = """
 [study]
@@ -42,9 +42,7 @@ N_BATCHES = 4  # 2 groups × 6 scenarios / batch 4 → 2 batches each
 def _cli(config, out, *extra):
     # a persistent compilation cache shared by the three processes saves their compile time
     cache = os.path.join(os.path.dirname(config), "jax_cache")
-    env = dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=cache,
-               JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0")
-    env["XLA_FLAGS"] = FAST_COMPILE_XLA_FLAGS  # all three runs with these flags: cheaper compiles
+    env = fast_subprocess_env(cache)  # all three runs with these flags: cheaper compiles
     return [sys.executable, "-m", "cranejax", "robustness", "--config", config, "--out", out,
             "--quiet", "--no-figures", *extra], env
 

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
+from helpers import fast_subprocess_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMEOUT = 600  # s, for any one subprocess
@@ -46,10 +46,7 @@ optimizer = { learning_rate = 0.05, schedule = "constant", clip_norm = 1.0 }
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     cache = tmp_path_factory.mktemp("jax_cache")  # shared by every process of the module
-    e = dict(os.environ, PYTHONPATH=ROOT, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
-             JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
-             XLA_FLAGS=FAST_COMPILE_XLA_FLAGS)  # every run of the module with these flags: cheaper compiles
-    return e
+    return fast_subprocess_env(cache, PYTHONPATH=ROOT)  # every run of the module with these flags: cheaper compiles
 
 
 def free_port() -> int:

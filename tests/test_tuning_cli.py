@@ -16,7 +16,7 @@ import time
 import jax
 import numpy as np
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
+from helpers import fast_subprocess_env
 
 import cranejax
 from cranejax.cli import main
@@ -211,11 +211,7 @@ def test_guarded_update_skips_non_finite_steps():
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     cache = tmp_path_factory.mktemp("jax_cache")
-    e = dict(os.environ)
-    e.update(JAX_COMPILATION_CACHE_DIR=str(cache), JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0",
-             JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0", JAX_PLATFORMS="cpu",
-             XLA_FLAGS=FAST_COMPILE_XLA_FLAGS)  # every run of the module (the references too): cheaper compiles
-    return e
+    return fast_subprocess_env(cache)  # every run of the module (the references too): cheaper compiles
 
 
 def tune(args, env, **kw):

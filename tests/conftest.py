@@ -17,10 +17,25 @@ session is loaded, not compiled, by every later process that builds it. Your
 own cache (``~/.cache/cranejax``) is never read or written.
 ``tests/test_startup.py`` measures cold and warm caches in folders of its own,
 with these variables removed. ``CRANEJAX_TEST_CACHE=0`` turns the session cache
-off (every process compiles everything, as before)."""
+off (every process compiles everything, as before).
+
+Compilation: every process of the session (the workers, and the CLIs,
+notebook kernels and scripts they start, which inherit ``XLA_FLAGS``)
+compiles with ``helpers.FAST_COMPILE_XLA_FLAGS`` added to your own
+``XLA_FLAGS``: XLA:CPU's elemental emitters at LLVM level 0, which compile
+this suite's programs about 2.5× faster and run them slower; XLA's HLO
+optimisations (what the structural tests look at) are unchanged.  The
+numbers differ from the default flags' in the last bits only, and every
+tolerance holds under both.  A test that holds two differently built
+programs to bit equality is a claim about XLA's default code: it carries
+``@pytest.mark.default_xla`` and runs in a child pytest with your own
+``XLA_FLAGS`` (``pytest_pyfunc_call`` below).  ``CRANEJAX_TEST_XLA=default``
+runs the whole session with your own flags, as users compile."""
 
 import os
 import shutil
+import subprocess
+import sys
 import tempfile
 
 os.environ.setdefault("MPLBACKEND", "Agg")
@@ -47,6 +62,15 @@ else:
     # for this process and every subprocess
     enable_cache(os.environ["CRANEJAX_CACHE_DIR"])
 
+from helpers import FAST_COMPILE_XLA_FLAGS  # noqa: E402  (imports JAX, which reads XLA_FLAGS only when it starts)
+
+#: the session's processes compile with FAST_COMPILE_XLA_FLAGS (CRANEJAX_TEST_XLA=default: with the user's flags)
+FAST_XLA = os.environ.get("CRANEJAX_TEST_XLA", "").strip().lower() != "default"
+# the user's own XLA_FLAGS, kept for the default_xla tests' child pytest (set once, in the session's first process)
+os.environ.setdefault("CRANEJAX_TEST_USER_XLA_FLAGS", os.environ.get("XLA_FLAGS", ""))
+if FAST_XLA:
+    os.environ["XLA_FLAGS"] = f"{os.environ['CRANEJAX_TEST_USER_XLA_FLAGS']} {FAST_COMPILE_XLA_FLAGS}".strip()
+
 import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
@@ -71,16 +95,16 @@ def pytest_cmdline_main(config):
             config.option.dist = "loadfile"
 
 
-#: test files by their measured share of the suite, longest first (seconds of one worker under ``-n 2``,
-#: load 3-8, 2026-12-24: docs/performance/suite_2026-12-24.json).  ``--dist loadfile`` hands out files in
-#: collection order, so collecting these first and the many short files after keeps both workers busy to the
+#: test files by their measured share of the suite, longest first (seconds of one worker under ``-n 2`` with the
+#: fast compile flags, 2026-12-25: docs/performance/suite_2026-12-25.json).  ``--dist loadfile`` hands out files
+#: in collection order, so collecting these first and the many short files after keeps both workers busy to the
 #: end (longest-first scheduling) instead of leaving one alone on a long file that happened to sort late.
-LONG_FILES = ("test_friction.py", "test_friction_grad.py", "test_delay_lag.py", "test_fit.py", "test_scale_out.py",
-              "test_docs_examples.py", "test_controller.py", "test_performance_smoke.py", "test_tuning_cli.py",
-              "test_notebook_fit.py", "test_simulate.py", "test_tuning_cma.py", "test_notebooks.py",
-              "test_robustness.py", "test_export.py", "test_benchmarks_smoke.py", "test_fit_frictionless.py",
-              "test_startup.py", "test_analysis.py", "test_figures.py", "test_delay_factors.py",
-              "test_controller_gradients.py")
+LONG_FILES = ("test_fit.py", "test_friction.py", "test_scale_out.py", "test_notebook_fit.py", "test_performance_smoke.py",
+              "test_notebooks.py", "test_tuning_cli.py", "test_controller.py", "test_friction_grad.py",
+              "test_docs_examples.py", "test_simulate.py", "test_export.py", "test_delay_lag.py", "test_startup.py",
+              "test_fit_frictionless.py", "test_robustness.py", "test_tuning_cma.py", "test_benchmarks_smoke.py",
+              "test_controller_gradients.py", "test_cli_bad_input.py", "test_tuning_constraints.py", "test_figures.py",
+              "test_friction_law.py", "test_delay_factors.py", "test_tuning_gradients.py", "test_plant_file.py")
 
 
 def pytest_collection_modifyitems(config, items):
@@ -88,6 +112,28 @@ def pytest_collection_modifyitems(config, items):
     tests of a file stay together and in their order (a stable sort by file)."""
     rank = {name: i for i, name in enumerate(LONG_FILES)}
     items.sort(key=lambda item: rank.get(item.path.name, len(LONG_FILES)))
+
+
+#: variables of xdist and pytest that a child pytest must not inherit from a worker
+_WORKER_VARIABLES = ("PYTEST_XDIST_WORKER", "PYTEST_XDIST_WORKER_COUNT", "PYTEST_XDIST_TESTRUNUID",
+                     "PYTEST_CURRENT_TEST", "PYTEST_ADDOPTS")
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pyfunc_call(pyfuncitem):
+    """A ``default_xla`` test, in a session that compiles with the fast flags: run it alone in a child pytest
+    that compiles with the user's own ``XLA_FLAGS`` (and shares the session's cache), and pass or fail as it
+    does.  The test's fixtures of this process are set up but unused."""
+    if not (FAST_XLA and pyfuncitem.get_closest_marker("default_xla")):
+        return None
+    env = {k: v for k, v in os.environ.items() if k not in _WORKER_VARIABLES}
+    env.update(CRANEJAX_TEST_XLA="default", XLA_FLAGS=os.environ["CRANEJAX_TEST_USER_XLA_FLAGS"])
+    res = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:xdist", "-p", "no:cacheprovider",
+                          pyfuncitem.nodeid], cwd=pyfuncitem.config.rootpath, env=env, capture_output=True, text=True)
+    if res.returncode != 0:
+        pytest.fail(f"with XLA's default flags (a child pytest, exit code {res.returncode}):\n"
+                    f"{res.stdout[-6000:]}{res.stderr[-3000:]}", pytrace=False)
+    return True
 
 
 def pytest_unconfigure(config):

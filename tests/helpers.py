@@ -50,22 +50,24 @@ def run_main(argv, stop=()):
     return rc, err.getvalue()
 
 
-#: ``XLA_FLAGS`` for the subprocesses of tests about processes, resuming and killing, of the notebooks run
-#: top to bottom and of the program counts (tests not about the numbers XLA's default code gives):
-#: XLA:CPU's elemental emitters and LLVM optimisation level 0 compile
-#: the tuning gradient in ~10 s of CPU instead of ~24 s (``cranejax tune``, 2026-12-24).  The results
-#: differ from the default flags' in the last bits, so a test compares only runs made with these flags
-#: (its reference runs too); every process of a multi-process run but process 0 compiles everything
-#: anew (JAX reads and writes the persistent cache on process 0 only), which these flags make cheaper.
-#: Not for tests that hold programs of different widths to a tight tolerance: test_two_host_devices_equal_one
-#: (67- against 34-wide float32 rollouts, 1e-6) failed with them in 2 of 5 runs (dq off by 6e-6).
+#: The ``XLA_FLAGS`` the test session compiles with (``tests/conftest.py`` adds them to the user's own for every
+#: process of the session): XLA:CPU's elemental emitters instead of its fusion emitters, at LLVM optimisation
+#: level 0.  Whole suite, pytest's time, one after the other on this machine (2026-12-25): 707 s with both,
+#: 976 s with the elemental emitters alone, 978 s with level 0 alone; about 1100 s with XLA's defaults (the CI
+#: runs of 2026-12-24).  The tuning gradient compiles in ~10 s of CPU instead of ~24 s.  The code runs slower
+#: (the fit of test_fit, which is run-time bound, takes ~1.5× longer) and its numbers differ from the default
+#: flags' in the last bits: programs built differently that are bit-equal with the defaults may not be with
+#: these, so tests of such bit equality are marked ``default_xla`` (run with the user's flags).  Every
+#: process of a multi-process run but process 0 compiles everything anew (JAX reads and writes the persistent
+#: cache on process 0 only), which these flags make cheaper.  test_two_host_devices_equal_one sets its own
+#: ``XLA_FLAGS`` (the device count only): with these flags its 67- and 34-wide float32 rollouts differed by
+#: 6e-6 (> its 1e-6) in 2 of 5 runs.
 FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"
 
 
-def fast_subprocess_env(cache, **extra) -> dict:
+def shared_cache_env(cache, **extra) -> dict:
     """The environment of a test's ``cranejax`` subprocesses that share the JAX cache folder ``cache`` (every
-    program written, however small or quick to compile) and compile with ``FAST_COMPILE_XLA_FLAGS``, on the
-    CPU; ``extra`` variables on top."""
+    program written, however small or quick to compile), on the CPU; ``extra`` variables on top."""
     return dict(os.environ, JAX_PLATFORMS="cpu", JAX_COMPILATION_CACHE_DIR=str(cache),
                 JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0", JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES="0",
-                XLA_FLAGS=FAST_COMPILE_XLA_FLAGS, **extra)
+                **extra)

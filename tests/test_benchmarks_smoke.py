@@ -13,7 +13,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
 
 from cranejax.common import jsonio
 
@@ -31,11 +30,9 @@ TIMED_KEYS = {"median_steps_per_s", "min_steps_per_s", "repeats", "compile_s", "
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory, strict_json):
     out = tmp_path_factory.mktemp("bench")
-    # the harness's smoke run (--quick: "its timings are not meaningful") with the cheaper compiles of
-    # FAST_COMPILE_XLA_FLAGS (--quick alone sets the LLVM level 0 of these flags): 21 s of CPU instead of 27 s
+    # the harness's smoke run (--quick: "its timings are not meaningful")
     proc = subprocess.run([sys.executable, "-m", "benchmarks", "--quick", "--out", str(out)],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300,
-                          env=dict(os.environ, XLA_FLAGS=FAST_COMPILE_XLA_FLAGS))
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert (out / "throughput.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     strict_json(out / "bench.json")  # no NaN / Infinity written
@@ -123,8 +120,6 @@ def test_flops_ceiling(bench):
     cores × clock × 32 flop/cycle in float32 (16 in float64) with this machine's cores and a real
     clock, and each timed record's fraction of the peak its rate × those flops over its dtype's peak.
     Mutation that fails it: ``/ SUBSTEPS`` dropped from ``flops_per_step`` in ``flops.count_period``."""
-    import os
-
     fl = bench["flops"]
     fps = fl["per_scenario_step"]["closed_form"]["flops_per_step"]
     ref = closed_form_period_arithmetic()

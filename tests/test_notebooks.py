@@ -11,7 +11,6 @@ import sys
 
 import nbformat
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
@@ -69,9 +68,6 @@ def execute_notebook(path, tmp_path, monkeypatch):
     monkeypatch.setenv("CRANEJAX_NB_SMALL", "1")
     monkeypatch.setenv("CRANEJAX_NB_OUT", str(tmp_path))
     monkeypatch.setenv("JAX_PLATFORMS", "cpu")
-    # the kernel compiles with FAST_COMPILE_XLA_FLAGS: this test checks that every cell runs, not the numbers
-    # XLA's default code gives (the other tests check those); 196 -> 128 s of CPU for notebooks a, b, c and e
-    monkeypatch.setenv("XLA_FLAGS", FAST_COMPILE_XLA_FLAGS)
     before = sorted(p.name for p in path.parent.iterdir())
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=900, kernel_name="python3",

@@ -132,6 +132,7 @@ def test_tiled_batch_equals_whole_batch(mixed_whole, monkeypatch):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-13)
 
 
+@pytest.mark.default_xla  # bit equality of the programs with and without the switched-off work
 def test_static_feature_switches_match_general_path():
     """A batch with no quantisation, saturation or kick skips that work; the
     result equals the general path (forced on) exactly."""

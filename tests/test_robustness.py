@@ -140,6 +140,7 @@ def test_batched_scenarios_equal_single_scenarios():
 
 
 @pytest.mark.slow
+@pytest.mark.default_xla  # bit equality of a noisy batch's program and the noise-free one
 def test_zero_noise_rows_in_a_noisy_batch_are_noise_free():
     data = {"study": {"samples_per_cell": 2}, "factors": {"noise": {"grid": [0.0, 50.0]},
                                                          "start_theta1_deg": {"uniform": [-5, 5]}}}
@@ -463,6 +464,7 @@ def _batches(out):
 
 
 @pytest.mark.slow
+@pytest.mark.default_xla  # bit equality of the shared program and one program per law
 def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
     """``run.share_programs`` (each controller run as a ``LawSwitch`` of the
     adaptive law and the LQR) against one program per law (the default):

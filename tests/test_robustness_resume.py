@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import fast_subprocess_env
+from helpers import shared_cache_env
 
 CONFIG = """
 [study]
@@ -42,7 +42,7 @@ N_BATCHES = 4  # 2 groups × 6 scenarios / batch 4 → 2 batches each
 def _cli(config, out, *extra):
     # a persistent compilation cache shared by the three processes saves their compile time
     cache = os.path.join(os.path.dirname(config), "jax_cache")
-    env = fast_subprocess_env(cache)  # all three runs with these flags: cheaper compiles
+    env = shared_cache_env(cache)
     return [sys.executable, "-m", "cranejax", "robustness", "--config", config, "--out", out,
             "--quiet", "--no-figures", *extra], env
 

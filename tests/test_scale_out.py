@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import fast_subprocess_env
+from helpers import shared_cache_env
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 TIMEOUT = 600  # s, for any one subprocess
@@ -46,7 +46,7 @@ optimizer = { learning_rate = 0.05, schedule = "constant", clip_norm = 1.0 }
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     cache = tmp_path_factory.mktemp("jax_cache")  # shared by every process of the module
-    return fast_subprocess_env(cache, PYTHONPATH=ROOT)  # every run of the module with these flags: cheaper compiles
+    return shared_cache_env(cache, PYTHONPATH=ROOT)
 
 
 def free_port() -> int:
@@ -109,7 +109,7 @@ DEVICES = textwrap.dedent("""
 
 def devices_in_subprocess(env, *args, xla_flags=None):
     e = dict(env)
-    e.pop("XLA_FLAGS")  # the user's flags only: the device count they set or leave to cranejax
+    e.pop("XLA_FLAGS", None)  # only the flags given here: the device count they set or leave to cranejax
     if xla_flags is not None:
         e["XLA_FLAGS"] = xla_flags
     r = subprocess.run([sys.executable, "-c", DEVICES, *map(str, args)], env=e, capture_output=True, text=True,

@@ -11,7 +11,6 @@ import subprocess
 import sys
 
 import pytest
-from helpers import FAST_COMPILE_XLA_FLAGS
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 HEAVY = ("jax", "matplotlib", "scipy", "cma", "optax")
@@ -257,7 +256,7 @@ def _rollout_programs(tmp_path, devices, extra=""):
     cfg.write_text(STUDY.format(gains=os.path.join(ROOT, "docs", "damped_gains.json"), extra=extra))
     r = _python([os.path.join(ROOT, "tests", "compile_events.py"), str(tmp_path / "n.json"), "robustness",
                  "--config", str(cfg), "--quiet", "--no-figures", "--devices", str(devices), "--out", str(tmp_path / "out")],
-                env={"CRANEJAX_CACHE": "0", "XLA_FLAGS": FAST_COMPILE_XLA_FLAGS})  # counted, not run for numbers
+                env={"CRANEJAX_CACHE": "0"})
     assert r.returncode == 0, r.stderr
     names = json.loads((tmp_path / "n.json").read_text())["names"]
     return sum(n for name, n in names.items() if "rollout" in name), names

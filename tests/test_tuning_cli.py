@@ -16,7 +16,7 @@ import time
 import jax
 import numpy as np
 import pytest
-from helpers import fast_subprocess_env
+from helpers import shared_cache_env
 
 import cranejax
 from cranejax.cli import main
@@ -211,7 +211,7 @@ def test_guarded_update_skips_non_finite_steps():
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
     cache = tmp_path_factory.mktemp("jax_cache")
-    return fast_subprocess_env(cache)  # every run of the module (the references too): cheaper compiles
+    return shared_cache_env(cache)
 
 
 def tune(args, env, **kw):

@@ -193,7 +193,9 @@ def test_gradient_through_lag_is_finite_and_matches_differences():
 
 @pytest.mark.slow  # 45-94 s under -n 2 on the loaded 2-core machine (2026-12-21): out of the quick subset
 def test_gradient_finite_with_a_failed_lagged_scenario():
-    """A lagged, delayed scenario that fails beside one that does not: the batch gradient stays finite."""
+    """A lagged, delayed scenario that fails beside one that does not: the batch gradient stays finite.  The
+    failed row stays finite (it fails a limit), so this does not test the finite-cotangent guard:
+    test_simulate.py::test_gradient_finite_with_failed_scenario does, with a row that overflows."""
     ctrl = cj.AdaptiveController(gains=cj.DAMPED_GAINS)
     scs = cj.stack_scenarios([cj.scenario(delay=1, actuator_lag=(0.02, 0.02, 0.02)),
                               cj.scenario(delay=1, actuator_lag=(0.0, 0.0, 0.0))])

@@ -94,18 +94,31 @@ def test_fail_reason_names_the_first_broken_bound():
 
 @pytest.mark.slow
 def test_gradient_finite_with_failed_scenario(failing_batch):
-    batch = cj.stack_scenarios(failing_batch)
+    """The batch of ``failing_batch`` (one row flips past 90°: finite, frozen) plus a row whose kick of 1e200 rad/s
+    overflows its state to non-finite values: the gradient of the healthy rows' cost is finite and equals the
+    gradient of the same cost on the healthy rows alone (the failed rows add nothing).  Without the finite-cotangent
+    guard (``rollout._finite_grad_bwd`` returning its cotangents unchanged) the overflowing row's backward pass
+    (0 × ∞) makes every gain's gradient NaN (seen failing); the row that only flips does not need the guard."""
+    overflow = cj.scenario(m_c=1.0, kick_time=0.2, kick_dq=(0, 0, 0, 1e200, 0))
+    batch, healthy = cj.stack_scenarios([*failing_batch, overflow]), cj.stack_scenarios(failing_batch[::2])
 
-    def cost(gains):
-        tr = cj.simulate(cj.AdaptiveController(gains=gains), batch, duration=1.0, dtype=F64, record_every=0.05)
-        ok = ~tr.failed
+    def cost(gains, scs):
+        tr = cj.simulate(cj.AdaptiveController(gains=gains), scs, duration=1.0, dtype=F64, record_every=0.05)
         per = jnp.mean(tr.q[..., 3] ** 2 + tr.q[..., 4] ** 2, axis=-1)
-        return jnp.sum(jnp.where(ok, per, 0.0))
+        return jnp.sum(jnp.where(tr.failed, 0.0, per)), (tr.failed, tr.fail_reason)
 
-    g = jax.grad(cost)(jax.tree.map(jnp.asarray, DAMPED))
-    leaves = jax.tree.leaves(g)
+    grad = jax.jit(jax.grad(cost, has_aux=True))
+    g0 = jax.tree.map(jnp.asarray, DAMPED)
+    g, (failed, reason) = grad(g0, batch)
+    assert np.asarray(failed).tolist() == [False, True, False, True]
+    assert int(reason[3]) == 1  # the overflowing row failed as non-finite
+    g_ok, (failed_ok, _) = grad(g0, healthy)
+    assert not np.asarray(failed_ok).any()
+    leaves, leaves_ok = jax.tree.leaves(g), jax.tree.leaves(g_ok)
     assert all(np.isfinite(np.asarray(x)).all() for x in leaves)
     assert max(float(jnp.abs(x).max()) for x in leaves) > 0
+    for x, y in zip(leaves, leaves_ok, strict=True):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-10, atol=1e-15)
 
 
 def _independent_law(G, q, qv, xi, I, qd, l0, k_swing=(0.0, 0.0), lam=(0.0, 0.0)):

@@ -497,6 +497,25 @@ def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
     assert switched({"a": ctrls["paper"], "b": cj.AdaptiveController(gains=cj.DAMPED_GAINS)}, "b").gains is cj.DAMPED_GAINS
 
 
+def test_a_law_in_a_switch_runs_as_it_does_alone():
+    """The controller a study that shares programs runs (``robustness.switched``: a ``LawSwitch`` of the
+    adaptive law and the LQR) gives each law's own run, in this process's compilation, to 1e-12 (float64;
+    bit equality with XLA's default flags is the claim of the default_xla test above): q, u, m̂ and the failure
+    flags, on a batch with a knock.  Mutations that fail it: ``LawSwitch._pick`` taking the first law's values
+    (the LQR row), ``switched`` returning the first controller (the LQR row)."""
+    ctrls = {"paper": cj.AdaptiveController(), "lqr": cj.experiments.make_controller("lqr")}
+    batch = cj.stack_scenarios([cj.scenario(m_c=0.9), cj.scenario(m_c=1.6, target=(0.3, 0.4, 0.6), kick_time=0.3,
+                                                                   kick_dq=(0, 0, 0, 1.5, 0))])
+    for name, law in ctrls.items():
+        sw = rb.switched(ctrls, name)
+        assert type(sw).__name__ == "LawSwitch"
+        a, b = (cj.simulate(c, batch, duration=1.0, dtype=jnp.float64, record_every=0.05) for c in (sw, law))
+        np.testing.assert_array_equal(np.asarray(a.failed), np.asarray(b.failed))
+        for key in ("q", "u", "m_hat"):
+            np.testing.assert_allclose(np.asarray(getattr(a, key)), np.asarray(getattr(b, key)), rtol=1e-12,
+                                       atol=1e-12, err_msg=f"{name} {key}")
+
+
 def test_share_programs_is_a_bool():
     with pytest.raises(rb.ConfigError, match=r"^run\.share_programs"):
         rb.load_config(dict(SHARED, run={"share_programs": "yes"}))

@@ -23,8 +23,8 @@ Compilation: every process of the session (the workers, and the CLIs,
 notebook kernels and scripts they start, which inherit ``XLA_FLAGS``)
 compiles with ``helpers.FAST_COMPILE_XLA_FLAGS`` added to your own
 ``XLA_FLAGS``: XLA:CPU's elemental emitters at LLVM level 0, which compile
-this suite's programs about 2.5× faster and run them slower; XLA's HLO
-optimisations (what the structural tests look at) are unchanged.  The
+the tuning gradient 2.4× faster and run it slower; the structural
+tests (HLO op counts, program counts) pass under both.  The
 numbers differ from the default flags' in the last bits only, and every
 tolerance holds under both.  A test that holds two differently built
 programs to bit equality is a claim about XLA's default code: it carries

@@ -514,6 +514,8 @@ def test_a_law_in_a_switch_runs_as_it_does_alone():
         for key in ("q", "u", "m_hat"):
             np.testing.assert_allclose(np.asarray(getattr(a, key)), np.asarray(getattr(b, key)), rtol=1e-12,
                                        atol=1e-12, err_msg=f"{name} {key}")
+    # controllers of one structure need no switch: the controller itself
+    assert rb.switched({"a": ctrls["paper"], "b": cj.AdaptiveController(gains=cj.DAMPED_GAINS)}, "b").gains is cj.DAMPED_GAINS
 
 
 def test_share_programs_is_a_bool():

@@ -473,8 +473,7 @@ def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
     quantisation, noise, saturation).  Not a guarantee for every study: on
     the broad study the input recorded last differs in its last bits for a
     few frozen runs (``cranejax.control.switch``)."""
-    from cranejax.control.switch import LawSwitch
-    shares_programs, switched = rb.shares_programs, rb.switched
+    shares_programs = rb.shares_programs
     runs = {}
     for share in (False, True):
         cfg = rb.load_config(dict(SHARED, run=dict(SHARED["run"], share_programs=share)))
@@ -490,11 +489,6 @@ def test_sharing_one_program_between_laws_changes_no_result(tmp_path):
             assert np.array_equal(a[f][k], b[f][k], equal_nan=True), (f, k)
     with open(os.path.join(runs[False], "metrics.csv"), "rb") as x, open(os.path.join(runs[True], "metrics.csv"), "rb") as y:
         assert x.read() == y.read()
-    # what ran: each law acting in a switch of both, in the study's order
-    ctrls = {"paper": cj.AdaptiveController(), "lqr": cj.experiments.make_controller("lqr")}
-    sw = switched(ctrls, "lqr")
-    assert isinstance(sw, LawSwitch) and int(sw.active) == 1 and sw.laws[1] is ctrls["lqr"]
-    assert switched({"a": ctrls["paper"], "b": cj.AdaptiveController(gains=cj.DAMPED_GAINS)}, "b").gains is cj.DAMPED_GAINS
 
 
 def test_a_law_in_a_switch_runs_as_it_does_alone():
@@ -503,12 +497,17 @@ def test_a_law_in_a_switch_runs_as_it_does_alone():
     bit equality with XLA's default flags is the claim of the default_xla test above): q, u, m̂ and the failure
     flags, on a batch with a knock.  Mutations that fail it: ``LawSwitch._pick`` taking the first law's values
     (the LQR row), ``switched`` returning the first controller (the LQR row)."""
+    from cranejax.control.switch import LawSwitch
+
     ctrls = {"paper": cj.AdaptiveController(), "lqr": cj.experiments.make_controller("lqr")}
+    # what a study runs: each law acting in a switch of both, in the study's order
+    sw = rb.switched(ctrls, "lqr")
+    assert isinstance(sw, LawSwitch) and int(sw.active) == 1 and sw.laws[1] is ctrls["lqr"]
     batch = cj.stack_scenarios([cj.scenario(m_c=0.9), cj.scenario(m_c=1.6, target=(0.3, 0.4, 0.6), kick_time=0.3,
                                                                    kick_dq=(0, 0, 0, 1.5, 0))])
     for name, law in ctrls.items():
         sw = rb.switched(ctrls, name)
-        assert type(sw).__name__ == "LawSwitch"
+        assert isinstance(sw, LawSwitch)
         a, b = (cj.simulate(c, batch, duration=1.0, dtype=jnp.float64, record_every=0.05) for c in (sw, law))
         np.testing.assert_array_equal(np.asarray(a.failed), np.asarray(b.failed))
         for key in ("q", "u", "m_hat"):

@@ -128,6 +128,20 @@ def test_barrier_force_is_derivative_of_potential():
         assert float(barrier_force(0.01, jnp.asarray(l), 0.5, 0.01, 1.0)) == pytest.approx(float(ad), rel=1e-10, abs=1e-14)
 
 
+
+def test_barrier_at_plain_numbers_is_numpy_and_equals_jax():
+    """At Python floats the barrier is evaluated by NumPy (``cranejax.rest_point`` bisects on it ~60 times;
+    op by op in JAX that cost 0.23 s of a warm ``cranejax simulate --experiment 1``), to the same values as
+    in JAX; with a JAX array among the arguments it stays in JAX (traceable).  Fails if ``_xp`` always
+    picks jax.numpy (the result is then a jax.Array)."""
+    for fn in (barrier_force, barrier_potential):
+        for l in (0.05, 0.3, 0.5, 0.9):
+            plain = fn(0.01, l, 0.5, 0.01, 1.0)
+            assert not isinstance(plain, jax.Array), (fn.__name__, type(plain))
+            traced = fn(0.01, jnp.asarray(l, jnp.float64), 0.5, 0.01, 1.0)
+            assert isinstance(traced, jax.Array)
+            assert float(plain) == pytest.approx(float(traced), rel=1e-14, abs=1e-16)
+
 def test_filter_initial_conditions():
     q0 = jnp.array([0.2, 0.1, 0.3, 0.0, 0.0])
     paper = cj.AdaptiveController().init(q0, TARGET)

@@ -27,7 +27,7 @@ def _hoist_residual(ctrl, m_c, g, l, l_d, l0):
     k = ctrl.gains
     e = l - l_d
     kv1, kv2 = float(k.kv1[2]), float(k.kv2[2])
-    y = float(barrier_force(k.kl, l, l_d, ctrl.l_min, ctrl.l_max))
+    y = float(barrier_force(float(k.kl), l, l_d, float(ctrl.l_min), float(ctrl.l_max)))  # numpy: no dispatch
     if ctrl.estimator == "integral":
         raise ValueError("the integral estimator's rest point is e_l = 0, m̂_c = m_c; no prediction needed")
     m_hat = float(ctrl.mcp0) + float(ctrl.g) * (l - l0) / float(k.km1) + float(k.km2) * e

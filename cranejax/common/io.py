@@ -143,9 +143,11 @@ def write_table(path, columns, table) -> None:
     import csv
     import io
 
+    import numpy as np
+
     buf = io.StringIO(newline="")
-    w = csv.writer(buf)
-    w.writerow(columns)
-    for row in table:
-        w.writerow([f"{v:.17g}" for v in row])
+    csv.writer(buf).writerow(columns)  # the header through csv (quoting); the numbers never need it
+    table = np.asarray(table, float)
+    row = ",".join(["%.17g"] * table.shape[1]) + "\r\n"  # csv's own line end; one %-format per row is 2x faster
+    buf.write("".join([row % tuple(r) for r in table.tolist()]))
     atomic_write_bytes(path, buf.getvalue().encode())

@@ -142,6 +142,7 @@ def test_barrier_at_plain_numbers_is_numpy_and_equals_jax():
             assert isinstance(traced, jax.Array)
             assert float(plain) == pytest.approx(float(traced), rel=1e-14, abs=1e-16)
 
+
 def test_filter_initial_conditions():
     q0 = jnp.array([0.2, 0.1, 0.3, 0.0, 0.0])
     paper = cj.AdaptiveController().init(q0, TARGET)

@@ -9,10 +9,12 @@ from __future__ import annotations
 import csv
 import json
 import os
+import subprocess
 import sys
 
 import numpy as np
 import pytest
+from helpers import run_bound_env
 
 from cranejax.cli import main
 
@@ -79,9 +81,13 @@ def _config(folder, logs, text=None):
 
 @pytest.fixture(scope="module")
 def fitted(logs, tmp_path_factory):
+    """``cranejax fit`` in a subprocess at LLVM level 1 (``helpers.run_bound_env``: its time is the solver's
+    steps, not compilation; the same CLI in process is test_fit_frictionless's)."""
     folder = str(tmp_path_factory.mktemp("fit"))
     out = os.path.join(folder, "out")
-    assert _run(["fit", "--config", _config(folder, logs), "--out", out]) == 0
+    proc = subprocess.run([sys.executable, "-m", "cranejax", "fit", "--config", _config(folder, logs), "--out", out],
+                          env=run_bound_env(), capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     with open(os.path.join(out, "fit.json")) as fh:
         return out, json.load(fh)
 

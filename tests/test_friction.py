@@ -127,26 +127,6 @@ def test_passage_substeps_grow_as_one_over_dt():
 
 
 @pytest.mark.slow
-def test_gradient_through_continuous_friction_matches_finite_differences():
-    """d(cost)/d(gains) through a continuous friction run whose first steps
-    are redone in substeps (the trolley and hoist break away from rest; a
-    ``lax.switch`` in the loop) is finite and equals central differences."""
-    sc = cj.scenario(plant=cj.CraneParams(m_c=0.8, friction=cj.PAPER_FRICTION), target=TARGET)
-    space = jnp.asarray([86.0, 220.0])
-
-    def cost(k):
-        gains = DAMPED.replace(kp=jnp.asarray([35.0, k[0], k[1]], F64))
-        # 0.1 s as the single runs of test_redo_of_a_few_rows_equals_single_runs_and_differentiates (the same
-        # scenario, m_c = 0.8 kg to TARGET): one compiled forward program serves this test's central differences
-        # and that test's single run
-        tr = cj.simulate(cj.AdaptiveController(gains=gains), sc, duration=0.1, dt=1e-3, continuous=True, dtype=F64,
-                         record_every=0.01)
-        return jnp.mean(tr.q[:, 1] ** 2 + tr.q[:, 2] ** 2 + tr.q[:, 3] ** 2)
-
-    assert_gradient_matches_central_differences(cost, space)
-
-
-@pytest.mark.slow
 def test_redo_of_a_few_rows_equals_single_runs_and_differentiates():
     """In a continuous friction batch the rows to redo in substeps are
     gathered into the smallest sub-batch of ``rollout.redo_ladder(B)`` that
@@ -155,7 +135,10 @@ def test_redo_of_a_few_rows_equals_single_runs_and_differentiates():
     sub-batch and two steps both rows in a two-row one.  Each row equals its
     single run (where the batch is the one row) to 1e-12, and the gradient of
     both rows' cost through the gathers and scatters equals central
-    differences."""
+    differences.  This is the suite's gradient through continuous friction
+    (the trolley and hoist break away from rest, a ``lax.switch`` in the
+    loop): a test of its own on the single move (the ladder (1,)) compiled
+    a second gradient program of 35-45 s for a subset of this one's paths."""
     from cranejax.sim import rollout
 
     assert rollout.redo_ladder(2) == (1, 2) and rollout.redo_ladder(1) == (1,)

@@ -65,16 +65,16 @@ def run_main(argv, stop=()):
 FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"
 
 
-def run_bound_env(**extra) -> dict:
+def run_bound_env() -> dict:
     """The environment of a subprocess whose time goes to running compiled code, not compiling it: the
     session's ``XLA_FLAGS`` with LLVM level 1 in place of level 0 (nothing changes without the fast flags,
     ``CRANEJAX_TEST_XLA=default``).  test_fit's fit (34 Levenberg–Marquardt steps, each a forward-mode
     Jacobian through 16 friction windows) took 141 s at level 0 and 91 s at level 1, while the other tests of
     the six longest files took 12 % longer at level 1 (tests at O0 against O1, one after the other, 2026-12-25:
-    ``docs/performance/suite_2026-12-25.json``); ``extra`` variables on top."""
+    ``docs/performance/suite_2026-12-25.json``)."""
     flags = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0",
                                                     "--xla_backend_optimization_level=1")
-    return dict(os.environ, XLA_FLAGS=flags, **extra)
+    return dict(os.environ, XLA_FLAGS=flags)
 
 
 def shared_cache_env(cache, **extra) -> dict:

@@ -128,7 +128,6 @@ def test_barrier_force_is_derivative_of_potential():
         assert float(barrier_force(0.01, jnp.asarray(l), 0.5, 0.01, 1.0)) == pytest.approx(float(ad), rel=1e-10, abs=1e-14)
 
 
-
 def test_barrier_at_plain_numbers_is_numpy_and_equals_jax():
     """At Python floats the barrier is evaluated by NumPy (``cranejax.rest_point`` bisects on it ~60 times;
     op by op in JAX that cost 0.23 s of a warm ``cranejax simulate --experiment 1``), to the same values as

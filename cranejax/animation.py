@@ -122,7 +122,7 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
     fig.set_layout_engine("constrained")
     fig.legend(*top.get_legend_handles_labels(), loc="outside lower center", ncol=6, fontsize=8, frameon=False)
     fig.canvas.draw()  # lay out once (legend and title off the panels), then keep it for every frame
-    fig.set_layout_engine("none")
+    fig.set_layout_engine(None)  # no engine at all (not "none", a placeholder): savefig then draws once per frame
     n_trail = max(1, int(round(trail / max(t[1] - t[0], 1e-9)))) if len(t) > 1 else 1
 
     def draw(k):
@@ -144,8 +144,12 @@ def animate(traj, path, *, index: int | None = None, fps: int = 20, speed: float
         status = f"  FAILED at {fail_time:.2f} s (frozen)" if gone else ""
         text.set_text(f"t = {t[k]:5.2f} s{status}\nθs = {s * DEG_PER_RAD:6.1f}°  x = {x:.3f} m  l = {l:.3f} m\n"
                       f"θ1 = {t1 * DEG_PER_RAD:6.2f}°  θ2 = {t2 * DEG_PER_RAD:6.2f}°")
-        return jib_top, trolley_top, trail_top, cargo_top, fail_top, trolley_side, cable_side, cargo_side, fail_side, text
 
-    anim = animation.FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(path, writer=writer, dpi=dpi)
+    # one figure draw per frame, the writer's (its savefig).  FuncAnimation.save drew each frame twice (its
+    # draw_idle, then the writer's), and the layout engine "none" (a placeholder, not no engine) made each
+    # savefig lay the figure out in one more pass (tests/test_figures.py::test_animation_draws_each_frame_once)
+    with writer.saving(fig, path, dpi):
+        for k in frames:
+            draw(k)
+            writer.grab_frame()
     return path

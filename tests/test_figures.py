@@ -262,6 +262,23 @@ def test_animation_frames(tmp_path, saved):
     assert counts[0] == 0 and counts[-1] == 2, counts  # t = 0 s: not yet; t = 12 s: failed (at 3 s)
 
 
+def test_animation_draws_each_frame_once(tmp_path, monkeypatch):
+    """The figure is drawn once for its layout, then once per frame (by the writer's savefig).  Mutations that
+    fail it: ``FuncAnimation(fig, draw, frames).save(path, writer)`` (two draws per frame), the layout engine
+    set to ``"none"`` after the layout (a placeholder engine: savefig lays each frame out in one more pass)."""
+    from cranejax.animation import animate
+
+    draws = []
+    orig = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, renderer: (draws.append(1), orig(self, renderer))[1])
+    a, _ = _fake_batch(n=2, T=301)
+    frames = []
+    orig_save = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig", lambda self, *args, **kw: (frames.append(1), orig_save(self, *args, **kw))[1])
+    animate(a, tmp_path / "run.gif", index=0, fps=1, speed=4.0, dpi=40)
+    assert len(frames) == 4 and len(draws) == 1 + len(frames), (len(draws), len(frames))
+
+
 def test_plot_redraws_a_tune_run_from_its_history(tmp_path, saved):
     """``cranejax plot`` on a tune folder (the ``cranejax.plotters`` entry
     point of the tuning package) draws the training curve of its

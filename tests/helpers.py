@@ -62,7 +62,17 @@ def run_main(argv, stop=()):
 #: cache on process 0 only), which these flags make cheaper.  test_two_host_devices_equal_one sets its own
 #: ``XLA_FLAGS`` (the device count only): with these flags its 67- and 34-wide float32 rollouts differed by
 #: 6e-6 (> its 1e-6) in 2 of 5 runs.
-FAST_COMPILE_XLA_FLAGS = "--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0"
+#:
+#: And without XLA's four while-loop optimisation passes (``LOOP_PASSES``): they move, sink and hoist code
+#: around loops and change no value, and on the rollouts' scans and the friction solves they were a large part
+#: of the HLO pipeline (the two-move gradient through continuous friction: the passes before layout assignment
+#: 13 s of 33 s with them, 4 s without, per a ``jax.profiler`` trace).  The eight longest in-process test files,
+#: ``-n 2``, alternated twice (2026-12-25, ``docs/performance/suite_2026-12-25.json``, ``loop_passes``): XLA's
+#: compile time 250.8 → 213.0 s and 293.8 → 270.2 s (0.87× of the tracing time, which they do not touch, both
+#: times), pytest's time 225 → 190 s and 263 → 259 s.
+LOOP_PASSES = "while-loop-simplifier,while-loop-invariant-code-motion,while-loop-constant-sinking,small-while-loop-hoisting"
+FAST_COMPILE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0 "
+                          f"--xla_disable_hlo_passes={LOOP_PASSES}")
 
 
 def run_bound_env() -> dict:
@@ -71,10 +81,11 @@ def run_bound_env() -> dict:
     ``CRANEJAX_TEST_XLA=default``).  test_fit's fit (34 Levenberg–Marquardt steps, each a forward-mode
     Jacobian through 16 friction windows) took 141 s at level 0 and 91 s at level 1, while the other tests of
     the six longest files took 12 % longer at level 1 (tests at O0 against O1, one after the other, 2026-12-25:
-    ``docs/performance/suite_2026-12-25.json``)."""
+    ``docs/performance/suite_2026-12-25.json``), and with XLA's while-loop passes back (``LOOP_PASSES``: they
+    make code that runs in loops faster)."""
     flags = os.environ.get("XLA_FLAGS", "").replace("--xla_backend_optimization_level=0",
                                                     "--xla_backend_optimization_level=1")
-    return dict(os.environ, XLA_FLAGS=flags)
+    return dict(os.environ, XLA_FLAGS=flags.replace(f"--xla_disable_hlo_passes={LOOP_PASSES}", "").strip())
 
 
 def shared_cache_env(cache, **extra) -> dict:

@@ -116,8 +116,10 @@ def test_barriers_do_not_change_results(mixed_whole, monkeypatch):
     monkeypatch.setattr(fusion, "MIN_BATCH", 10**9)
     assert not internal.features_of(batch, 40).barriers
     off = cj.simulate(ctrl, batch, duration=MIXED_DURATION, dtype=F64)
+    # two programs built differently: equal to round-off (with the suite's flags, helpers.LOOP_PASSES off,
+    # one value of 6120 differed by 2e-13; 1e-13 held with XLA's loop passes on)
     for a, b in zip(jax.tree.leaves(on), jax.tree.leaves(off)):
-        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
 
 
 def test_tiled_batch_equals_whole_batch(mixed_whole, monkeypatch):

@@ -64,7 +64,8 @@ def run_main(argv, stop=()):
 #: 6e-6 (> its 1e-6) in 2 of 5 runs.
 #:
 #: And without XLA's four while-loop optimisation passes (``LOOP_PASSES``): they move, sink and hoist code
-#: around loops and change no value, and on the rollouts' scans and the friction solves they were a large part
+#: around loops, not the arithmetic (two programs built differently can still round apart: one value of
+#: test_barriers_do_not_change_results moved by 2e-13), and on the rollouts' scans and the friction solves they were a large part
 #: of the HLO pipeline (the two-move gradient through continuous friction: the passes before layout assignment
 #: 13 s of 33 s with them, 4 s without, per a ``jax.profiler`` trace).  The eight longest in-process test files,
 #: ``-n 2``, alternated twice (2026-12-25, ``docs/performance/suite_2026-12-25.json``, ``loop_passes``): XLA's

@@ -63,13 +63,13 @@ def run_main(argv, stop=()):
 #: ``XLA_FLAGS`` (the device count only): with these flags its 67- and 34-wide float32 rollouts differed by
 #: 6e-6 (> its 1e-6) in 2 of 5 runs.
 #:
-#: And without XLA's four while-loop optimisation passes (``LOOP_PASSES``): they move, sink and hoist code
-#: around loops, not the arithmetic (two programs built differently can still round apart: one value of
-#: test_barriers_do_not_change_results moved by 2e-13), and on the rollouts' scans and the friction solves they were a large part
-#: of the HLO pipeline (the two-move gradient through continuous friction: the passes before layout assignment
-#: 13 s of 33 s with them, 4 s without, per a ``jax.profiler`` trace).  The eight longest in-process test files,
-#: ``-n 2``, alternated twice (2026-12-25, ``docs/performance/suite_2026-12-25.json``, ``loop_passes``): XLA's
-#: compile time 250.8 → 213.0 s and 293.8 → 270.2 s (0.87× of the tracing time, which they do not touch, both
+#: And without XLA's four while-loop optimisation passes (``LOOP_PASSES``): they move, sink and hoist code around
+#: loops, not the arithmetic (two programs built differently can still round apart: one value of
+#: test_barriers_do_not_change_results moved by 2e-13), and on the rollouts' scans and the friction solves they were
+#: a large part of the HLO pipeline (the two-move gradient through continuous friction: the passes before layout
+#: assignment 13 s of 33 s with them, 4 s without, per a ``jax.profiler`` trace).  The eight longest in-process test
+#: files, ``-n 2``, alternated twice (2026-12-25, ``docs/performance/suite_2026-12-25.json``, ``loop_passes``):
+#: XLA's compile time 250.8 → 213.0 s and 293.8 → 270.2 s (0.87× of the tracing time, which they do not touch, both
 #: times), pytest's time 225 → 190 s and 263 → 259 s.
 LOOP_PASSES = "while-loop-simplifier,while-loop-invariant-code-motion,while-loop-constant-sinking,small-while-loop-hoisting"
 FAST_COMPILE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false --xla_backend_optimization_level=0 "
